@@ -1,0 +1,5 @@
+"""
+Suspension controller node.
+
+pid, feedback_decoupling and geometric strategies, switchable live.
+"""

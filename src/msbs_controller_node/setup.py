@@ -1,0 +1,33 @@
+"""Setup script of the msbs_controller_node ament_python package."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'msbs_controller_node'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='msbs maintainers',
+    maintainer_email='msbs-maintainers@msbs-project.org',
+    description=(
+        'Suspension controller node: pid, feedback_decoupling and geometric '
+        'strategies, switchable live.'
+    ),
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'controller_node = msbs_controller_node.controller_node:main',
+        ],
+    },
+)

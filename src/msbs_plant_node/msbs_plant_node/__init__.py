@@ -1,0 +1,5 @@
+"""
+Nonlinear vertical MSBS plant node.
+
+integrates the physics core, publishes truth, measurements and /clock.
+"""

@@ -1,0 +1,5 @@
+"""
+CCD line-array sensor node.
+
+quantization, noise, timing and faults of the measurement chain.
+"""
