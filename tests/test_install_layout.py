@@ -97,7 +97,8 @@ def test_package_is_registered_in_the_ament_index(pkg, install_base):
 @pytest.mark.parametrize('pkg', PYTHON_PACKAGES)
 def test_config_files_are_installed_to_share_config(pkg, install_base):
     configs = sorted(p.name for p in (SRC / pkg).glob('**/config/*.yaml'))
-    installed = sorted(p.name for p in (install_base / pkg / 'share' / pkg / 'config').glob('*.yaml'))
+    share_config = install_base / pkg / 'share' / pkg / 'config'
+    installed = sorted(p.name for p in share_config.glob('*.yaml'))
     assert installed == configs
 
 

@@ -1,0 +1,163 @@
+"""
+The DDS floor of the lockstep loop: a bare rclpy relay plant -> sensor -> controller -> plant.
+
+Three processes exchange the graph's own messages with the graph's QoS (reliable, keep-last 100)
+and do no work in their callbacks: the "plant" publishes /clock, PlantTruth and Measurement of
+step k and, on the VoltageCommand of step k, publishes step k+1; the "sensor" republishes the
+Measurement; the "controller" answers with a VoltageCommand and a ControllerStatus. The wall time
+per step of this loop is the floor the real graph is compared with (benchmarks/run_all.py).
+
+    python benchmarks/relay_floor.py --steps 5000          # prints the figures
+    python benchmarks/relay_floor.py --role sensor          # one relay process (internal)
+"""
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+ROLES = ('sensor', 'controller')
+
+
+def _qos():
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    return QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def run_relay(role):
+    """Run one relay process (sensor or controller) until SIGINT."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from msbs_interfaces.msg import ControllerStatus, Measurement, VoltageCommand
+    rclpy.init()
+    node = rclpy.create_node(f'relay_{role}')
+    if role == 'sensor':
+        pub = node.create_publisher(Measurement, 'msbs/sensor/measurement', _qos())
+        node.create_subscription(Measurement, 'msbs/plant/measurement', pub.publish, _qos())
+    else:
+        cmd_pub = node.create_publisher(VoltageCommand, 'msbs/controller/command', _qos())
+        status_pub = node.create_publisher(ControllerStatus, 'msbs/controller/status', _qos())
+        status = ControllerStatus(strategy='pid', error_names=['e_front', 'e_rear'],
+                                  errors=[0.0, 0.0], error_units=['m', 'm'])
+
+        def answer(msg):
+            cmd_pub.publish(VoltageCommand(header=msg.header, step=msg.step))
+            status.header = msg.header
+            status.step = msg.step
+            status_pub.publish(status)
+        node.create_subscription(Measurement, 'msbs/sensor/measurement', answer, _qos())
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 0.5e-3):
+    """
+    Run the relay loop for ``steps`` steps; return wall seconds per step and percentiles.
+
+    The plant end runs in this process; sensor and controller relays in their own processes.
+    """
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
+    from rosgraph_msgs.msg import Clock
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
+               ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
+                                                            'LOCALHOST'))
+    procs = [subprocess.Popen([sys.executable, __file__, '--role', role], env=env,
+                              start_new_session=True) for role in ROLES]
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    node = rclpy.create_node('relay_plant', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    clock_pub = node.create_publisher(Clock, '/clock', _qos())
+    truth_pub = node.create_publisher(PlantTruth, 'msbs/plant/truth', _qos())
+    meas_pub = node.create_publisher(Measurement, 'msbs/plant/measurement', _qos())
+    state = {'k': 0, 'times': []}
+    total = warmup + steps
+
+    def publish(k):
+        ns = int(round(k * dt * 1e9))
+        clock = Clock()
+        clock.clock.sec, clock.clock.nanosec = divmod(ns, 1_000_000_000)
+        clock_pub.publish(clock)
+        truth = PlantTruth(step=k, variant='nonlinear')
+        truth.header.stamp = clock.clock
+        truth_pub.publish(truth)
+        meas = Measurement(step=k)
+        meas.header.stamp = clock.clock
+        meas_pub.publish(meas)
+
+    def on_command(msg):
+        if msg.step != state['k']:
+            return
+        state['times'].append(time.perf_counter())
+        state['k'] += 1
+        if state['k'] <= total:
+            publish(state['k'])
+    node.create_subscription(VoltageCommand, 'msbs/controller/command', on_command, _qos())
+    try:
+        deadline = time.monotonic() + 30.0
+        while (meas_pub.get_subscription_count() < 1 or
+               node.count_publishers('msbs/controller/command') < 1):
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() > deadline:
+                raise RuntimeError('relay processes did not come up')
+        time.sleep(0.5)
+        publish(0)
+        deadline = time.monotonic() + 60.0 + steps * 0.01
+        last_publish = time.monotonic()
+        while state['k'] <= total and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+            if state['k'] == 0 and time.monotonic() - last_publish > 0.5:
+                publish(0)
+                last_publish = time.monotonic()
+    finally:
+        for proc in procs:
+            try:
+                os.killpg(proc.pid, signal.SIGINT)
+                proc.wait(timeout=10)
+            except (ProcessLookupError, subprocess.TimeoutExpired):
+                os.killpg(proc.pid, signal.SIGKILL)
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    times = state['times'][warmup:]
+    if len(times) < 2:
+        raise RuntimeError('relay loop made no progress')
+    import numpy as np
+    periods = np.diff(np.asarray(times))
+    return {
+        'steps': int(periods.size),
+        'wall_per_step_s': float(periods.mean()),
+        'p50_s': float(np.percentile(periods, 50)),
+        'p99_s': float(np.percentile(periods, 99)),
+        'max_s': float(periods.max()),
+        'real_time_factor': float(dt / periods.mean()),
+    }
+
+
+def main(argv=None):
+    """Print the floor figures (JSON), or run one relay role."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--role', choices=ROLES)
+    parser.add_argument('--steps', type=int, default=4000)
+    parser.add_argument('--domain-id', type=int, default=91)
+    args = parser.parse_args(argv)
+    if args.role:
+        run_relay(args.role)
+        return 0
+    print(json.dumps(measure_floor(args.steps, domain_id=args.domain_id), indent=2))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

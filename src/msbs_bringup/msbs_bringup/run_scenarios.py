@@ -1,0 +1,325 @@
+"""
+Run named scenarios through the ROS graph in lockstep, one bag per scenario.
+
+Plant, sensor, controller and recorder run as separate processes started from their installed
+executables (what ``ros2 run`` does). Parameters are changed through the nodes' standard
+``rcl_interfaces/srv/SetParameters`` services (what ``ros2 param set`` calls), with the lockstep
+plant paused at the exact step of each change (its ``max_steps`` parameter), so a scenario and
+its bag reproduce exactly. A segment with ``reset: true`` restarts plant, sensor and controller
+from their initial conditions at that step (simulated time continues: the plant's ``start_step``
+parameter) while the recorder keeps recording into the same bag.
+
+Usage::
+
+    run_scenarios [--scenarios FILE] [--only NAME ...] [--out results/bags] [--domain-id N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+from pathlib import Path
+import shutil
+import sys
+import threading
+import time
+from typing import Dict, Mapping, Optional
+
+from msbs_bringup.processes import NodeProcess, ros_environment, start_node
+from msbs_bringup.scenario import load_scenarios, Scenario
+
+__all__ = ['RunResult', 'ScenarioRunner', 'main', 'run_scenario']
+
+NODE_NAMES = {'plant': 'plant', 'sensor': 'sensor', 'controller': 'controller',
+              'recorder': 'recorder'}
+
+
+class ScenarioRunError(RuntimeError):
+    """A scenario could not be run (a node died, a parameter was refused, a wait timed out)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RunResult:
+    """Outcome of one scenario run."""
+
+    name: str
+    bag: Path
+    steps: int
+    simulated_seconds: float
+    wall_seconds: float
+
+
+def _to_parameter(name, value):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    pv = ParameterValue()
+    if isinstance(value, bool):
+        pv.type, pv.bool_value = ParameterType.PARAMETER_BOOL, value
+    elif isinstance(value, int):
+        pv.type, pv.integer_value = ParameterType.PARAMETER_INTEGER, value
+    elif isinstance(value, float):
+        pv.type, pv.double_value = ParameterType.PARAMETER_DOUBLE, value
+    elif isinstance(value, str):
+        pv.type, pv.string_value = ParameterType.PARAMETER_STRING, value
+    else:
+        raise ScenarioRunError(f'parameter {name}: unsupported value {value!r}')
+    return Parameter(name=name, value=pv)
+
+
+class ScenarioRunner:
+    """A small rclpy client that watches ``/clock`` and sets parameters through services."""
+
+    def __init__(self, domain_id: int):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rosgraph_msgs.msg import Clock
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node('scenario_runner', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._clock_ns = -1
+        self._lock = threading.Lock()
+        self.node.create_subscription(
+            Clock, '/clock', self._on_clock,
+            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        self._clients = {}
+        self._spinning = True
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while self._spinning and self._rclpy.ok(context=self.context):
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def _on_clock(self, msg):
+        with self._lock:
+            self._clock_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+
+    @property
+    def clock_ns(self) -> int:
+        """Last ``/clock`` value received [ns]; -1 before the first."""
+        with self._lock:
+            return self._clock_ns
+
+    def wait_clock(self, target_ns: int, timeout: float, processes=()) -> None:
+        """Wait until ``/clock`` reaches ``target_ns``; raise if a process dies or on timeout."""
+        deadline = time.monotonic() + timeout
+        while self.clock_ns < target_ns:
+            for proc in processes:
+                if not proc.alive():
+                    raise ScenarioRunError(
+                        f'{proc.name} exited with {proc.popen.returncode}:\n{proc.log()[-3000:]}')
+            if time.monotonic() > deadline:
+                raise ScenarioRunError(
+                    f'/clock did not reach {target_ns * 1e-9:.4f} s within {timeout} s '
+                    f'(last {self.clock_ns * 1e-9:.4f} s)')
+            time.sleep(0.002)
+
+    def set_parameters(self, node_name: str, values: Mapping[str, object],
+                       timeout: float = 10.0) -> None:
+        """Set parameters of ``node_name`` through its SetParameters service; raise if refused."""
+        from rcl_interfaces.srv import SetParameters
+        if not values:
+            return
+        client = self._clients.get(node_name)
+        if client is None:
+            client = self.node.create_client(SetParameters, f'/{node_name}/set_parameters')
+            self._clients[node_name] = client
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise ScenarioRunError(f'/{node_name}/set_parameters not available')
+        request = SetParameters.Request(
+            parameters=[_to_parameter(k, v) for k, v in values.items()])
+        future = client.call_async(request)
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise ScenarioRunError(f'/{node_name}/set_parameters did not answer')
+            time.sleep(0.001)
+        for (name, value), result in zip(values.items(), future.result().results):
+            if not result.successful:
+                raise ScenarioRunError(
+                    f'{node_name} refused {name}={value!r}: {result.reason}')
+
+    def wait_for_service(self, node_name: str, timeout: float) -> None:
+        """Wait until ``/<node_name>/set_parameters`` is available."""
+        from rcl_interfaces.srv import SetParameters
+        client = self._clients.get(node_name)
+        if client is None:
+            client = self.node.create_client(SetParameters, f'/{node_name}/set_parameters')
+            self._clients[node_name] = client
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise ScenarioRunError(f'{node_name} did not come up within {timeout} s')
+
+    def close(self):
+        """Stop spinning and shut the client's context down."""
+        self._spinning = False
+        self._thread.join(timeout=5.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
+
+
+def _control_period(params_file: Optional[str]) -> float:
+    from msbs_core.params import load_params
+    return float(load_params(params_file).timing.control_period)
+
+
+def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
+                 params_file: Optional[str] = None, log_dir: Optional[Path] = None,
+                 progress=None, timeout_factor: float = 30.0) -> RunResult:
+    """
+    Run one scenario through the graph and return where its bag is.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario to run.
+    out_dir : Path
+        Directory of the bags; the bag is ``out_dir/<scenario.name>`` (replaced if it exists).
+    domain_id : int
+        ROS domain of this run (discovery is confined to this host).
+    params_file : str, optional
+        Physical parameter YAML (default: msbs_core's).
+    log_dir : Path, optional
+        Where the node logs go (default ``out_dir/<name>.logs``).
+    progress : callable, optional
+        Called with a one-line progress message.
+    timeout_factor : float
+        Wall seconds allowed per simulated second before a wait fails.
+
+    """
+    from msbs_core.params import default_params_path
+    say = progress or (lambda line: None)
+    params_file = str(params_file or default_params_path())
+    dt = _control_period(params_file)
+    out_dir = Path(out_dir)
+    bag = out_dir / scenario.name
+    if bag.exists():
+        shutil.rmtree(bag)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    log_dir = Path(log_dir) if log_dir else out_dir / f'{scenario.name}.logs'
+    if log_dir.exists():
+        shutil.rmtree(log_dir)
+    env = ros_environment(domain_id)
+    points = scenario.boundaries(dt)
+    total_steps = points[-1][0]
+    plan = [{'label': seg.label, 'strategy': seg.strategy, 'reset': seg.reset,
+             'start': step * dt, 'duration': seg.duration}
+            for step, kind, seg in points if kind == 'segment']
+    runner = ScenarioRunner(domain_id)
+    procs: Dict[str, NodeProcess] = {}
+    started = time.monotonic()
+
+    def start(role, parameters, restart_index=0):
+        name = NODE_NAMES[role]
+        package, exe = {
+            'plant': ('msbs_plant_node', 'plant_node'),
+            'sensor': ('msbs_sensor_node', 'sensor_node'),
+            'controller': ('msbs_controller_node', 'controller_node'),
+            'recorder': ('msbs_bringup', 'recorder_node'),
+        }[role]
+        proc = start_node(package, exe, name=name, parameters=parameters, env=env,
+                          log_dir=log_dir / f'{role}-{restart_index}')
+        procs[role] = proc
+        return proc
+
+    def start_loop_nodes(segment, start_step, next_pause, index):
+        sensor = dict(scenario.sensor, seed=scenario.seed, **segment.sensor)
+        controller = dict(scenario.controller, strategy=segment.strategy,
+                          params_file=params_file, **segment.controller)
+        plant = dict(scenario.plant, params_file=params_file, start_step=start_step,
+                     max_steps=next_pause, **segment.plant)
+        start('sensor', sensor, index)
+        start('controller', controller, index)
+        runner.wait_for_service(NODE_NAMES['sensor'], 30.0)
+        runner.wait_for_service(NODE_NAMES['controller'], 30.0)
+        start('plant', plant, index)
+
+    def stop_loop_nodes():
+        for role in ('plant', 'controller', 'sensor'):
+            if role in procs:
+                procs.pop(role).stop()
+
+    try:
+        start('recorder', {
+            'scenario': scenario.name, 'seed': scenario.seed, 'params_file': params_file,
+            'output_dir': str(bag), 'segments': json.dumps(plan),
+        })
+        runner.wait_for_service(NODE_NAMES['recorder'], 30.0)
+        restarts = 0
+        for index, (step, kind, item) in enumerate(points):
+            if kind == 'end':
+                break
+            next_pause = points[index + 1][0]
+            budget = 30.0 + timeout_factor * (next_pause - step) * dt
+            if kind == 'segment' and (index == 0 or item.reset):
+                if index:
+                    stop_loop_nodes()
+                start_loop_nodes(item, step, next_pause, restarts)
+                restarts += 1
+                say(f'  {scenario.name}: t={step * dt:6.3f} s  start {item.label}'
+                    + (' (reset)' if index else ''))
+            else:
+                if kind == 'segment':
+                    runner.set_parameters(NODE_NAMES['controller'],
+                                          dict(item.controller, strategy=item.strategy))
+                    say(f'  {scenario.name}: t={step * dt:6.3f} s  switch to {item.label}')
+                else:
+                    runner.set_parameters(NODE_NAMES['controller'], item.controller)
+                    say(f'  {scenario.name}: t={step * dt:6.3f} s  event {dict(item.plant)}')
+                runner.set_parameters(NODE_NAMES['sensor'], item.sensor)
+                runner.set_parameters(NODE_NAMES['plant'], dict(item.plant, max_steps=next_pause))
+            runner.wait_clock(int(round(next_pause * dt * 1e9)), budget, procs.values())
+        # Let the recorder take the last step's messages, then close the bag.
+        time.sleep(0.5)
+        stop_loop_nodes()
+        code = procs.pop('recorder').stop(timeout=30.0)
+        if code not in (0, -2, 130):
+            raise ScenarioRunError(f'recorder exited with {code}')
+    finally:
+        for proc in list(procs.values()):
+            proc.stop()
+        runner.close()
+    wall = time.monotonic() - started
+    return RunResult(name=scenario.name, bag=bag, steps=total_steps,
+                     simulated_seconds=total_steps * dt, wall_seconds=wall)
+
+
+def main(argv=None) -> int:
+    """Run the scenarios named on the command line (all by default)."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--scenarios', type=Path, default=None, help='scenario YAML file')
+    parser.add_argument('--only', nargs='*', default=None, help='scenario names to run')
+    parser.add_argument('--out', type=Path, default=Path('results/bags'), help='bag directory')
+    parser.add_argument('--params-file', default=None, help='physical parameter YAML')
+    parser.add_argument('--domain-id', type=int,
+                        default=int(os.environ.get('ROS_DOMAIN_ID',
+                                                   os.environ.get('MSBS_ROS_DOMAIN_ID', 42))))
+    args = parser.parse_args(argv)
+    scenarios = load_scenarios(args.scenarios)
+    names = args.only or list(scenarios)
+    unknown = [n for n in names if n not in scenarios]
+    if unknown:
+        print(f'unknown scenario(s): {", ".join(unknown)}; known: {", ".join(scenarios)}',
+              file=sys.stderr)
+        return 2
+    for i, name in enumerate(names, 1):
+        scenario = scenarios[name]
+        print(f'[{i}/{len(names)}] {name}: {scenario.title} ({scenario.duration:.1f} s simulated)',
+              flush=True)
+        result = run_scenario(scenario, out_dir=args.out, domain_id=args.domain_id,
+                              params_file=args.params_file,
+                              progress=lambda line: print(line, flush=True))
+        rtf = result.simulated_seconds / result.wall_seconds if result.wall_seconds else math.nan
+        print(f'[{i}/{len(names)}] {name}: {result.steps} steps in {result.wall_seconds:.1f} s '
+              f'wall (real-time factor {rtf:.2f}) -> {result.bag}', flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

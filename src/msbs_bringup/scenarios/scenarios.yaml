@@ -1,0 +1,84 @@
+# Named scenarios of the strategy comparison (`make demo`, `run_scenarios`).
+#
+# Each scenario is one lockstep run of the ROS graph (plant, sensor, controller and recorder as
+# separate processes started from their installed executables) and writes one bag. `plant`,
+# `sensor` and `controller` are ROS parameters given to the nodes at start-up; a segment runs one
+# strategy for `duration` simulated seconds; `reset: true` puts plant and controller back to their
+# initial conditions first (so strategies are compared from the same state within one bag);
+# segment/event `plant:`/`controller:`/`sensor:` entries are set through the nodes'
+# SetParameters services (what `ros2 param set` calls) at that exact step.
+defaults:
+  seed: 1
+  plant:
+    mode: lockstep
+    variant: nonlinear
+  sensor: {}
+  controller: {}
+
+scenarios:
+  s1_linear_pid_vs_feedback_decoupling:
+    title: "Linear model: independent PID vs feedback decoupling"
+    paper: "Section 4.1, Fig. 6-7, Tables 2-3"
+    plant:
+      variant: linear
+      initial_z_cm: -0.002
+    segments:
+      - {strategy: pid, duration: 2.0}
+      - {strategy: feedback_decoupling, duration: 2.0, reset: true}
+
+  s2_nonlinear_pid_vs_geometric:
+    title: "Nonlinear model from 0.57 deg pitch: independent PID vs geometric decoupling"
+    paper: "Section 4.2, Fig. 9-10"
+    plant:
+      variant: nonlinear
+      initial_pitch_deg: 0.57
+    segments:
+      - {strategy: pid, duration: 3.0}
+      - {strategy: geometric, duration: 3.0, reset: true}
+
+  s3_nonlinear_feedback_decoupling_mismatch:
+    title: "Nonlinear model: feedback decoupling, exact vs mismatched controller model"
+    paper: "Section 4.2, Fig. 8"
+    plant:
+      variant: nonlinear
+      initial_pitch_deg: 0.57
+    segments:
+      - {strategy: feedback_decoupling, duration: 2.0, label: feedback_decoupling_exact}
+      - strategy: feedback_decoupling
+        duration: 2.0
+        reset: true
+        label: feedback_decoupling_mismatched
+        controller:
+          model_mismatch.mass: 1.15
+          model_mismatch.inertia: 0.85
+          model_mismatch.stiffness: 1.2
+
+  s4_live_switch_pid_to_geometric:
+    title: "Live switch pid -> geometric through the parameter service"
+    paper: "Section 4.2 (switching is this project's addition)"
+    plant:
+      variant: nonlinear
+      initial_pitch_deg: 0.57
+    segments:
+      - {strategy: pid, duration: 2.0}
+      - {strategy: geometric, duration: 2.0}
+
+  s5_wind_on_step:
+    title: "Wind on: step in aerodynamic lift and pitching moment, each strategy"
+    paper: "Eq. 3 (F_L), Section 1 (balance function)"
+    plant:
+      variant: nonlinear
+    segments:
+      - strategy: pid
+        duration: 2.0
+        events: [{at: 0.5, plant: {dynamic_pressure: 2000.0}}]
+      - strategy: feedback_decoupling
+        duration: 2.0
+        reset: true
+        plant: {dynamic_pressure: 0.0}
+        events: [{at: 0.5, plant: {dynamic_pressure: 2000.0}}]
+      - strategy: geometric
+        duration: 2.0
+        reset: true
+        plant: {dynamic_pressure: 0.0}
+        events: [{at: 0.5, plant: {dynamic_pressure: 2000.0}}]

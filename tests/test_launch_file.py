@@ -1,0 +1,74 @@
+"""
+Static checks of the launch file (``launch`` is not installable here).
+
+Every package, executable, installed file and node parameter it names must exist, and it must
+start the same four executables as the scenario runner.
+"""
+
+import ast
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+LAUNCH = REPO / 'src' / 'msbs_bringup' / 'launch' / 'msbs_graph.launch.py'
+TREE = ast.parse(LAUNCH.read_text())
+
+
+def _node_calls():
+    calls = []
+    for node in ast.walk(TREE):
+        if isinstance(node, ast.Call) and getattr(node.func, 'id', '') == 'Node':
+            calls.append({kw.arg: kw.value for kw in node.keywords})
+    return calls
+
+
+def _const(value):
+    assert isinstance(value, ast.Constant), ast.dump(value)
+    return value.value
+
+
+def test_launch_file_starts_the_four_graph_executables_with_the_runner_node_names():
+    from msbs_bringup.run_scenarios import NODE_NAMES
+    started = {(_const(c['package']), _const(c['executable']), _const(c['name']))
+               for c in _node_calls()}
+    assert started == {
+        ('msbs_plant_node', 'plant_node', NODE_NAMES['plant']),
+        ('msbs_sensor_node', 'sensor_node', NODE_NAMES['sensor']),
+        ('msbs_controller_node', 'controller_node', NODE_NAMES['controller']),
+        ('msbs_bringup', 'recorder_node', NODE_NAMES['recorder']),
+    }
+
+
+def test_every_executable_the_launch_file_names_is_installed(install_base):
+    for call in _node_calls():
+        pkg, exe = _const(call['package']), _const(call['executable'])
+        assert (install_base / pkg / 'lib' / pkg / exe).is_file(), f'{pkg}/{exe}'
+
+
+def test_every_installed_file_the_launch_file_names_exists(install_base):
+    # os.path.join(get_package_share_directory('<pkg>'), 'a', 'b') and
+    # os.path.join(<var bound to such a call>, 'a', 'b')
+    shares = {}
+    for node in ast.walk(TREE):
+        if isinstance(node, ast.Assign) and isinstance(node.value, ast.Call) \
+                and getattr(node.value.func, 'id', '') == 'get_package_share_directory':
+            shares[node.targets[0].id] = _const(node.value.args[0])
+    checked = 0
+    for node in ast.walk(TREE):
+        if isinstance(node, ast.Call) and getattr(node.func, 'attr', '') == 'join':
+            first, *rest = node.args
+            if isinstance(first, ast.Name) and first.id in shares:
+                pkg = shares[first.id]
+            elif isinstance(first, ast.Call) and \
+                    getattr(first.func, 'id', '') == 'get_package_share_directory':
+                pkg = _const(first.args[0])
+            else:
+                continue
+            path = install_base / pkg / 'share' / pkg / Path(*[_const(a) for a in rest])
+            assert path.is_file(), f'launch file names {path}, which is not installed'
+            checked += 1
+    assert checked >= 3
+
+
+def test_launch_file_is_installed_to_share_launch(install_base):
+    installed = install_base / 'msbs_bringup' / 'share' / 'msbs_bringup' / 'launch' / LAUNCH.name
+    assert installed.read_text() == LAUNCH.read_text()
