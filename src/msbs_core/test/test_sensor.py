@@ -1,0 +1,304 @@
+"""Behaviour of the sensor model: quantization, noise, timing, faults, determinism."""
+
+import numpy as np
+from numpy.testing import assert_array_equal
+import pytest
+
+from msbs_core.sensor import (
+    SensorModel, SensorParameterError, SensorParams, SensorStepError, StuckFault, quantize,
+    simulate_sensor)
+
+DT = 0.5e-3
+OFF = StuckFault()
+QUIET = dict(position_noise_std=0.0, current_noise_std=0.0, latency_samples=0)
+
+
+def _faults(**per_channel):
+    order = ('z_front', 'z_rear', 'current_front', 'current_rear')
+    return tuple(per_channel.get(name, OFF) for name in order)
+
+
+def _truth(count, seed=1):
+    """Return clean values (count, 4) inside the default field of view and ADC range."""
+    rng = np.random.default_rng(seed)
+    return np.column_stack([rng.uniform(-0.02, 0.02, count), rng.uniform(-0.02, 0.02, count),
+                            rng.uniform(-15.0, 15.0, count), rng.uniform(-15.0, 15.0, count)])
+
+
+def _step_by_step(params, truth, steps=None, times=None):
+    model = SensorModel(params, control_period=DT)
+    steps = np.arange(len(truth)) if steps is None else steps
+    times = np.asarray(steps) * DT if times is None else times
+    readings = [model.sample(int(k), float(t), *row) for k, t, row in zip(steps, times, truth)]
+    values = np.array([r[:4] for r in readings], dtype=float)
+    valid = np.array([r[4:8] for r in readings], dtype=bool)
+    return values, valid
+
+
+def test_effective_pitch_is_pixel_size_over_magnification():
+    params = SensorParams(pixel_size=7e-6, optical_magnification=0.5)
+    assert params.effective_pitch == pytest.approx(14e-6)
+    assert SensorParams(current_adc_bits=16, current_range=100.0).current_resolution == \
+        pytest.approx(100.0 / 65536)
+
+
+def test_quantization_error_is_bounded_by_half_a_pixel_pitch_over_1e5_samples():
+    params = SensorParams(**QUIET)
+    truth = _truth(100_000)
+    trace = simulate_sensor(params, truth, control_period=DT)
+    pitch = params.effective_pitch
+    assert trace.valid.all()
+    error = trace.values[:, :2] - truth[:, :2]
+    assert np.abs(error).max() <= 0.5 * pitch * (1 + 1e-9)
+    # the quantizer is really at work: the error fills the half-pitch band, values on the grid
+    assert np.abs(error).max() > 0.49 * pitch
+    codes = trace.values[:, :2] / pitch
+    assert np.abs(codes - np.round(codes)).max() < 1e-6
+
+
+def test_current_quantization_error_is_bounded_by_half_the_adc_resolution():
+    params = SensorParams(**QUIET)
+    truth = _truth(100_000)
+    trace = simulate_sensor(params, truth, control_period=DT)
+    resolution = params.current_resolution
+    error = trace.values[:, 2:] - truth[:, 2:]
+    assert np.abs(error).max() <= 0.5 * resolution * (1 + 1e-9)
+    assert np.abs(error).max() > 0.49 * resolution
+
+
+def test_quantize_rounds_to_nearest_multiple_and_zero_step_is_identity():
+    assert_array_equal(quantize([0.26, -0.74, 1.0], 0.5), [0.5, -0.5, 1.0])
+    assert_array_equal(quantize([0.123], 0.0), [0.123])
+
+
+@pytest.mark.parametrize('std', [3e-6, 2e-5])
+def test_position_noise_std_is_within_5_percent_of_the_set_value(std):
+    params = SensorParams(pixel_size=0.0, position_noise_std=std, latency_samples=0)
+    truth = _truth(100_000)
+    trace = simulate_sensor(params, truth, control_period=DT)
+    error = trace.values[:, :2] - truth[:, :2]
+    assert np.std(error, axis=0) == pytest.approx([std, std], rel=0.05)
+    assert np.abs(np.mean(error, axis=0)).max() < 0.05 * std
+
+
+def test_current_noise_std_is_within_5_percent_of_the_set_value():
+    params = SensorParams(current_adc_bits=0, current_noise_std=0.02, latency_samples=0)
+    truth = _truth(100_000)
+    trace = simulate_sensor(params, truth, control_period=DT)
+    error = trace.values[:, 2:] - truth[:, 2:]
+    assert np.std(error, axis=0) == pytest.approx([0.02, 0.02], rel=0.05)
+
+
+def test_noise_is_added_before_quantization_so_it_dithers_the_quantizer():
+    pitch = SensorParams().effective_pitch
+    truth = np.tile([0.3 * pitch, 0.0, 0.0, 0.0], (20_000, 1))
+    quiet = simulate_sensor(SensorParams(**QUIET), truth, control_period=DT)
+    noisy = simulate_sensor(SensorParams(position_noise_std=pitch, latency_samples=0), truth,
+                            control_period=DT)
+    assert_array_equal(quiet.values[:, 0], 0.0)
+    # dithered mean recovers the sub-pitch position; every value still on the pixel grid
+    assert np.mean(noisy.values[:, 0]) == pytest.approx(0.3 * pitch, abs=0.03 * pitch)
+    codes = noisy.values[:, 0] / pitch
+    assert np.abs(codes - np.round(codes)).max() < 1e-6
+
+
+def test_bias_shifts_each_end_by_its_offset():
+    params = SensorParams(pixel_size=0.0, position_bias=(1e-4, -2e-4), **QUIET)
+    truth = _truth(100)
+    trace = simulate_sensor(params, truth, control_period=DT)
+    assert trace.values[:, 0] - truth[:, 0] == pytest.approx(np.full(100, 1e-4))
+    assert trace.values[:, 1] - truth[:, 1] == pytest.approx(np.full(100, -2e-4))
+
+
+@pytest.mark.parametrize('latency', [1, 3, 7])
+def test_latency_shifts_the_sequence_by_exactly_the_set_number_of_samples(latency):
+    truth = _truth(500)
+    base = simulate_sensor(SensorParams(latency_samples=0, seed=3), truth, control_period=DT)
+    late = simulate_sensor(SensorParams(latency_samples=latency, seed=3), truth,
+                           control_period=DT)
+    assert_array_equal(late.values[latency:], base.values[:-latency])
+    assert_array_equal(late.valid[latency:], base.valid[:-latency])
+    # the first readings have no sample yet: invalid, NaN
+    assert not late.valid[:latency].any()
+    assert np.isnan(late.values[:latency]).all()
+
+
+def test_latency_with_a_slower_sensor_counts_sensor_samples():
+    truth = _truth(400)
+    base = simulate_sensor(SensorParams(sample_period=4 * DT, latency_samples=0), truth,
+                           control_period=DT)
+    late = simulate_sensor(SensorParams(sample_period=4 * DT, latency_samples=2), truth,
+                           control_period=DT)
+    assert_array_equal(late.values[8:], base.values[:-8])
+    assert not late.valid[:8].any()
+
+
+def test_slower_sensor_holds_each_sample_for_its_period():
+    params = SensorParams(pixel_size=0.0, sample_period=4 * DT, **QUIET)
+    truth = _truth(40)
+    trace = simulate_sensor(params, truth, control_period=DT)
+    held = np.repeat(truth[::4], 4, axis=0)
+    assert_array_equal(trace.values[:, :2], held[:, :2])
+    assert trace.values[:, 2:] == pytest.approx(held[:, 2:], abs=params.current_resolution)
+
+
+def test_sample_period_that_is_not_a_multiple_of_the_control_period_is_rejected():
+    with pytest.raises(SensorParameterError, match='sample_period'):
+        SensorModel(SensorParams(sample_period=0.7e-3), control_period=DT)
+    with pytest.raises(SensorParameterError, match='sample_period'):
+        SensorModel(SensorParams(sample_period=0.25e-3), control_period=DT)
+
+
+def test_same_seed_gives_identical_sequence_and_different_seeds_do_not():
+    truth = _truth(2000)
+    params = SensorParams(dropout_probability=0.1, seed=11)
+    first = simulate_sensor(params, truth, control_period=DT)
+    again = simulate_sensor(params, truth, control_period=DT)
+    other = simulate_sensor(params.replace(seed=12), truth, control_period=DT)
+    assert_array_equal(first.values, again.values)
+    assert_array_equal(first.valid, again.valid)
+    assert not np.array_equal(first.values, other.values, equal_nan=True)
+    assert not np.array_equal(first.valid, other.valid)
+    step_values, step_valid = _step_by_step(params, truth)
+    step_other, _ = _step_by_step(params.replace(seed=12), truth)
+    assert_array_equal(step_values, first.values)
+    assert not np.array_equal(step_values, step_other, equal_nan=True)
+
+
+def _rich_params(**changes):
+    params = SensorParams(
+        position_noise_std=5e-6, position_bias=(1e-5, -1e-5), sample_period=2 * DT,
+        latency_samples=2, dropout_probability=0.1, seed=5,
+        stuck_at=_faults(z_rear=StuckFault('hold', start_time=0.05),
+                         current_front=StuckFault('fixed', start_time=0.08, value=3.5)))
+    return params.replace(**changes)
+
+
+def _excursion_truth(count):
+    k = np.arange(count)
+    return np.column_stack([0.035 * np.sin(2 * np.pi * k / 97), 0.01 * np.cos(k / 7.0),
+                            15.0 + 8.0 * np.sin(k / 11.0), -5.0 + np.sin(k / 5.0)])
+
+
+def test_vectorised_simulation_equals_step_by_step_sampling():
+    truth = _excursion_truth(400)
+    params = _rich_params()
+    trace = simulate_sensor(params, truth, control_period=DT)
+    values, valid = _step_by_step(params, truth)
+    assert_array_equal(values, trace.values)
+    assert_array_equal(valid, trace.valid)
+    # the scenario exercises every path: out of view, out of ADC range, dropouts, faults
+    assert (~trace.valid[:, 0]).sum() > 100
+    assert (~trace.valid).all(axis=1).sum() > 10
+    assert (~trace.valid[:, 2]).any() and trace.valid[:, 2].any()
+
+
+def test_vectorised_simulation_equals_step_by_step_with_gaps_in_the_steps():
+    truth = _excursion_truth(300)
+    steps = np.cumsum(np.random.default_rng(2).integers(1, 4, 300)) + 17
+    params = _rich_params(sample_period=3 * DT)
+    trace = simulate_sensor(params, truth, control_period=DT, steps=steps)
+    values, valid = _step_by_step(params, truth, steps=steps)
+    assert_array_equal(values, trace.values)
+    assert_array_equal(valid, trace.valid)
+    assert_array_equal(trace.steps, steps)
+
+
+def test_position_outside_the_field_of_view_is_invalid_not_clipped():
+    params = SensorParams(field_of_view=(-0.01, 0.02), **QUIET)
+    truth = np.array([[-0.011, 0.021, 0.0, 0.0], [-0.0099, 0.0199, 0.0, 0.0]])
+    trace = simulate_sensor(params, truth, control_period=DT)
+    assert_array_equal(trace.valid[:, :2], [[False, False], [True, True]])
+    assert np.isnan(trace.values[0, :2]).all()
+    assert trace.values[1, :2] == pytest.approx(truth[1, :2], abs=params.effective_pitch / 2)
+
+
+def test_current_outside_the_adc_range_is_invalid():
+    params = SensorParams(current_range=100.0, **QUIET)
+    truth = np.array([[0.0, 0.0, 50.1, -50.1], [0.0, 0.0, 49.9, -49.9]])
+    trace = simulate_sensor(params, truth, control_period=DT)
+    assert_array_equal(trace.valid[:, 2:], [[False, False], [True, True]])
+    ideal = simulate_sensor(params.replace(current_adc_bits=0), truth, control_period=DT)
+    assert_array_equal(ideal.valid[:, 2:], [[False, False], [True, True]])
+
+
+@pytest.mark.parametrize('probability', [0.0, 0.2, 1.0])
+def test_dropout_flags_every_channel_invalid_at_the_set_rate(probability):
+    params = SensorParams(dropout_probability=probability, latency_samples=0)
+    trace = simulate_sensor(params, _truth(20_000), control_period=DT)
+    dropped = ~trace.valid.any(axis=1)
+    assert dropped.mean() == pytest.approx(probability, abs=0.02)
+    assert_array_equal(~trace.valid[dropped], True)
+    assert np.isnan(trace.values[dropped]).all()
+
+
+def test_stuck_hold_fault_repeats_the_value_reported_when_it_started():
+    start = 0.01
+    params = SensorParams(latency_samples=0, stuck_at=_faults(z_front=StuckFault('hold', start)))
+    truth = _truth(100)
+    trace = simulate_sensor(params, truth, control_period=DT)
+    free = simulate_sensor(params.replace(stuck_at=_faults()), truth, control_period=DT)
+    first = int(np.argmax(trace.t >= start))
+    assert first > 0
+    assert_array_equal(trace.values[:first], free.values[:first])
+    assert_array_equal(trace.values[first:, 0], free.values[first, 0])
+    assert_array_equal(trace.values[first:, 1:], free.values[first:, 1:])
+
+
+def test_stuck_fixed_fault_reports_its_value_flagged_valid():
+    params = SensorParams(latency_samples=3,
+                          stuck_at=_faults(current_rear=StuckFault('fixed', 0.0, 12.5)))
+    trace = simulate_sensor(params, _truth(50), control_period=DT)
+    assert_array_equal(trace.values[:, 3], 12.5)
+    assert trace.valid[:, 3].all()
+    assert not trace.valid[:3, :3].any()
+
+
+def test_repeated_step_returns_the_same_reading_without_advancing_the_stream():
+    params = SensorParams(dropout_probability=0.3, seed=4)
+    truth = _truth(20)
+    model = SensorModel(params, control_period=DT)
+    first = model.sample(0, 0.0, *truth[0])
+    repeated = [model.sample(0, 0.0, *truth[0]) for _ in range(5)]
+    rest = [model.sample(k, k * DT, *truth[k]) for k in range(1, 20)]
+    values, valid = _step_by_step(params, truth)
+    assert_array_equal(np.array(repeated, dtype=float), np.array([first] * 5, dtype=float))
+    got = np.array([r[:4] for r in [first] + rest])
+    assert_array_equal(got, values)
+
+
+def test_step_going_backwards_is_an_error_and_reset_restarts_the_sequence():
+    model = SensorModel(SensorParams(seed=9), control_period=DT)
+    truth = _truth(10)
+    first = [model.sample(k, k * DT, *truth[k]) for k in range(10)]
+    with pytest.raises(SensorStepError):
+        model.sample(3, 3 * DT, *truth[3])
+    model.reset()
+    again = [model.sample(k, k * DT, *truth[k]) for k in range(10)]
+    assert_array_equal(np.array(again, dtype=float), np.array(first, dtype=float))
+
+
+def test_parameter_update_keeps_the_random_stream_and_a_new_seed_reseeds_it():
+    truth = np.zeros((200, 4))
+    unit = simulate_sensor(SensorParams(pixel_size=0.0, position_noise_std=1.0,
+                                        field_of_view=(-10, 10), latency_samples=0, seed=2),
+                           truth, control_period=DT).values[:, 0]
+    params = SensorParams(pixel_size=0.0, position_noise_std=1e-6, latency_samples=0, seed=2)
+    model = SensorModel(params, control_period=DT)
+    out = [model.sample(k, k * DT, *truth[k]).z_front for k in range(100)]
+    model.update_params(params.replace(position_noise_std=3e-6))
+    out += [model.sample(k, k * DT, *truth[k]).z_front for k in range(100, 200)]
+    scaled = np.concatenate([unit[:100] * 1e-6, unit[100:] * 3e-6])
+    assert np.asarray(out) == pytest.approx(scaled, rel=1e-12, abs=0.0)
+    model.update_params(params.replace(seed=8))
+    after = [model.sample(k, k * DT, *truth[k - 200]).z_front for k in range(200, 210)]
+    fresh = simulate_sensor(params.replace(seed=8), truth[:10], control_period=DT)
+    assert_array_equal(after, fresh.values[:, 0])
+
+
+def test_invalid_step_index_is_rejected():
+    model = SensorModel(SensorParams(), control_period=DT)
+    with pytest.raises(SensorStepError):
+        model.sample(-1, 0.0, 0.0, 0.0, 0.0, 0.0)
+    with pytest.raises(SensorStepError):
+        simulate_sensor(SensorParams(), np.zeros((3, 4)), control_period=DT, steps=[0, 2, 2])
