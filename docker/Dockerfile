@@ -11,6 +11,7 @@ ENV DEBIAN_FRONTEND=noninteractive
 # `ros2 bag info` opens the recorded bags, and launch for the launch file.
 RUN apt-get update && apt-get install -y --no-install-recommends \
         ros-jazzy-rclpy \
+        ros-jazzy-ament-index-python \
         ros-jazzy-std-msgs \
         ros-jazzy-std-srvs \
         ros-jazzy-builtin-interfaces \

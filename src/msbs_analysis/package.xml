@@ -10,10 +10,13 @@
   <exec_depend>msbs_core</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- rosbags (PyPI, requirements/requirements.in): bag reading -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <!-- tests write bags from src/msbs_interfaces/msg with rosbags; no ROS process -->
 
   <export>
     <build_type>ament_python</build_type>

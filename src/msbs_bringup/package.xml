@@ -15,6 +15,8 @@
   <exec_depend>msbs_controller_node</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <!-- rosbags (PyPI, requirements/requirements.in): bag writing; mcap (PyPI): test reader -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -18,6 +18,7 @@ import tempfile
 import time
 from typing import Mapping, Optional, Sequence
 
+from msbs_core.environment import apply_ros_defaults, DEFAULT_DOMAIN_ID
 import yaml
 
 __all__ = [
@@ -31,8 +32,6 @@ __all__ = [
     'wait_for',
     'write_parameter_file',
 ]
-
-DEFAULT_DOMAIN_ID = 42
 
 
 class ExecutableNotFoundError(FileNotFoundError):
@@ -81,16 +80,11 @@ def ros_environment(domain_id: Optional[int] = None,
     """
     Return an environment for a ROS 2 process of the project.
 
-    Discovery is confined to this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) unless the
-    caller's environment sets a range, and ``ROS_DOMAIN_ID`` is ``domain_id``, else the caller's
-    ``ROS_DOMAIN_ID``, else ``MSBS_ROS_DOMAIN_ID``, else 42.
+    A copy of ``base`` (default ``os.environ``) completed by
+    :func:`msbs_core.environment.apply_ros_defaults`: discovery confined to this host and a domain
+    id unless the caller set them; ``domain_id`` forces the domain.
     """
-    env = dict(os.environ if base is None else base)
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    if domain_id is not None:
-        env['ROS_DOMAIN_ID'] = str(int(domain_id))
-    else:
-        env.setdefault('ROS_DOMAIN_ID', env.get('MSBS_ROS_DOMAIN_ID', str(DEFAULT_DOMAIN_ID)))
+    env = apply_ros_defaults(dict(os.environ if base is None else base), domain_id)
     env.setdefault('PYTHONUNBUFFERED', '1')
     return env
 
@@ -122,7 +116,7 @@ class NodeProcess:
         """Return True while the process runs."""
         return self.popen.poll() is None
 
-    def signal(self, sig: int) -> None:
+    def send_signal(self, sig: int) -> None:
         """Send ``sig`` to the process group (ignored when it has exited)."""
         try:
             os.killpg(self.popen.pid, sig)
@@ -140,11 +134,11 @@ class NodeProcess:
 
         """
         if self.alive():
-            self.signal(sig)
+            self.send_signal(sig)
             try:
                 self.popen.wait(timeout=timeout)
             except subprocess.TimeoutExpired:
-                self.signal(signal.SIGKILL)
+                self.send_signal(signal.SIGKILL)
                 self.popen.wait(timeout=timeout)
         return self.popen.returncode
 

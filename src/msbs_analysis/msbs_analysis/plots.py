@@ -1,0 +1,189 @@
+"""
+PNG figures of one run (paper Fig. 6/7/12 style ends with zoom, Fig. 9 pitch, Fig. 10 centroid).
+
+Every figure has axes with units, a legend and the strategy switches as dashed vertical lines.
+
+"""
+
+from pathlib import Path
+from typing import Optional, Sequence, Tuple
+
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .run import Run, Series  # noqa: E402
+from .segments import segment_series, split_segments  # noqa: E402
+from .spectrum import amplitude_spectrum  # noqa: E402
+from .metrics import window_mask  # noqa: E402
+
+__all__ = ['plot_centroid', 'plot_ends', 'plot_loads', 'plot_pitch', 'plot_spectra',
+           'zoom_window']
+
+_DPI = 120
+
+
+def _positions(run: Run) -> Tuple[Series, str]:
+    if run.truth is not None and len(run.truth):
+        return run.truth, 'true'
+    return run.measurement, 'measured'
+
+
+def _mark_switches(ax, run: Run, label: bool = True) -> None:
+    for i, switch in enumerate(run.switches):
+        ax.axvline(switch.t, color='0.3', linestyle='--', linewidth=1.0,
+                   label='strategy switch' if (label and i == 0) else None)
+        ax.annotate(f'{switch.previous} \u2192 {switch.strategy}', (switch.t, 1.0),
+                    xycoords=('data', 'axes fraction'), xytext=(3, -12),
+                    textcoords='offset points', fontsize=8, color='0.3')
+
+
+def _title(run: Run, what: str) -> str:
+    strategies = ' \u2192 '.join(s.strategy for s in split_segments(run))
+    return f'{run.name}: {what} ({strategies})'
+
+
+def zoom_window(run: Run, duration: float = 0.05) -> Tuple[float, float]:
+    """Return the default zoom interval: the last ``duration`` s of the first segment [s]."""
+    first = split_segments(run)[0]
+    data, _ = _positions(run)
+    t = segment_series(data, first).t
+    return float(t[-1] - duration), float(t[-1])
+
+
+def _save(fig, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=_DPI)
+    plt.close(fig)
+    return path
+
+
+def plot_ends(run: Run, path, *, zoom: Optional[Tuple[float, float]] = None) -> Path:
+    """Plot front/rear end heights [mm] over the run and in a zoom window."""
+    data, kind = _positions(run)
+    zoom = zoom or zoom_window(run)
+    fig, (ax, axz) = plt.subplots(2, 1, figsize=(9, 6.5), height_ratios=[3, 2])
+    for name, colour in (('front', 'tab:blue'), ('rear', 'tab:red')):
+        ax.plot(data.t, 1e3 * data[f'z_{name}'], color=colour, linewidth=0.8,
+                label=f'{name} end z_e{"1" if name == "front" else "5"} ({kind})')
+    ax.axvspan(*zoom, color='tab:orange', alpha=0.2, label='zoom window')
+    _mark_switches(ax, run)
+    ax.set_xlabel('time t [s]')
+    ax.set_ylabel('end height [mm]')
+    ax.set_title(_title(run, 'front and rear end heights'))
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='best', fontsize=8)
+    mask = (data.t >= zoom[0]) & (data.t <= zoom[1])
+    for name, colour in (('front', 'tab:blue'), ('rear', 'tab:red')):
+        axz.plot(data.t[mask], 1e3 * data[f'z_{name}'][mask], color=colour,
+                 linewidth=1.0, marker='.', markersize=2, label=f'{name} end')
+    axz.set_xlabel('time t [s]')
+    axz.set_ylabel('end height [mm]')
+    axz.set_title(f'zoom {zoom[0]:.3f} s to {zoom[1]:.3f} s', fontsize=9)
+    axz.grid(True, alpha=0.3)
+    axz.legend(loc='best', fontsize=8)
+    fig.tight_layout()
+    return _save(fig, Path(path))
+
+
+def plot_pitch(run: Run, path, *, magnet_length: Optional[float] = None) -> Path:
+    """
+    Plot the pitch angle [deg] (Fig. 9 style).
+
+    Without a truth topic the pitch follows from the measured ends with Eq. 13, which needs
+    ``magnet_length`` [m].
+
+    """
+    data, kind = _positions(run)
+    fig, ax = plt.subplots(figsize=(9, 4))
+    if 'pitch' in data.fields:
+        pitch = data['pitch']
+    elif magnet_length:
+        pitch = np.arcsin(np.clip((data['z_front'] - data['z_rear']) / magnet_length, -1, 1))
+        kind = f'Eq. 13 from measured ends, L = {magnet_length} m'
+    else:
+        raise ValueError('no pitch in the run and no magnet_length given')
+    ax.plot(data.t, np.degrees(pitch), color='tab:purple', linewidth=0.8,
+            label=f'pitch \u03b8 ({kind})')
+    ax.axhline(0.0, color='0.6', linewidth=0.8)
+    _mark_switches(ax, run)
+    ax.set_xlabel('time t [s]')
+    ax.set_ylabel('pitch angle \u03b8 [deg]')
+    ax.set_title(_title(run, 'pitch angle'))
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='best', fontsize=8)
+    fig.tight_layout()
+    return _save(fig, Path(path))
+
+
+def plot_centroid(run: Run, path) -> Path:
+    """Plot the centre-of-mass height with both end heights [mm] (Fig. 10 style)."""
+    data, kind = _positions(run)
+    z_cm = data['z_cm'] if 'z_cm' in data.fields else 0.5 * (data['z_front'] + data['z_rear'])
+    fig, ax = plt.subplots(figsize=(9, 4))
+    ax.plot(data.t, 1e3 * data['z_front'], color='tab:blue', linewidth=0.8,
+            label='front end z_e1')
+    ax.plot(data.t, 1e3 * data['z_rear'], color='tab:red', linewidth=0.8,
+            label='rear end z_e5')
+    ax.plot(data.t, 1e3 * z_cm, color='k', linewidth=1.2, label='centre of mass z_o')
+    _mark_switches(ax, run)
+    ax.set_xlabel('time t [s]')
+    ax.set_ylabel(f'height ({kind}) [mm]')
+    ax.set_title(_title(run, 'centre of mass and end heights'))
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='best', fontsize=8)
+    fig.tight_layout()
+    return _save(fig, Path(path))
+
+
+def plot_spectra(run: Run, path, *, window: float = 1.0) -> Path:
+    """Plot amplitude spectra of the ends over the last ``window`` s of each segment."""
+    data, kind = _positions(run)
+    segments = split_segments(run)
+    fig, axes = plt.subplots(len(segments), 1, figsize=(9, 3.2 * len(segments)),
+                             squeeze=False)
+    for ax, seg in zip(axes[:, 0], segments):
+        part = segment_series(data, seg)
+        mask = window_mask(part.t, window) if len(part) else np.zeros(0, bool)
+        if np.count_nonzero(mask) < 8:
+            ax.text(0.5, 0.5, 'segment too short for a spectrum', transform=ax.transAxes,
+                    ha='center')
+            continue
+        for name, colour, style in (('front', 'tab:blue', '-'), ('rear', 'tab:red', '--')):
+            spec = amplitude_spectrum(part.t[mask], part[f'z_{name}'][mask])
+            ax.semilogy(spec.frequency, np.maximum(1e3 * spec.amplitude, 1e-9), color=colour,
+                        linestyle=style, linewidth=0.8, label=f'{name} end')
+        ax.set_xlim(0, min(1000.0, spec.frequency[-1]))
+        ax.set_xlabel('frequency [Hz]')
+        ax.set_ylabel('amplitude [mm]')
+        ax.set_title(f'{run.name}, segment {seg.index} ({seg.strategy}): spectrum of the '
+                     f'last {min(window, seg.duration):.2f} s ({kind}, Hann)', fontsize=9)
+        ax.grid(True, which='both', alpha=0.3)
+        ax.legend(loc='best', fontsize=8)
+    fig.tight_layout()
+    return _save(fig, Path(path))
+
+
+def plot_loads(t, estimate_lift, estimate_moment, true_lift, true_moment, path, *,
+               title: str = '', switches: Sequence[float] = ()) -> Path:
+    """Plot estimated against true aerodynamic lift [N] and pitching moment [N m]."""
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    ax1.plot(t, estimate_lift, color='tab:blue', linewidth=0.8, label='balance estimate')
+    ax2.plot(t, estimate_moment, color='tab:blue', linewidth=0.8, label='balance estimate')
+    if true_lift is not None:
+        ax1.plot(t, true_lift, color='k', linewidth=1.2, label='plant truth')
+        ax2.plot(t, true_moment, color='k', linewidth=1.2, label='plant truth')
+    for ax in (ax1, ax2):
+        for i, ts in enumerate(switches):
+            ax.axvline(ts, color='0.3', linestyle='--', linewidth=1.0,
+                       label='strategy switch' if i == 0 else None)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc='best', fontsize=8)
+    ax1.set_ylabel('lift F_L [N]')
+    ax2.set_ylabel('pitching moment M [N m]')
+    ax2.set_xlabel('time t [s]')
+    ax1.set_title(title or 'balance: aerodynamic loads')
+    fig.tight_layout()
+    return _save(fig, Path(path))

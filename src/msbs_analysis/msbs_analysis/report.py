@@ -1,0 +1,280 @@
+"""
+Markdown report of a set of runs: provenance, claims vs measurements, metrics, balance, figures.
+
+Everything measured comes from the bags; the paper's claims are data passed in (see
+:mod:`msbs_analysis.claims`).
+
+"""
+
+import csv
+from dataclasses import dataclass
+import json
+import math
+from pathlib import Path
+import re
+from typing import Callable, Dict, List, Mapping, Optional, Sequence
+
+import numpy as np
+
+from . import plots
+from .balance import load_errors, run_loads
+from .claims import Claim, ClaimResult, evaluate_claims
+from .evaluate import METRIC_UNITS, MetricOptions, run_metrics
+from .run import Run
+from .segments import split_segments
+
+__all__ = ['BalanceConfig', 'Report', 'SUMMARY_COLUMNS', 'format_value', 'summary_table',
+           'write_report', 'write_table']
+
+#: Columns of the summary table (CLI and report), in order.
+SUMMARY_COLUMNS = (
+    'run', 'segment', 'strategy', 'duration', 'steady_state_error_front',
+    'steady_state_error_rear', 'peak_front', 'peak_rear', 'vibration_frequency_front',
+    'vibration_amplitude_front', 'phase_difference', 'antiphase_index', 'pitch_amplitude_deg',
+    'pitch_overshoot', 'settling_time_front', 'rms_error_front', 'rms_voltage_front',
+    'peak_current_front',
+)
+
+
+@dataclass(frozen=True)
+class BalanceConfig:
+    """
+    Model constants and force law for the balance estimate (see :mod:`msbs_analysis.balance`).
+
+    Attributes
+    ----------
+    mass : float
+        m [kg].
+    inertia : float
+        J_y [kg m^2].
+    magnet_length : float
+        L_per [m].
+    force_fn : callable
+        ``(z_front, z_rear, i_front, i_rear) -> (F_f, F_b)`` [N].
+    gravity : float
+        g [m/s^2].
+    window : float
+        Savitzky-Golay window [s].
+
+    """
+
+    mass: float
+    inertia: float
+    magnet_length: float
+    force_fn: Callable
+    gravity: float = 9.80665
+    window: float = 0.05
+
+
+@dataclass(frozen=True)
+class Report:
+    """
+    What :func:`write_report` wrote.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        report.md.
+    rows : list of dict
+        Metric rows (one per run segment).
+    claims : list of ClaimResult
+    figures : list of pathlib.Path
+    balance_rows : list of dict
+
+    """
+
+    path: Path
+    rows: List[Dict[str, object]]
+    claims: List[ClaimResult]
+    figures: List[Path]
+    balance_rows: List[Dict[str, object]]
+
+
+def format_value(value, key: str = '') -> str:
+    """Format a metric for a table (4 significant digits, '-' for NaN/missing)."""
+    if value is None:
+        return '-'
+    if isinstance(value, (bool, np.bool_)):
+        return 'yes' if value else 'no'
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        if math.isnan(value):
+            return '-'
+        return f'{value:.4g}'
+    return str(value)
+
+
+def _header(key: str) -> str:
+    unit = METRIC_UNITS.get(key, '')
+    return f'{key} [{unit}]' if unit else key
+
+
+def summary_table(rows: Sequence[Mapping], columns: Sequence[str] = SUMMARY_COLUMNS) -> str:
+    """Return a Markdown table of ``columns`` of ``rows``."""
+    lines = ['| ' + ' | '.join(_header(c) for c in columns) + ' |',
+             '|' + '---|' * len(columns)]
+    for row in rows:
+        lines.append('| ' + ' | '.join(format_value(row.get(c), c) for c in columns) + ' |')
+    return '\n'.join(lines)
+
+
+def _jsonable(value):
+    if isinstance(value, (np.bool_, bool)):
+        return bool(value)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return None if math.isnan(value) else float(value)
+    return value
+
+
+def write_table(rows: Sequence[Mapping], stem: Path) -> List[Path]:
+    """Write rows as ``stem.csv`` and ``stem.json`` (NaN -> empty / null); return the paths."""
+    keys: List[str] = []
+    for row in rows:
+        keys += [k for k in row if k not in keys]
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    csv_path = stem.with_suffix('.csv')
+    with csv_path.open('w', newline='', encoding='utf-8') as stream:
+        writer = csv.DictWriter(stream, fieldnames=keys)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: ('' if _jsonable(row.get(k)) is None else _jsonable(row.get(k)))
+                             for k in keys})
+    json_path = stem.with_suffix('.json')
+    json_path.write_text(json.dumps(
+        {'units': {k: METRIC_UNITS.get(k, '') for k in keys},
+         'rows': [{k: _jsonable(v) for k, v in row.items()} for row in rows]}, indent=1),
+        encoding='utf-8')
+    return [csv_path, json_path]
+
+
+def _slug(text: str) -> str:
+    return re.sub(r'[^A-Za-z0-9_.-]+', '_', text).strip('_') or 'run'
+
+
+def _balance_rows(run: Run, config: BalanceConfig):
+    estimate, true_lift, true_moment, no_contact = run_loads(
+        run, mass=config.mass, inertia=config.inertia, magnet_length=config.magnet_length,
+        force_fn=config.force_fn, gravity=config.gravity, window=config.window)
+    rows = []
+    if true_lift is not None:
+        for seg in split_segments(run):
+            err = load_errors(estimate, true_lift, true_moment,
+                              mask=seg.mask(estimate.t) & no_contact)
+            rows.append({'run': run.name, 'segment': seg.index, 'strategy': seg.strategy,
+                         **err._asdict()})
+    return estimate, true_lift, true_moment, rows
+
+
+def _claims_table(results: Sequence[ClaimResult]) -> str:
+    lines = ['| source | claim | paper | measured | unit | run / segment | check | note |',
+             '|---|---|---|---|---|---|---|---|']
+    for res in results:
+        c: Claim = res.claim
+        where = c.scenario + (f' / {c.strategy}' if c.strategy else '') + (
+            f' #{c.segment}' if c.segment is not None else '')
+        bounds = ''
+        if c.min is not None or c.max is not None:
+            bounds = f' [{format_value(c.min)}, {format_value(c.max)}]'
+        lines.append(f'| {c.source} | {c.claim} | {format_value(c.paper)} | '
+                     f'{format_value(res.measured)} (`{c.metric}`) | {c.unit} | {where} | '
+                     f'{res.verdict}{bounds} | {c.note} |')
+    return '\n'.join(lines)
+
+
+def write_report(runs: Sequence[Run], out_dir, *, claims: Sequence[Claim] = (),
+                 options: MetricOptions = MetricOptions(),
+                 balance: Optional[BalanceConfig] = None, plots_enabled: bool = True,
+                 title: str = 'msbs strategy comparison') -> Report:
+    """
+    Write ``out_dir/report.md`` with tables (CSV/JSON beside) and PNG figures.
+
+    Parameters
+    ----------
+    runs : sequence of Run
+        Loaded bags (:func:`msbs_analysis.run.load_run`).
+    out_dir : str or pathlib.Path
+        Output directory (created); figures go to ``out_dir/figures``.
+    claims : sequence of Claim
+        Paper claims to put beside the measured values.
+    options : MetricOptions
+        References, spectrum window and vibration thresholds of the metrics.
+    balance : BalanceConfig, optional
+        Estimate the aerodynamic loads of every run with a measurement and compare them with
+        the truth.
+    plots_enabled : bool
+        Write the figures.
+    title : str
+        Report title.
+
+    Returns
+    -------
+    Report
+
+    """
+    out = Path(out_dir)
+    fig_dir = out / 'figures'
+    out.mkdir(parents=True, exist_ok=True)
+    rows: List[Dict[str, object]] = []
+    for run in runs:
+        rows += run_metrics(run, options)
+    tables = write_table(rows, out / 'metrics')
+    results = evaluate_claims(claims, rows) if claims else []
+    figures: List[Path] = []
+    balance_rows: List[Dict[str, object]] = []
+    lines = [f'# {title}', '',
+             f'Generated by `msbs_analyse` from {len(runs)} bag(s). Every measured value '
+             'below is computed from the bags; metric definitions: docs/analysis.md.', '',
+             '## Runs', '',
+             '| run | bag | git commit | seed | strategies | messages |',
+             '|---|---|---|---|---|---|']
+    for run in runs:
+        strategies = ' \u2192 '.join(s.strategy for s in split_segments(run))
+        lines.append(f'| {run.name} | `{run.path}` | {run.metadata.get("git_commit", "-")} | '
+                     f'{run.metadata.get("seed", "-")} | {strategies} | '
+                     f'{sum(run.counts.values())} |')
+    if results:
+        lines += ['', '## Paper claims beside the measured values', '', _claims_table(results)]
+    lines += ['', '## Metrics per strategy segment', '',
+              f'All metrics: [metrics.csv]({tables[0].name}), [metrics.json]({tables[1].name}).',
+              '', summary_table(rows)]
+    if balance is not None:
+        for run in runs:
+            if run.measurement is None:
+                continue
+            estimate, true_lift, true_moment, brow = _balance_rows(run, balance)
+            balance_rows += brow
+            if plots_enabled:
+                figures.append(plots.plot_loads(
+                    estimate.t, estimate.lift, estimate.pitching_moment, true_lift,
+                    true_moment, fig_dir / f'{_slug(run.name)}_balance.png',
+                    title=f'{run.name}: balance estimate vs plant truth',
+                    switches=[s.t for s in run.switches]))
+        if balance_rows:
+            btables = write_table(balance_rows, out / 'balance')
+            cols = ['run', 'segment', 'strategy', 'lift_mean', 'lift_rms', 'lift_max_abs',
+                    'moment_mean', 'moment_rms', 'moment_max_abs', 'samples']
+            lines += ['', '## Balance: estimated minus true aerodynamic loads', '',
+                      'Lift errors in N, moment errors in N m, samples with an end on a stop '
+                      f'excluded ([balance.csv]({btables[0].name})).', '',
+                      summary_table(balance_rows, cols)]
+    if plots_enabled:
+        lines += ['', '## Figures']
+        for run in runs:
+            slug = _slug(run.name)
+            made = [plots.plot_ends(run, fig_dir / f'{slug}_ends.png'),
+                    plots.plot_centroid(run, fig_dir / f'{slug}_centroid.png'),
+                    plots.plot_spectra(run, fig_dir / f'{slug}_spectra.png',
+                                       window=options.spectrum_window)]
+            if run.truth is not None and 'pitch' in run.truth.fields:
+                made.insert(1, plots.plot_pitch(run, fig_dir / f'{slug}_pitch.png'))
+            figures += made
+            lines += ['', f'### {run.name}', '']
+            lines += [f'![{p.stem}](figures/{p.name})' for p in made]
+            lines += [f'![{p.stem}](figures/{p.name})' for p in figures
+                      if p.name == f'{slug}_balance.png']
+    path = out / 'report.md'
+    path.write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    return Report(path, rows, results, figures, balance_rows)

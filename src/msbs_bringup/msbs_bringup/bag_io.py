@@ -1,0 +1,320 @@
+"""
+Bag writing for the recorder: typestore, topic table, stamps and a time-ordering writer.
+
+ROS-free (rosbags only; ``ament_index_python`` is imported lazily to find the installed
+message definitions). The recorder node hands serialized CDR bytes to :class:`BagRecorder`,
+which writes them to a rosbag2 bag (metadata version 9, MCAP storage) in time order.
+
+"""
+
+from dataclasses import dataclass
+import heapq
+import json
+from pathlib import Path
+import struct
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple
+
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+
+__all__ = [
+    'BAG_VERSION',
+    'BagRecorder',
+    'BagIoError',
+    'PROJECT_MESSAGES',
+    'TOPICS',
+    'TopicSpec',
+    'find_msg_dir',
+    'project_typestore',
+    'qos_reliable_keep_last',
+    'stamp_ns_from_cdr',
+    'timeline_json',
+]
+
+#: rosbag2 metadata version written (custom_data exists from version 6 on).
+BAG_VERSION = 9
+
+#: Names of the project's messages (``msbs_interfaces/msg/<name>``).
+PROJECT_MESSAGES = ('Measurement', 'VoltageCommand', 'PlantTruth', 'ControllerStatus')
+
+
+class BagIoError(ValueError):
+    """Raised for a missing message definition, an unknown topic or a bad CDR buffer."""
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """
+    One recorded topic.
+
+    Attributes
+    ----------
+    name : str
+        Topic name as in docs/architecture.md (relative names resolve in the node's namespace).
+    msgtype : str
+        ROS 2 type name, e.g. ``'msbs_interfaces/msg/PlantTruth'``.
+    stamp : str
+        Where the bag timestamp comes from: ``'header'`` (``header.stamp``, first field),
+        ``'clock'`` (the ``clock`` field of rosgraph_msgs/Clock) or ``'receive'`` (the last
+        simulated time the recorder saw on ``/clock``).
+    qos : str
+        ``'graph'`` (reliable, keep-last 100, volatile) or ``'parameter_events'``.
+
+    """
+
+    name: str
+    msgtype: str
+    stamp: str
+    qos: str
+
+
+#: Every topic of the graph, in the order of one lockstep step.
+TOPICS: Tuple[TopicSpec, ...] = (
+    TopicSpec('/clock', 'rosgraph_msgs/msg/Clock', 'clock', 'graph'),
+    TopicSpec('msbs/plant/truth', 'msbs_interfaces/msg/PlantTruth', 'header', 'graph'),
+    TopicSpec('msbs/plant/measurement', 'msbs_interfaces/msg/Measurement', 'header', 'graph'),
+    TopicSpec('msbs/sensor/measurement', 'msbs_interfaces/msg/Measurement', 'header', 'graph'),
+    TopicSpec('msbs/controller/command', 'msbs_interfaces/msg/VoltageCommand', 'header',
+              'graph'),
+    TopicSpec('msbs/controller/status', 'msbs_interfaces/msg/ControllerStatus', 'header',
+              'graph'),
+    TopicSpec('/parameter_events', 'rcl_interfaces/msg/ParameterEvent', 'receive',
+              'parameter_events'),
+)
+
+
+def find_msg_dir(msg_dir: Optional[str] = None) -> Path:
+    """
+    Return the directory holding the project's ``.msg`` files.
+
+    Parameters
+    ----------
+    msg_dir : str, optional
+        Explicit directory. Empty or None: ``share/msbs_interfaces/msg`` of the installed
+        package found with ament_index_python.
+
+    Returns
+    -------
+    pathlib.Path
+        Directory containing ``<name>.msg`` for every name in :data:`PROJECT_MESSAGES`.
+
+    Raises
+    ------
+    BagIoError
+        The package is not installed or a definition is missing.
+
+    """
+    if msg_dir:
+        path = Path(msg_dir)
+    else:
+        try:
+            from ament_index_python.packages import (
+                get_package_share_directory,
+                PackageNotFoundError,
+            )
+        except ImportError as exc:  # pragma: no cover - ament_index is part of ROS
+            raise BagIoError('ament_index_python is not importable; pass msg_dir') from exc
+        try:
+            path = Path(get_package_share_directory('msbs_interfaces')) / 'msg'
+        except PackageNotFoundError as exc:
+            raise BagIoError(
+                'package msbs_interfaces not found in AMENT_PREFIX_PATH; pass msg_dir') from exc
+    missing = [n for n in PROJECT_MESSAGES if not (path / f'{n}.msg').is_file()]
+    if missing:
+        raise BagIoError(f'message definitions {missing} not found in {path}')
+    return path
+
+
+def project_typestore(msg_dir: Optional[str] = None):
+    """
+    Build a ROS 2 Jazzy typestore with the project's messages registered from .msg files.
+
+    Parameters
+    ----------
+    msg_dir : str, optional
+        See :func:`find_msg_dir`.
+
+    Returns
+    -------
+    rosbags.typesys.store.Typestore
+        Typestore knowing every type in :data:`TOPICS`.
+
+    """
+    path = find_msg_dir(msg_dir)
+    types = {}
+    for name in PROJECT_MESSAGES:
+        text = (path / f'{name}.msg').read_text(encoding='utf-8')
+        types.update(get_types_from_msg(text, f'msbs_interfaces/msg/{name}'))
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(types)
+    return store
+
+
+def qos_reliable_keep_last(depth: int) -> Qos:
+    """
+    Return the rosbags description of a reliable, volatile, keep-last QoS profile.
+
+    Parameters
+    ----------
+    depth : int
+        History depth [-].
+
+    Returns
+    -------
+    rosbags.interfaces.Qos
+        Profile stored as the topic's offered QoS in the bag metadata (``ros2 bag play``
+        republishes with it).
+
+    """
+    zero = QosTime(0, 0)
+    return Qos(QosHistory.KEEP_LAST, int(depth), QosReliability.RELIABLE,
+               QosDurability.VOLATILE, zero, zero, QosLiveliness.AUTOMATIC, zero, False)
+
+
+def stamp_ns_from_cdr(data: bytes) -> int:
+    """
+    Read the leading ``builtin_interfaces/Time`` of a CDR message without deserializing.
+
+    Every header-stamped message of the project starts with ``std_msgs/Header`` whose first
+    field is the stamp; rosgraph_msgs/Clock starts with its ``clock`` Time. After the 4-byte
+    encapsulation header come ``int32 sec`` and ``uint32 nanosec``.
+
+    Parameters
+    ----------
+    data : bytes
+        Serialized message (CDR, little or big endian).
+
+    Returns
+    -------
+    int
+        Stamp [ns].
+
+    Raises
+    ------
+    BagIoError
+        Buffer too short or unknown encapsulation.
+
+    """
+    buf = memoryview(data)
+    if len(buf) < 12:
+        raise BagIoError(f'CDR buffer of {len(buf)} bytes is too short for a stamp')
+    kind = buf[1]
+    if kind == 0x01:
+        fmt = '<iI'
+    elif kind == 0x00:
+        fmt = '>iI'
+    else:
+        raise BagIoError(f'unknown CDR encapsulation 0x{kind:02x}')
+    sec, nanosec = struct.unpack_from(fmt, buf, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+class BagRecorder:
+    """
+    Write serialized messages of :data:`TOPICS` to a rosbag2 MCAP bag in time order.
+
+    Messages are held in a reorder buffer and written once they are older than the newest
+    timestamp seen minus ``reorder_window_ns``, so that the file is in timestamp order even
+    when the executor delivers a step's messages interleaved with the next step's. Whatever
+    is still buffered is written at :meth:`close`.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        Bag directory to create (must not exist).
+    typestore : Typestore
+        From :func:`project_typestore`; provides definitions and RIHS01 hashes.
+    topics : mapping of str to TopicSpec
+        Resolved topic name -> spec.
+    reorder_window_ns : int
+        Reorder window [ns] of simulated time.
+    graph_depth : int
+        Depth recorded as offered QoS of the graph topics [-].
+
+    """
+
+    def __init__(self, path, typestore, topics: Mapping[str, TopicSpec], *,
+                 reorder_window_ns: int = 50_000_000, graph_depth: int = 100):
+        if reorder_window_ns < 0:
+            raise BagIoError('reorder_window_ns must be >= 0')
+        self.path = Path(path)
+        self._writer = Writer(self.path, version=BAG_VERSION,
+                              storage_plugin=StoragePlugin.MCAP)
+        self._writer.open()
+        self._window = int(reorder_window_ns)
+        self._specs = dict(topics)
+        self._connections = {}
+        for name, spec in self._specs.items():
+            if spec.qos == 'parameter_events':
+                qos = [qos_reliable_keep_last(1000)]
+            else:
+                qos = [qos_reliable_keep_last(graph_depth)]
+            self._connections[name] = self._writer.add_connection(
+                name, spec.msgtype, typestore=typestore, offered_qos_profiles=qos)
+        self._heap: List[Tuple[int, int, str, bytes]] = []
+        self._seq = 0
+        self._newest = 0
+        self._last_written = -1
+        self.late_messages = 0
+        self.received: Dict[str, int] = {name: 0 for name in self._specs}
+        self._closed = False
+
+    def set_custom_data(self, key: str, value: str) -> None:
+        """Set one custom metadata entry (written at :meth:`close`; values are strings)."""
+        self._writer.set_custom_data(key, str(value))
+
+    def add(self, topic: str, timestamp_ns: int, data: bytes) -> None:
+        """
+        Queue one serialized message.
+
+        Parameters
+        ----------
+        topic : str
+            Resolved topic name (a key of ``topics``).
+        timestamp_ns : int
+            Bag timestamp [ns].
+        data : bytes
+            CDR bytes as received.
+
+        """
+        if topic not in self._connections:
+            raise BagIoError(f'topic {topic!r} is not recorded')
+        self.received[topic] += 1
+        heapq.heappush(self._heap, (int(timestamp_ns), self._seq, topic, bytes(data)))
+        self._seq += 1
+        self._newest = max(self._newest, int(timestamp_ns))
+        self._flush(self._newest - self._window)
+
+    def _flush(self, upto_ns: Optional[int]) -> None:
+        while self._heap and (upto_ns is None or self._heap[0][0] <= upto_ns):
+            stamp, _, topic, data = heapq.heappop(self._heap)
+            if stamp < self._last_written:
+                self.late_messages += 1
+            self._last_written = max(self._last_written, stamp)
+            self._writer.write(self._connections[topic], stamp, data)
+
+    def counts(self) -> Dict[str, int]:
+        """Return the number of messages received per topic."""
+        return dict(self.received)
+
+    def close(self) -> None:
+        """Write the buffered messages, the metadata and close the bag (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        self._flush(None)
+        self.set_custom_data('late_messages', str(self.late_messages))
+        self._writer.close()
+
+
+def timeline_json(entries: Sequence[Mapping]) -> str:
+    """Encode a strategy timeline (list of dicts) as the JSON stored in custom metadata."""
+    return json.dumps(list(entries), sort_keys=True)

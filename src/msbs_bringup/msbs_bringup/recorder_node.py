@@ -1,0 +1,242 @@
+"""
+Recorder node: write every topic of the msbs graph to a rosbag2 MCAP bag with provenance.
+
+Subscribes with serialized (raw) messages and hands the CDR bytes to
+:class:`msbs_bringup.bag_io.BagRecorder`. Bag timestamps are simulated time: ``header.stamp``
+for the project's messages, the ``clock`` field for ``/clock``, and the last ``/clock`` value
+received for ``/parameter_events`` (see docs/recording.md).
+
+"""
+
+from datetime import datetime
+import importlib
+import json
+from pathlib import Path
+import shutil
+import subprocess
+
+from msbs_bringup.bag_io import (
+    BagRecorder,
+    project_typestore,
+    stamp_ns_from_cdr,
+    timeline_json,
+    TOPICS,
+)
+from msbs_bringup.timeline import StrategyTimeline
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    qos_profile_parameter_events,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+
+__all__ = ['GRAPH_QOS', 'RecorderNode', 'RecordingComplete', 'git_commit_of', 'main']
+
+#: QoS of every graph topic (docs/architecture.md): reliable, keep-last 100, volatile.
+GRAPH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+
+_STATUS_TYPE = 'msbs_interfaces/msg/ControllerStatus'
+
+
+class RecordingComplete(Exception):
+    """Raised from a callback when ``stop_after_steps`` steps have been recorded."""
+
+
+def git_commit_of(directory) -> str:
+    """
+    Return ``git rev-parse HEAD`` of ``directory`` (``-dirty`` appended), else ``unknown``.
+
+    Parameters
+    ----------
+    directory : str or pathlib.Path
+        Any directory inside the work tree.
+
+    """
+    try:
+        head = subprocess.run(['git', '-C', str(directory), 'rev-parse', 'HEAD'],
+                              capture_output=True, text=True, timeout=5.0, check=True)
+        commit = head.stdout.strip()
+        status = subprocess.run(['git', '-C', str(directory), 'status', '--porcelain',
+                                 '--untracked-files=no'],
+                                capture_output=True, text=True, timeout=5.0, check=True)
+    except (OSError, subprocess.SubprocessError):
+        return 'unknown'
+    if not commit:
+        return 'unknown'
+    return commit + ('-dirty' if status.stdout.strip() else '')
+
+
+def _msg_class(msgtype: str):
+    package, _, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), name)
+
+
+class RecorderNode(Node):
+    """Record the graph's topics to one bag; close it with provenance on shutdown."""
+
+    def __init__(self, **kwargs):
+        super().__init__('recorder', **kwargs)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self._declare_parameters()
+        scenario = self.get_parameter('scenario').value
+        output_dir = self.get_parameter('output_dir').value
+        if not output_dir:
+            output_dir = str(Path('bags') / '{}_{}'.format(
+                scenario or 'run', datetime.now().strftime('%Y%m%d_%H%M%S')))
+        self._output = Path(output_dir)
+        self._stop_after = int(self.get_parameter('stop_after_steps').value)
+        self._typestore = project_typestore(self.get_parameter('msg_dir').value or None)
+
+        topics = {self.resolve_topic_name(spec.name): spec for spec in TOPICS}
+        window_ns = int(round(self.get_parameter('reorder_window').value * 1e9))
+        self._bag = BagRecorder(self._output, self._typestore, topics,
+                                reorder_window_ns=window_ns, graph_depth=GRAPH_QOS.depth)
+        self._timeline = StrategyTimeline()
+        self._sim_now_ns = 0
+        self._step_topics = [name for name, spec in topics.items()
+                             if spec.qos == 'graph']
+        self._write_provenance(scenario)
+
+        self._subscriptions_by_topic = {}
+        for name, spec in topics.items():
+            qos = qos_profile_parameter_events if spec.qos == 'parameter_events' else GRAPH_QOS
+            self._subscriptions_by_topic[name] = self.create_subscription(
+                _msg_class(spec.msgtype), name, self._make_callback(name, spec), qos,
+                raw=True)
+        self.get_logger().info(
+            f'recording {len(topics)} topics to {self._output} (MCAP, metadata v9)')
+
+    def _declare_parameters(self):
+        def text(description):
+            return ParameterDescriptor(description=description, read_only=True)
+
+        self.declare_parameter('scenario', '', text('scenario name stored in the bag'))
+        self.declare_parameter(
+            'seed', 0, ParameterDescriptor(
+                description='random seed of the run, stored in the bag [-]', read_only=True,
+                integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]))
+        self.declare_parameter(
+            'git_commit', '', text('commit of the code; empty: git rev-parse HEAD of the '
+                                   'current directory, else "unknown"'))
+        self.declare_parameter(
+            'params_file', '', text('parameter YAML of the run; copied into the bag '
+                                    'directory as params.yaml'))
+        self.declare_parameter(
+            'output_dir', '', text('bag directory to create (must not exist); empty: '
+                                   'bags/<scenario>_<date>_<time>'))
+        self.declare_parameter(
+            'msg_dir', '', text('directory of the msbs_interfaces .msg files; empty: '
+                                'share/msbs_interfaces/msg of the installed package'))
+        self.declare_parameter(
+            'stop_after_steps', 0, ParameterDescriptor(
+                description='close the bag and exit once every graph topic has this many '
+                            'messages; 0 = record until SIGINT/SIGTERM [-]', read_only=True,
+                integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]))
+        self.declare_parameter(
+            'reorder_window', 0.05, ParameterDescriptor(
+                description='messages are written once older than the newest stamp minus '
+                            'this window, so the bag is in time order [s]', read_only=True,
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0)]))
+
+    def _validate_parameters(self, parameters):
+        for param in parameters:
+            if param.name == 'params_file' and param.value:
+                if not Path(param.value).is_file():
+                    return SetParametersResult(
+                        successful=False, reason=f'params_file {param.value!r} not found')
+            if param.name == 'output_dir' and param.value and Path(param.value).exists():
+                return SetParametersResult(
+                    successful=False, reason=f'output_dir {param.value!r} exists already')
+        return SetParametersResult(successful=True)
+
+    def _write_provenance(self, scenario):
+        commit = self.get_parameter('git_commit').value or git_commit_of(Path.cwd())
+        params_file = self.get_parameter('params_file').value
+        self._bag.set_custom_data('scenario', scenario)
+        self._bag.set_custom_data('git_commit', commit)
+        self._bag.set_custom_data('seed', str(self.get_parameter('seed').value))
+        self._bag.set_custom_data('params_file', params_file)
+        if params_file:
+            shutil.copyfile(params_file, self._output / 'params.yaml')
+            self._bag.set_custom_data('params_copy', 'params.yaml')
+        self._bag.set_custom_data('recorder_started', datetime.now().isoformat())
+
+    def _make_callback(self, topic, spec):
+        is_status = spec.msgtype == _STATUS_TYPE
+
+        def callback(data):
+            if spec.stamp == 'receive':
+                stamp = self._sim_now_ns
+            else:
+                stamp = stamp_ns_from_cdr(data)
+            if spec.stamp == 'clock':
+                self._sim_now_ns = max(self._sim_now_ns, stamp)
+            self._bag.add(topic, stamp, data)
+            if is_status:
+                self._take_status(data)
+            if self._stop_after and self._recorded_all_steps():
+                raise RecordingComplete(f'{self._stop_after} steps recorded')
+        return callback
+
+    def _take_status(self, data):
+        msg = self._typestore.deserialize_cdr(data, _STATUS_TYPE)
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if self._timeline.update(stamp_ns=stamp, step=msg.step, strategy=msg.strategy,
+                                 previous_strategy=msg.previous_strategy,
+                                 switch_count=msg.switch_count):
+            self.get_logger().info(f'strategy {msg.strategy!r} from step {msg.step}')
+
+    def _recorded_all_steps(self):
+        counts = self._bag.received
+        return all(counts[name] >= self._stop_after for name in self._step_topics)
+
+    def counts(self):
+        """Return the number of messages received per resolved topic name."""
+        return self._bag.counts()
+
+    def close_bag(self):
+        """Store the strategy timeline and counts, close the bag and print the counts."""
+        if self._bag is None:
+            return
+        bag, self._bag = self._bag, None
+        bag.set_custom_data('strategy_timeline', timeline_json(self._timeline.as_dicts()))
+        bag.set_custom_data('message_counts', json.dumps(bag.counts(), sort_keys=True))
+        bag.close()
+        print(f'recorder: closed {bag.path}', flush=True)
+        for name, count in bag.counts().items():
+            print(f'recorder: {name}: {count} messages', flush=True)
+        if bag.late_messages:
+            print(f'recorder: {bag.late_messages} messages later than the reorder window',
+                  flush=True)
+
+    def destroy_node(self):
+        """Close the bag, then destroy the node."""
+        self.close_bag()
+        return super().destroy_node()
+
+
+def main(args=None):
+    """Run the recorder until SIGINT/SIGTERM or ``stop_after_steps``; close the bag."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = RecorderNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException, RecordingComplete):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

@@ -1,0 +1,94 @@
+"""
+Publish N lockstep steps on every topic the recorder records, then exit (test helper).
+
+Usage: ``scripted_publisher.py N`` (run in a sourced environment). Step k carries stamp
+k * DT and step index k on every stamped message; the controller status switches from
+``pid`` to ``geometric`` at step N // 2. N parameter events come from node ``EVENT_NODE``.
+Exit code 0 once all messages are published, 3 if the recorder was not discovered in time.
+
+"""
+
+import sys
+import time
+
+from builtin_interfaces.msg import Time
+from msbs_interfaces.msg import ControllerStatus, Measurement, PlantTruth, VoltageCommand
+from rcl_interfaces.msg import Parameter, ParameterEvent, ParameterType, ParameterValue
+import rclpy
+from rclpy.qos import qos_profile_parameter_events, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+DT = 0.0005
+EVENT_NODE = '/scripted_publisher_events'
+QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _stamp(k):
+    ns = int(round(k * DT * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _messages(k, n):
+    stamp = _stamp(k)
+    truth = PlantTruth(step=k, variant='linear', z_cm=1e-3 * k, pitch=1e-4,
+                       z_front=2e-3, z_rear=-2e-3, current_front=1.5, current_rear=1.4)
+    truth.header.stamp = stamp
+    clean = Measurement(step=k, z_front=2e-3, z_rear=-2e-3, current_front=1.5,
+                        current_rear=1.4, z_front_valid=True, z_rear_valid=True,
+                        current_front_valid=True, current_rear_valid=True)
+    clean.header.stamp = stamp
+    measured = Measurement(step=k, z_front=2.1e-3, z_rear=-1.9e-3, current_front=1.5,
+                           current_rear=1.4, z_front_valid=True, z_rear_valid=True,
+                           current_front_valid=True, current_rear_valid=True)
+    measured.header.stamp = stamp
+    command = VoltageCommand(step=k, voltage_front=0.1 * k, voltage_rear=-0.1 * k)
+    command.header.stamp = stamp
+    switched = k >= n // 2
+    status = ControllerStatus(
+        step=k, strategy='geometric' if switched else 'pid',
+        previous_strategy='pid' if switched else '', switch_count=1 if switched else 0,
+        error_names=['e_front', 'e_rear'], errors=[1e-3, -1e-3], error_units=['m', 'm'],
+        current_demand_front=float('nan'), current_demand_rear=float('nan'),
+        voltage_front=0.1 * k, voltage_rear=-0.1 * k, measurement_valid=True,
+        state_estimate=[0.0] * 6)
+    status.header.stamp = stamp
+    if switched:
+        status.last_switch_stamp = _stamp(n // 2)
+    event = ParameterEvent(stamp=stamp, node=EVENT_NODE, changed_parameters=[Parameter(
+        name='step', value=ParameterValue(type=ParameterType.PARAMETER_INTEGER,
+                                          integer_value=k))])
+    return (Clock(clock=stamp), truth, clean, measured, command, status, event)
+
+
+def main():
+    """Publish the steps once every topic has a subscriber."""
+    n = int(sys.argv[1])
+    rclpy.init()
+    node = rclpy.create_node('scripted_publisher')
+    topics = [(Clock, '/clock', QOS), (PlantTruth, 'msbs/plant/truth', QOS),
+              (Measurement, 'msbs/plant/measurement', QOS),
+              (Measurement, 'msbs/sensor/measurement', QOS),
+              (VoltageCommand, 'msbs/controller/command', QOS),
+              (ControllerStatus, 'msbs/controller/status', QOS),
+              (ParameterEvent, '/parameter_events', qos_profile_parameter_events)]
+    pubs = [node.create_publisher(t, name, qos) for t, name, qos in topics]
+    deadline = time.monotonic() + 30.0
+    while any(p.get_subscription_count() < 1 for p in pubs):
+        if time.monotonic() > deadline:
+            print('recorder not discovered', flush=True)
+            return 3
+        time.sleep(0.05)
+    time.sleep(0.5)
+    for k in range(n):
+        for pub, msg in zip(pubs, _messages(k, n)):
+            pub.publish(msg)
+        time.sleep(0.002)
+    time.sleep(1.0)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    print(f'published {n} steps', flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,113 @@
+"""ROS-free tests of the bag writer helpers: typestore, stamps, time ordering, timeline."""
+
+import json
+from pathlib import Path
+import sys
+
+import pytest
+from rosbags.rosbag2 import Reader
+
+HERE = Path(__file__).resolve().parent
+sys.path[:0] = [str(HERE), str(HERE.parent)]
+
+from msbs_bringup.bag_io import (  # noqa: E402
+    BagIoError,
+    BagRecorder,
+    project_typestore,
+    stamp_ns_from_cdr,
+    TOPICS,
+)
+from msbs_bringup.timeline import StrategyTimeline  # noqa: E402
+from ros_env import install_base  # noqa: E402
+
+MSG_DIR = HERE.parent.parent / 'msbs_interfaces' / 'msg'
+
+
+@pytest.fixture(scope='module')
+def store():
+    return project_typestore(str(MSG_DIR))
+
+
+def _measurement(store, sec, nanosec, step):
+    cls = store.types['msbs_interfaces/msg/Measurement']
+    header = store.types['std_msgs/msg/Header'](
+        stamp=store.types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec),
+        frame_id='')
+    msg = cls(header=header, step=step, z_front=1e-3, z_rear=-1e-3, current_front=1.0,
+              current_rear=1.1, z_front_valid=True, z_rear_valid=True,
+              current_front_valid=True, current_rear_valid=True)
+    return store.serialize_cdr(msg, 'msbs_interfaces/msg/Measurement')
+
+
+def test_stamp_is_read_from_the_cdr_header_of_a_measurement(store):
+    data = _measurement(store, 12, 345_678_901, 3)
+    assert stamp_ns_from_cdr(data) == 12_345_678_901
+
+
+def test_stamp_of_a_big_endian_buffer_is_read_big_endian(store):
+    little = bytearray(_measurement(store, 2, 7, 1))
+    big = bytes([0, 0, 0, 0]) + (2).to_bytes(4, 'big') + (7).to_bytes(4, 'big') + little[12:]
+    assert stamp_ns_from_cdr(big) == 2_000_000_007
+
+
+def test_too_short_buffer_is_rejected():
+    with pytest.raises(BagIoError):
+        stamp_ns_from_cdr(b'\x00\x01\x00\x00\x01')
+
+
+def test_missing_message_directory_is_a_named_error(tmp_path):
+    with pytest.raises(BagIoError, match='not found'):
+        project_typestore(str(tmp_path))
+
+
+def test_type_hashes_equal_those_rosidl_generated():
+    base = install_base() / 'msbs_interfaces' / 'share' / 'msbs_interfaces' / 'msg'
+    if not base.is_dir():
+        pytest.skip(f'{base} not built')
+    store = project_typestore(str(MSG_DIR))
+    for name in ('Measurement', 'VoltageCommand', 'PlantTruth', 'ControllerStatus'):
+        generated = json.loads((base / f'{name}.json').read_text())
+        assert (generated['type_hashes'][0]['hash_string']
+                == store.hash_rihs01(f'msbs_interfaces/msg/{name}'))
+
+
+def test_messages_delivered_out_of_order_are_written_in_time_order(tmp_path, store):
+    topic = '/msbs/sensor/measurement'
+    spec = next(s for s in TOPICS if s.name == 'msbs/sensor/measurement')
+    bag = BagRecorder(tmp_path / 'bag', store, {topic: spec}, reorder_window_ns=2_000_000)
+    order = [0, 2, 1, 3, 5, 4, 6]
+    for k in order:
+        bag.add(topic, k * 1_000_000, _measurement(store, 0, k * 1_000_000, k))
+    bag.set_custom_data('scenario', 'ordering')
+    bag.close()
+    with Reader(tmp_path / 'bag') as reader:
+        stamps = [t for _, t, _ in reader.messages()]
+        steps = [store.deserialize_cdr(d, c.msgtype).step for c, _, d in reader.messages()]
+        assert reader.storage.metadata.custom['scenario'] == 'ordering'
+    assert stamps == sorted(stamps)
+    assert steps == sorted(order)
+    assert bag.late_messages == 0
+
+
+def test_message_later_than_the_window_is_kept_and_counted(tmp_path, store):
+    topic = '/msbs/sensor/measurement'
+    spec = next(s for s in TOPICS if s.name == 'msbs/sensor/measurement')
+    bag = BagRecorder(tmp_path / 'bag', store, {topic: spec}, reorder_window_ns=0)
+    for k in (0, 5, 1):
+        bag.add(topic, k, _measurement(store, 0, k, k))
+    bag.close()
+    assert bag.late_messages == 1
+    assert bag.counts() == {topic: 3}
+
+
+def test_timeline_records_initial_strategy_and_each_switch():
+    timeline = StrategyTimeline()
+    changes = [timeline.update(stamp_ns=k, step=k, strategy=s, previous_strategy=p,
+                               switch_count=c)
+               for k, (s, p, c) in enumerate([('pid', '', 0), ('pid', '', 0),
+                                              ('geometric', 'pid', 1),
+                                              ('geometric', 'pid', 1),
+                                              ('geometric', 'geometric', 2)])]
+    assert changes == [True, False, True, False, True]
+    assert [(e.step, e.strategy, e.previous_strategy) for e in timeline.entries] == [
+        (0, 'pid', ''), (2, 'geometric', 'pid'), (4, 'geometric', 'geometric')]

@@ -1,0 +1,39 @@
+"""
+Default ROS 2 environment of every process the project starts (no rclpy import).
+
+Fast DDS multicasts discovery on the machine's network unless told otherwise, so each msbs
+process confines discovery to this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) and picks
+a domain id (``ROS_DOMAIN_ID``; default ``MSBS_ROS_DOMAIN_ID``, else 42) unless the caller's
+environment already sets them. To open the graph to other machines, export
+``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` and the same ``ROS_DOMAIN_ID`` everywhere.
+"""
+
+import os
+from typing import MutableMapping, Optional
+
+__all__ = ['DEFAULT_DISCOVERY_RANGE', 'DEFAULT_DOMAIN_ID', 'apply_ros_defaults']
+
+DEFAULT_DISCOVERY_RANGE = 'LOCALHOST'
+DEFAULT_DOMAIN_ID = 42
+
+
+def apply_ros_defaults(env: Optional[MutableMapping[str, str]] = None,
+                       domain_id: Optional[int] = None) -> MutableMapping[str, str]:
+    """
+    Set the project's ROS 2 defaults in ``env`` (``os.environ`` by default) and return it.
+
+    Parameters
+    ----------
+    env : mutable mapping, optional
+        Environment to complete; values the caller set are kept.
+    domain_id : int, optional
+        Domain id to force (overrides the environment's).
+
+    """
+    env = os.environ if env is None else env
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', DEFAULT_DISCOVERY_RANGE)
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(int(domain_id))
+    else:
+        env.setdefault('ROS_DOMAIN_ID', env.get('MSBS_ROS_DOMAIN_ID', str(DEFAULT_DOMAIN_ID)))
+    return env

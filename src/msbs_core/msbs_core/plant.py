@@ -1,0 +1,453 @@
+"""
+Discrete-time simulated plant: the nonlinear (or linearised) vertical suspension.
+
+:class:`Plant` integrates one control period per :meth:`Plant.step` with the input held
+(zero-order hold), using fixed-step RK4 sub-steps (``timing.substeps``). Voltages are
+saturated at +-v_max; a non-finite input is rejected (the previous input is held and the
+rejection counted). Mechanical stops, the amplifier current clamp and the aerodynamic loads
+are part of both variants:
+
+* ``'nonlinear'`` integrates :mod:`msbs_core.physics` (Eq. 5, 6, 13, 15, 16).
+* ``'linear'`` integrates the analytic LTI model of Eq. 20-22 about the nominal equilibrium
+  (the paper's Section 4.1) in X_v coordinates, plus the stop forces and the change of the
+  aerodynamic loads mapped to the end accelerations; pitch is reported with the small-angle
+  kinematics of Eq. 14 that this model assumes.
+"""
+
+import math
+from typing import NamedTuple, Optional
+
+import numpy as np
+
+from .equilibrium import NoEquilibriumError, solve_equilibrium
+from .linearization import analytic_linear_model, LinearModel
+from .params import MsbsParams
+from .physics import fast_model
+
+__all__ = ['Plant', 'PlantDivergedError', 'PlantSample', 'VARIANTS']
+
+VARIANTS = ('nonlinear', 'linear')
+
+
+class PlantDivergedError(RuntimeError):
+    """The integrated state became non-finite (never expected; a bug guard)."""
+
+
+class PlantSample(NamedTuple):
+    """
+    Everything the PlantTruth message carries, at one step.
+
+    Attributes
+    ----------
+    time : float
+        Simulated time t = k dt [s].
+    step : int
+        Step index k.
+    variant : str
+        ``'nonlinear'`` or ``'linear'``.
+    z_cm, pitch, z_cm_rate, pitch_rate : float
+        [m, rad, m/s, rad/s].
+    z_front, z_rear, z_front_rate, z_rear_rate : float
+        End heights z_e1, z_e5 (Eq. 13) and their rates [m, m/s].
+    current_front, current_rear : float
+        I_vf, I_vb [A].
+    voltage_front, voltage_rear : float
+        Voltages applied over the last step, after saturation [V].
+    force_front, force_rear : float
+        Electromagnetic pair forces [N], up positive.
+    contact_force_front, contact_force_rear : float
+        Stop forces [N], up positive.
+    aero_lift, aero_pitching_moment : float
+        [N], [N m].
+    dynamic_pressure : float
+        [Pa].
+    contact_front, contact_rear : bool
+        End inside a stop.
+    voltage_saturated_front, voltage_saturated_rear : bool
+        Last command clipped at +-v_max.
+    current_limited_front, current_limited_rear : bool
+        Current at the +-i_max clamp.
+    commands_rejected : int
+        Non-finite inputs rejected since start.
+    state : numpy.ndarray, shape (6,)
+        ``[z_o, theta, dz_o/dt, dtheta/dt, I_vf, I_vb]``.
+
+    """
+
+    time: float
+    step: int
+    variant: str
+    z_cm: float
+    pitch: float
+    z_cm_rate: float
+    pitch_rate: float
+    z_front: float
+    z_rear: float
+    z_front_rate: float
+    z_rear_rate: float
+    current_front: float
+    current_rear: float
+    voltage_front: float
+    voltage_rear: float
+    force_front: float
+    force_rear: float
+    contact_force_front: float
+    contact_force_rear: float
+    aero_lift: float
+    aero_pitching_moment: float
+    dynamic_pressure: float
+    contact_front: bool
+    contact_rear: bool
+    voltage_saturated_front: bool
+    voltage_saturated_rear: bool
+    current_limited_front: bool
+    current_limited_rear: bool
+    commands_rejected: int
+    state: np.ndarray
+
+
+def _kinematic_rows(a22, a55):
+    rows = np.zeros((4, 6))
+    rows[0, 1] = 1.0
+    rows[1, 2] = a22
+    rows[2, 4] = 1.0
+    rows[3, 5] = a55
+    return rows
+
+
+class _LinearFast:
+    """Float-only vector field of the linear variant (deviations in X_v coordinates)."""
+
+    def __init__(self, params: MsbsParams, lin: LinearModel):
+        """Copy the LTI model into floats."""
+        fm = fast_model(params)
+        self.fm = fm
+        if np.any(lin.A[[0, 2, 3, 5]] != _kinematic_rows(lin.A[2, 2], lin.A[5, 5])):
+            raise ValueError('linear variant expects the structure of Eq. 22 in A')
+        self.a1 = [float(v) for v in lin.A[1]]
+        self.a4 = [float(v) for v in lin.A[4]]
+        self.a22 = float(lin.A[2, 2])
+        self.a55 = float(lin.A[5, 5])
+        self.b_f = float(lin.B[2, 0])
+        self.b_b = float(lin.B[5, 1])
+        self.x_op = [float(v) for v in lin.x_op]
+        self.u_f0 = float(lin.u_op[0])
+        self.u_b0 = float(lin.u_op[1])
+        m = params.model
+        self.p = 1.0 / m.mass
+        self.q = (0.5 * m.magnet_length) ** 2 / m.pitch_inertia
+        self.h_j = 0.5 * m.magnet_length / m.pitch_inertia
+        self.length = m.magnet_length
+        self.q_op = lin.equilibrium.dynamic_pressure
+        self.th_op = lin.equilibrium.pitch
+        self.lift_op, self.moment_op = self.aero(self.th_op, self.q_op)
+
+    def aero(self, th, q):
+        """Return (lift [N], moment [N m]) at pitch th [rad], dynamic pressure q [Pa]."""
+        fm = self.fm
+        qs = q * fm.area
+        return qs * (fm.cl0 + fm.cla * th), qs * fm.chord * (fm.cm0 + fm.cma * th)
+
+    def theta(self, d):
+        """Return the pitch of a deviation state with Eq. 14 (small angle) [rad]."""
+        return self.th_op + (d[0] - d[3]) / self.length
+
+    def deriv(self, d0, d1, d2, d3, d4, d5, u_f, u_b, q):
+        """Return d(deviation)/dt: Eq. 22 plus stop forces and aerodynamic load changes."""
+        a1, a4 = self.a1, self.a4
+        out1 = a1[0] * d0 + a1[1] * d1 + a1[2] * d2 + a1[3] * d3 + a1[4] * d4 + a1[5] * d5
+        out4 = a4[0] * d0 + a4[1] * d1 + a4[2] * d2 + a4[3] * d3 + a4[4] * d4 + a4[5] * d5
+        out2 = self.a22 * d2 + self.b_f * (u_f - self.u_f0)
+        out5 = self.a55 * d5 + self.b_b * (u_b - self.u_b0)
+        fm = self.fm
+        x_op = self.x_op
+        ze1 = x_op[0] + d0
+        ze5 = x_op[3] + d3
+        if ze1 < fm.z_min or ze1 > fm.z_max or ze5 < fm.z_min or ze5 > fm.z_max:
+            c_f = fm._contact(ze1, x_op[1] + d1)[0]
+            c_b = fm._contact(ze5, x_op[4] + d4)[0]
+            out1 += (self.p + self.q) * c_f + (self.p - self.q) * c_b
+            out4 += (self.p - self.q) * c_f + (self.p + self.q) * c_b
+        if q != 0.0 or self.q_op != 0.0:
+            lift, moment = self.aero(self.th_op + (d0 - d3) / self.length, q)
+            d_lift = lift - self.lift_op
+            d_moment = moment - self.moment_op
+            out1 += self.p * d_lift + self.h_j * d_moment
+            out4 += self.p * d_lift - self.h_j * d_moment
+        i_max = fm.i_max
+        i_f = x_op[2] + d2
+        i_b = x_op[5] + d5
+        if (i_f >= i_max and out2 > 0.0) or (i_f <= -i_max and out2 < 0.0):
+            out2 = 0.0
+        if (i_b >= i_max and out5 > 0.0) or (i_b <= -i_max and out5 < 0.0):
+            out5 = 0.0
+        return d1, out1, out2, d4, out4, out5
+
+    def integrate(self, d, u_f, u_b, q, duration, substeps):
+        """Integrate the deviation with fixed-step RK4, input held; return a 6-list."""
+        x0, x1, x2, x3, x4, x5 = (float(v) for v in d)
+        dt = duration / substeps
+        hdt = 0.5 * dt
+        sdt = dt / 6.0
+        f = self.deriv
+        i_max = self.fm.i_max
+        i_f0 = self.x_op[2]
+        i_b0 = self.x_op[5]
+        for _ in range(substeps):
+            k1 = f(x0, x1, x2, x3, x4, x5, u_f, u_b, q)
+            k2 = f(x0 + hdt * k1[0], x1 + hdt * k1[1], x2 + hdt * k1[2], x3 + hdt * k1[3],
+                   x4 + hdt * k1[4], x5 + hdt * k1[5], u_f, u_b, q)
+            k3 = f(x0 + hdt * k2[0], x1 + hdt * k2[1], x2 + hdt * k2[2], x3 + hdt * k2[3],
+                   x4 + hdt * k2[4], x5 + hdt * k2[5], u_f, u_b, q)
+            k4 = f(x0 + dt * k3[0], x1 + dt * k3[1], x2 + dt * k3[2], x3 + dt * k3[3],
+                   x4 + dt * k3[4], x5 + dt * k3[5], u_f, u_b, q)
+            x0 += sdt * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
+            x1 += sdt * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
+            x2 += sdt * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
+            x3 += sdt * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
+            x4 += sdt * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
+            x5 += sdt * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
+            x2 = min(max(x2, -i_max - i_f0), i_max - i_f0)
+            x5 = min(max(x5, -i_max - i_b0), i_max - i_b0)
+        return [x0, x1, x2, x3, x4, x5]
+
+
+class Plant:
+    """
+    Simulated vertical MSBS plant stepped one control period at a time.
+
+    Parameters
+    ----------
+    params : MsbsParams
+        Parameter set.
+    variant : {'nonlinear', 'linear'}
+    z_cm0 : float
+        Initial centre-of-mass height [m].
+    pitch0 : float
+        Initial pitch [rad].
+    dynamic_pressure : float, optional
+        Initial dynamic pressure [Pa]; default ``params.aero.dynamic_pressure``. The step of
+        ``params.aero.step_time`` / ``dynamic_pressure_after`` applies on top.
+    substeps : int, optional
+        RK4 sub-steps per control period; default ``params.timing.substeps``.
+
+    Notes
+    -----
+    At reset the rates are zero and the currents are the equilibrium currents of the initial
+    pose (or of the nominal pose when the initial pose has no equilibrium, e.g. on a stop);
+    the held input is the matching steady voltage R I, so an uncommanded plant starts at
+    rest in (unstable) equilibrium.
+
+    """
+
+    def __init__(self, params: MsbsParams, *, variant: str = 'nonlinear', z_cm0: float = 0.0,
+                 pitch0: float = 0.0, dynamic_pressure: Optional[float] = None,
+                 substeps: Optional[int] = None):
+        """Build the plant and reset it to the initial conditions."""
+        if variant not in VARIANTS:
+            raise ValueError(f'variant must be one of {VARIANTS}, got {variant!r}')
+        self.params = params
+        self.variant = variant
+        self.dt = params.timing.control_period
+        self.substeps = int(params.timing.substeps if substeps is None else substeps)
+        if self.substeps < 1:
+            raise ValueError(f'substeps must be >= 1, got {substeps!r}')
+        q0 = params.aero.dynamic_pressure if dynamic_pressure is None else dynamic_pressure
+        self._check_q(q0)
+        self._q0 = float(q0)
+        self._fm = fast_model(params)
+        self._lin = None
+        self._lin_fast = None
+        if variant == 'linear':
+            self._lin = analytic_linear_model(params)
+            self._lin_fast = _LinearFast(params, self._lin)
+        self._initial = (float(z_cm0), float(pitch0))
+        self._rejected = 0
+        self.reset()
+
+    @staticmethod
+    def _check_q(q):
+        if not (isinstance(q, (int, float)) and math.isfinite(q) and q >= 0.0):
+            raise ValueError(f'dynamic pressure must be finite and >= 0, got {q!r}')
+
+    # ------------------------------------------------------------------ state
+    @property
+    def linear_model(self) -> Optional[LinearModel]:
+        """Return the LTI model integrated by the linear variant (None for nonlinear)."""
+        return self._lin
+
+    @property
+    def state(self) -> np.ndarray:
+        """Return ``[z_o, theta, dz_o/dt, dtheta/dt, I_vf, I_vb]`` (a copy)."""
+        return np.array(self._state_tuple())
+
+    @property
+    def time(self) -> float:
+        """Return the simulated time t = k dt [s]."""
+        return self._k * self.dt
+
+    @property
+    def step_index(self) -> int:
+        """Return the step index k."""
+        return self._k
+
+    @property
+    def dynamic_pressure(self) -> float:
+        """Return the dynamic pressure at the current step (applied over the next step) [Pa]."""
+        return self._q
+
+    @property
+    def commands_rejected(self) -> int:
+        """Return the number of non-finite inputs rejected since construction."""
+        return self._rejected
+
+    def set_dynamic_pressure(self, q: float) -> None:
+        """Set the dynamic pressure [Pa] from the next step on (live aerodynamic load)."""
+        self._check_q(q)
+        self._q = float(q)
+
+    def reset(self, *, z_cm0: Optional[float] = None,
+              pitch0: Optional[float] = None) -> PlantSample:
+        """
+        Reset to the initial conditions (optionally new ones) at step 0.
+
+        Parameters
+        ----------
+        z_cm0, pitch0 : float, optional
+            New initial heave [m] / pitch [rad]; default the previous ones.
+
+        Returns
+        -------
+        PlantSample
+            The sample of step 0.
+
+        """
+        z0 = self._initial[0] if z_cm0 is None else float(z_cm0)
+        th0 = self._initial[1] if pitch0 is None else float(pitch0)
+        if not (math.isfinite(z0) and math.isfinite(th0) and abs(th0) < 0.5 * math.pi):
+            raise ValueError(f'invalid initial conditions z_cm0={z0!r}, pitch0={th0!r}')
+        self._initial = (z0, th0)
+        try:
+            eq = solve_equilibrium(self.params, z_cm=z0, pitch=th0, dynamic_pressure=self._q0)
+        except NoEquilibriumError:
+            eq = solve_equilibrium(self.params, dynamic_pressure=self._q0)
+        x0 = [z0, th0, 0.0, 0.0, float(eq.currents[0]), float(eq.currents[1])]
+        self._k = 0
+        self._q = self._q0
+        self._q_stepped = False
+        self._u = (float(eq.voltages[0]), float(eq.voltages[1]))
+        self._sat = (False, False)
+        if self.variant == 'linear':
+            lf = self._lin_fast
+            # deviation X_v with the small-angle kinematics of Eq. 14 (the linear model's)
+            h = 0.5 * self.params.model.magnet_length
+            dz = z0 - 0.5 * (lf.x_op[0] + lf.x_op[3])
+            dth = th0 - lf.th_op
+            self._x = [dz + h * dth, -lf.x_op[1], x0[4] - lf.x_op[2],
+                       dz - h * dth, -lf.x_op[4], x0[5] - lf.x_op[5]]
+        else:
+            self._x = x0
+        self._apply_schedule()
+        return self.sample()
+
+    def _state_tuple(self):
+        if self.variant == 'nonlinear':
+            return tuple(self._x)
+        lf = self._lin_fast
+        xv = [lf.x_op[i] + self._x[i] for i in range(6)]
+        length = self.params.model.magnet_length
+        z = 0.5 * (xv[0] + xv[3])
+        th = lf.theta(self._x)
+        return (z, th, 0.5 * (xv[1] + xv[4]), (xv[1] - xv[4]) / length, xv[2], xv[5])
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, u) -> PlantSample:
+        """
+        Integrate one control period with ``u`` held (ZOH) and return the new sample.
+
+        Parameters
+        ----------
+        u : array_like, shape (2,)
+            Commanded voltages ``[u_vf, u_vb]`` [V]; saturated at +-v_max. A non-finite
+            command is rejected: the previous applied voltages are held and
+            :attr:`commands_rejected` is incremented.
+
+        Returns
+        -------
+        PlantSample
+            The sample of step k+1.
+
+        Raises
+        ------
+        PlantDivergedError
+            If the state became non-finite (a bug guard, never expected).
+
+        """
+        try:
+            u_f, u_b = (float(v) for v in u)
+        except (TypeError, ValueError):
+            u_f = u_b = math.nan
+        if math.isfinite(u_f) and math.isfinite(u_b):
+            v_max = self._fm.v_max
+            self._sat = (abs(u_f) > v_max, abs(u_b) > v_max)
+            self._u = (min(max(u_f, -v_max), v_max), min(max(u_b, -v_max), v_max))
+        else:
+            self._rejected += 1
+        integ = self._fm.integrate if self.variant == 'nonlinear' else self._lin_fast.integrate
+        x = integ(self._x, self._u[0], self._u[1], self._q, self.dt, self.substeps)
+        if not all(math.isfinite(v) for v in x):
+            raise PlantDivergedError(f'non-finite plant state {x} at step {self._k + 1}')
+        self._x = list(x)
+        self._k += 1
+        self._apply_schedule()
+        return self.sample()
+
+    def _apply_schedule(self):
+        """Apply the configured step in dynamic pressure once t >= aero.step_time."""
+        step_time = self.params.aero.step_time
+        if step_time is not None and not self._q_stepped and self.time >= step_time - 1e-12:
+            self._q = self.params.aero.dynamic_pressure_after
+            self._q_stepped = True
+
+    def sample(self) -> PlantSample:
+        """Return the sample of the current step (state, loads, flags)."""
+        fm = self._fm
+        z, th, zd, thd, i_f, i_b = self._state_tuple()
+        q = self._q
+        if self.variant == 'nonlinear':
+            ld = fm.end_loads(z, th, zd, thd, i_f, i_b, q)
+            h = fm.half
+            ze1, ze5 = z + h * math.sin(th), z - h * math.sin(th)
+            hc = h * math.cos(th)
+            zd1, zd5 = zd + hc * thd, zd - hc * thd
+            f_f, f_b = ld.force_front, ld.force_rear
+            c_f, c_b = ld.contact_front, ld.contact_rear
+            in_f, in_b = ld.in_contact_front, ld.in_contact_rear
+            lift, moment = ld.aero_lift, ld.aero_moment
+        else:
+            lf = self._lin_fast
+            lin = self._lin
+            d = self._x
+            ze1, zd1 = lf.x_op[0] + d[0], lf.x_op[1] + d[1]
+            ze5, zd5 = lf.x_op[3] + d[3], lf.x_op[4] + d[4]
+            f_op = lin.equilibrium.forces
+            f_f = float(f_op[0]) + lin.k_fi * d[2] + lin.k_fz * d[0]   # Eq. 9
+            f_b = float(f_op[1]) + lin.k_bi * d[5] + lin.k_bz * d[3]   # Eq. 10
+            c_f, in_f = fm._contact(ze1, zd1)
+            c_b, in_b = fm._contact(ze5, zd5)
+            lift, moment = lf.aero(th, q)
+        lim = fm.i_max * (1.0 - 1e-12)
+        return PlantSample(
+            time=self.time, step=self._k, variant=self.variant,
+            z_cm=z, pitch=th, z_cm_rate=zd, pitch_rate=thd,
+            z_front=ze1, z_rear=ze5, z_front_rate=zd1, z_rear_rate=zd5,
+            current_front=i_f, current_rear=i_b,
+            voltage_front=self._u[0], voltage_rear=self._u[1],
+            force_front=f_f, force_rear=f_b,
+            contact_force_front=c_f, contact_force_rear=c_b,
+            aero_lift=lift, aero_pitching_moment=moment, dynamic_pressure=q,
+            contact_front=bool(in_f), contact_rear=bool(in_b),
+            voltage_saturated_front=self._sat[0], voltage_saturated_rear=self._sat[1],
+            current_limited_front=abs(i_f) >= lim, current_limited_rear=abs(i_b) >= lim,
+            commands_rejected=self._rejected,
+            state=np.array([z, th, zd, thd, i_f, i_b]))

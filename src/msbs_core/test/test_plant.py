@@ -1,0 +1,188 @@
+"""Tests of the stepped plant (msbs_core.plant): accuracy, stops, input handling."""
+
+import math
+
+from msbs_core.linearization import analytic_linear_model
+from msbs_core.params import load_params, override_params
+from msbs_core.physics import end_positions, state_derivative, xv_from_state
+from msbs_core.plant import Plant
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.linalg import expm, solve_continuous_are
+
+PARAMS = load_params()
+DT = PARAMS.timing.control_period
+STEPS_1S = int(round(1.0 / DT))
+REF = dict(method='DOP853', rtol=1e-10, atol=1e-13)
+
+
+def lqr_gain(lin):
+    """Return a stabilising state-feedback gain for the test (LQR on the linear model)."""
+    q = np.diag([1e6, 1.0, 0.0, 1e6, 1.0, 0.0])
+    r = np.eye(2)
+    p = solve_continuous_are(lin.A, lin.B, q, r)
+    return np.linalg.solve(r, lin.B.T @ p)
+
+
+def test_open_loop_until_contact_matches_dop853_within_a_micrometre():
+    plant = Plant(PARAMS)
+    x0 = plant.state
+    u = plant.sample().voltage_front
+    u_hold = np.array([u + 0.02, u])  # small front imbalance: diverges, then hits the stops
+    traj = [x0] + [plant.step(u_hold).state for _ in range(STEPS_1S)]
+    ref = solve_ivp(lambda t, x: state_derivative(x, u_hold, PARAMS), (0.0, STEPS_1S * DT), x0,
+                    t_eval=np.arange(STEPS_1S + 1) * DT, **REF)
+    assert ref.success
+    err = np.abs(end_positions(np.array(traj), PARAMS) - end_positions(ref.y.T, PARAMS))
+    ends = end_positions(np.array(traj), PARAMS)
+    assert np.any(ends > PARAMS.stops.z_max), 'the run must reach a stop'
+    assert np.max(err) < 1e-6
+
+
+def test_stabilised_run_matches_dop853_within_a_micrometre():
+    lin = analytic_linear_model(PARAMS)
+    gain = lqr_gain(lin)
+    v_max = PARAMS.coils.v_max
+
+    def control(x):
+        return np.clip(lin.u_op - gain @ (xv_from_state(x, PARAMS) - lin.x_op), -v_max, v_max)
+
+    plant = Plant(PARAMS, z_cm0=0.004, pitch0=math.radians(0.57))
+    x = plant.state
+    traj = [x]
+    ref = [x]
+    for _ in range(STEPS_1S):
+        traj.append(plant.step(control(traj[-1])).state)
+        u = control(ref[-1])
+        sol = solve_ivp(lambda t, y: state_derivative(y, u, PARAMS), (0.0, DT), ref[-1], **REF)
+        ref.append(sol.y[:, -1])
+    traj = np.array(traj)
+    err = np.abs(end_positions(traj, PARAMS) - end_positions(np.array(ref), PARAMS))
+    assert np.max(np.abs(end_positions(traj, PARAMS) - end_positions(traj[0], PARAMS))) > 1e-3
+    assert np.max(err) < 1e-6
+    assert np.max(np.abs(end_positions(traj[-1], PARAMS))) < 1e-5  # it did stabilise
+
+
+@pytest.mark.parametrize('variant', ['nonlinear', 'linear'])
+@pytest.mark.parametrize('volts', [20.0, -20.0, 500.0])
+def test_run_pushed_into_the_stops_reports_contact_and_stays_finite(variant, volts):
+    plant = Plant(PARAMS, variant=variant)
+    for _ in range(2000):
+        s = plant.step([volts, volts])
+        assert np.all(np.isfinite(s.state))
+    assert s.contact_front and s.contact_rear
+    assert s.voltage_saturated_front == (abs(volts) > PARAMS.coils.v_max)
+    stops = PARAMS.stops
+    if volts > 0:
+        assert s.current_limited_front and s.current_limited_rear
+        assert s.current_front == pytest.approx(PARAMS.coils.i_max)
+        assert s.contact_force_front < 0 and s.contact_force_rear < 0
+        assert abs(s.z_front - stops.z_max) < 1e-3
+    else:
+        # resting on the lower supports: the stops carry the weight
+        weight = PARAMS.model.mass * PARAMS.gravity
+        total = s.contact_force_front + s.contact_force_rear + s.force_front + s.force_rear
+        assert total == pytest.approx(weight, rel=1e-3)
+        assert abs(s.z_front - stops.z_min) < 1e-3
+
+
+@pytest.mark.parametrize('variant', ['nonlinear', 'linear'])
+def test_nan_command_is_rejected_and_previous_input_held(variant):
+    plant = Plant(PARAMS, variant=variant)
+    s = plant.step([3.0, 1.0])
+    for bad in ([math.nan, 1.0], [1.0, math.inf], None, 'x'):
+        s = plant.step(bad)
+        assert np.all(np.isfinite(s.state))
+        assert (s.voltage_front, s.voltage_rear) == (3.0, 1.0)
+    assert s.commands_rejected == 4 and plant.commands_rejected == 4
+    assert s.step == 5
+
+
+def test_step_advances_time_by_one_control_period():
+    plant = Plant(PARAMS)
+    assert plant.time == 0.0 and plant.step_index == 0
+    for k in range(1, 6):
+        s = plant.step([1.0, 1.0])
+        assert s.step == k and plant.step_index == k
+        assert s.time == pytest.approx(k * DT, abs=1e-15)
+
+
+def test_reset_restores_the_initial_conditions():
+    plant = Plant(PARAMS, pitch0=0.01)
+    s0 = plant.sample()
+    for _ in range(50):
+        plant.step([5.0, -5.0])
+    s = plant.reset()
+    assert s.step == 0 and np.array_equal(s.state, s0.state)
+    s = plant.reset(z_cm0=0.002, pitch0=0.0)
+    assert s.z_cm == 0.002 and s.pitch == 0.0
+
+
+def test_uncommanded_plant_starts_in_equilibrium():
+    plant = Plant(PARAMS, pitch0=math.radians(0.57))
+    s0 = plant.sample()
+    s = plant.step([s0.voltage_front, s0.voltage_rear])
+    assert abs(s.pitch - s0.pitch) < 1e-12 and abs(s.z_cm - s0.z_cm) < 1e-12
+
+
+def test_linear_variant_is_the_exact_zoh_discretisation_without_contact():
+    plant = Plant(PARAMS, variant='linear', z_cm0=0.001)
+    lin = plant.linear_model
+    n = lin.A.shape[0]
+    big = np.zeros((n + 2, n + 2))
+    big[:n, :n] = lin.A * DT
+    big[:n, n:] = lin.B * DT
+    phi = expm(big)
+    ad, bd = phi[:n, :n], phi[:n, n:]
+    gain = lqr_gain(lin)
+    x = xv_from_state(plant.state, PARAMS) * 0.0 + (plant_xv(plant) - lin.x_op)
+    for _ in range(400):
+        du = -gain @ x
+        x = ad @ x + bd @ du
+        s = plant.step(lin.u_op + du)
+        assert np.allclose(plant_xv(plant) - lin.x_op, x, rtol=0, atol=1e-9)
+    assert not s.contact_front
+
+
+def plant_xv(plant):
+    """Return X_v of a plant sample with the small-angle kinematics of Eq. 14."""
+    s = plant.sample()
+    return np.array([s.z_front, s.z_front_rate, s.current_front,
+                     s.z_rear, s.z_rear_rate, s.current_rear])
+
+
+def test_linear_and_nonlinear_variants_agree_for_small_motion():
+    lin = analytic_linear_model(PARAMS)
+    gain = lqr_gain(lin)
+    runs = {}
+    for variant in ('nonlinear', 'linear'):
+        plant = Plant(PARAMS, variant=variant, z_cm0=1e-4)
+        ends = []
+        for _ in range(200):
+            s = plant.sample()
+            xv = np.array([s.z_front, s.z_front_rate, s.current_front,
+                           s.z_rear, s.z_rear_rate, s.current_rear])
+            plant.step(lin.u_op - gain @ (xv - lin.x_op))
+            ends.append([s.z_front, s.z_rear])
+        runs[variant] = np.array(ends)
+    assert np.max(np.abs(runs['nonlinear'] - runs['linear'])) < 2e-6  # of a 100 um motion
+
+
+def test_dynamic_pressure_steps_at_the_configured_time():
+    p = override_params(PARAMS, {'aero.step_time': 0.01, 'aero.dynamic_pressure_after': 3000.0})
+    plant = Plant(p)
+    qs = [plant.step([1.0, 1.0]).dynamic_pressure for _ in range(40)]
+    assert qs[18] == 0.0 and qs[19] == 3000.0  # step applied over [0.01, 0.0105]
+    s = plant.sample()
+    assert s.aero_lift == pytest.approx(3000.0 * p.aero.reference_area
+                                        * (p.aero.cl0 + p.aero.cl_alpha * s.pitch))
+    plant.set_dynamic_pressure(1000.0)
+    assert plant.step([1.0, 1.0]).dynamic_pressure == 1000.0
+    with pytest.raises(ValueError):
+        plant.set_dynamic_pressure(-1.0)
+
+
+def test_unknown_variant_is_rejected():
+    with pytest.raises(ValueError, match='variant'):
+        Plant(PARAMS, variant='quadratic')

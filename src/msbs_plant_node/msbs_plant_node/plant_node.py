@@ -1,0 +1,358 @@
+"""
+Plant node: integrates the msbs_core plant and publishes truth, clean measurements and /clock.
+
+Thin ROS shell around :class:`msbs_core.plant.Plant`. Two modes (parameter ``mode``):
+
+* ``lockstep`` (default): publish step k; integrate to k+1 only when the command with
+  ``step == k`` arrives, then publish k+1 from the command callback. Until the first command
+  arrives, step 0 is re-published every ``republish_period`` (same stamp and step; time does
+  not advance). After ``max_steps`` steps (0 = unlimited) the plant stops advancing.
+* ``realtime``: a wall-clock timer at the control rate integrates with the latest command. A
+  command older than ``command_timeout`` at a tick is counted in ``commands_missed`` (the last
+  command is held); after ``failsafe_timeout`` without a command the fail-safe output (0 V on
+  both pairs: the coils de-energise and the model settles on its lower stops) applies and
+  ``failsafe_active`` is set, until a command arrives again.
+
+Non-finite commands, or commands beyond +-``command_reject_voltage``, are rejected (the
+previous command is held, ``commands_rejected`` counts them, one log line per burst).
+"""
+
+import math
+
+from msbs_core.params import default_params_path, load_params
+from msbs_core.plant import Plant, VARIANTS
+from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
+from rcl_interfaces.msg import (
+    FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
+
+__all__ = ['PlantNode', 'main', 'stamp_from_step']
+
+MODES = ('lockstep', 'realtime')
+QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                 depth=100)
+
+
+def stamp_from_step(step: int, period_ns: int):
+    """
+    Return (sec, nanosec) of step k in simulated time, t = k dt, in exact integer arithmetic.
+
+    Parameters
+    ----------
+    step : int
+        Step index k.
+    period_ns : int
+        Control period [ns].
+
+    Returns
+    -------
+    tuple of int
+
+    """
+    total = int(step) * int(period_ns)
+    return total // 1_000_000_000, total % 1_000_000_000
+
+
+def _float_descriptor(description, lo, hi, *, read_only=False):
+    return ParameterDescriptor(
+        type=ParameterType.PARAMETER_DOUBLE, description=description, read_only=read_only,
+        floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)])
+
+
+class PlantNode(Node):
+    """ROS node wrapping :class:`msbs_core.plant.Plant` (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        """Declare parameters, load the parameter YAML, build the plant and the interfaces."""
+        super().__init__('plant_node', **kwargs)
+        self.declare_parameter('params_file', '', ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING, read_only=True,
+            description='parameter YAML (msbs_core format); empty = the package data file'))
+        self.declare_parameter('variant', 'nonlinear', ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING,
+            description='plant variant: nonlinear | linear (applied at reset)'))
+        self.declare_parameter('mode', 'lockstep', ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING, read_only=True,
+            description='lockstep (advance on the command of the current step) | realtime'))
+        self.declare_parameter('initial_z_cm', 0.0, _float_descriptor(
+            'initial centre-of-mass height [m] (applied at reset)', -0.015, 0.015))
+        self.declare_parameter('initial_pitch_deg', 0.0, _float_descriptor(
+            'initial pitch [deg], nose up positive (applied at reset)', -4.0, 4.0))
+        self.declare_parameter('dynamic_pressure', -1.0, _float_descriptor(
+            'aerodynamic dynamic pressure [Pa], applied live; -1 = from the parameter YAML',
+            -1.0, 1.0e5))
+        self.declare_parameter('command_timeout', 0.002, _float_descriptor(
+            'realtime: a command older than this at a tick is counted missed [s]', 1e-4, 10.0))
+        self.declare_parameter('failsafe_timeout', 0.05, _float_descriptor(
+            'realtime: without a command for this long the fail-safe (0 V) applies [s]',
+            1e-4, 60.0))
+        self.declare_parameter('republish_period', 0.2, _float_descriptor(
+            'lockstep: re-publication period of step 0 until the first command [s] (wall)',
+            0.01, 10.0))
+        self.declare_parameter('command_reject_voltage', 1000.0, _float_descriptor(
+            'commands with |u| above this are rejected as out of range [V] (below it, the '
+            'plant saturates at v_max)', 1.0, 1.0e6))
+        self.declare_parameter('max_steps', 0, ParameterDescriptor(
+            type=ParameterType.PARAMETER_INTEGER,
+            description='stop advancing after this many steps (0 = unlimited)',
+            integer_range=[IntegerRange(from_value=0, to_value=2 ** 31 - 1, step=1)]))
+
+        path = self.get_parameter('params_file').value or str(default_params_path())
+        self.params = load_params(path)
+        self.mode = self.get_parameter('mode').value
+        if self.mode not in MODES:
+            raise ValueError(f'mode must be one of {MODES}, got {self.mode!r}')
+        variant = self.get_parameter('variant').value
+        if variant not in VARIANTS:
+            raise ValueError(f'variant must be one of {VARIANTS}, got {variant!r}')
+        self.period_ns = int(round(self.params.timing.control_period * 1e9))
+        self._cfg = {}
+        for name in ('variant', 'initial_z_cm', 'initial_pitch_deg', 'dynamic_pressure',
+                     'command_timeout', 'failsafe_timeout', 'republish_period',
+                     'command_reject_voltage', 'max_steps'):
+            self._cfg[name] = self.get_parameter(name).value
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+
+        self.commands_missed = 0
+        self.commands_rejected = 0
+        self.failsafe_active = False
+        self._rejecting = False
+        self._stopped_logged = False
+        self._plant = None
+        self._build_plant()
+
+        self.clock_pub = self.create_publisher(Clock, '/clock', QOS)
+        self.truth_pub = self.create_publisher(PlantTruth, 'msbs/plant/truth', QOS)
+        self.meas_pub = self.create_publisher(Measurement, 'msbs/plant/measurement', QOS)
+        self.create_subscription(VoltageCommand, 'msbs/controller/command', self._on_command,
+                                 QOS)
+        self.create_service(Trigger, 'msbs/plant/reset', self._on_reset)
+
+        self._latest_command = None
+        self._latest_command_time = None
+        self._waiting_first = True
+        if self.mode == 'lockstep':
+            self._republish_timer = self.create_timer(self._cfg['republish_period'],
+                                                      self._republish)
+        else:
+            self._start_time = self._wall()
+            self.create_timer(self.params.timing.control_period, self._tick)
+        self._publish(self._plant.sample())
+        self.get_logger().info(
+            f'plant_node: {self.mode}, variant {self._plant.variant}, dt '
+            f'{self.params.timing.control_period} s, parameters {path}')
+
+    # ------------------------------------------------------------------ helpers
+    def _wall(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _build_plant(self):
+        q = self._cfg['dynamic_pressure']
+        self._plant = Plant(self.params, variant=self._cfg['variant'],
+                            z_cm0=self._cfg['initial_z_cm'],
+                            pitch0=math.radians(self._cfg['initial_pitch_deg']),
+                            dynamic_pressure=None if q < 0.0 else q)
+
+    @property
+    def plant(self) -> Plant:
+        """Return the wrapped plant."""
+        return self._plant
+
+    def _validate_parameters(self, parameters):
+        for p in parameters:
+            if p.name == 'variant' and p.value not in VARIANTS:
+                return SetParametersResult(
+                    successful=False, reason=f'variant must be one of {VARIANTS}')
+            if p.name in ('initial_z_cm', 'initial_pitch_deg', 'dynamic_pressure',
+                          'command_timeout', 'failsafe_timeout', 'republish_period',
+                          'command_reject_voltage'):
+                if p.type_ not in (p.Type.DOUBLE, p.Type.INTEGER) or \
+                        not math.isfinite(float(p.value)):
+                    return SetParametersResult(successful=False,
+                                               reason=f'{p.name} must be a finite number')
+            if p.name == 'initial_z_cm' or p.name == 'initial_pitch_deg':
+                z0 = p.value if p.name == 'initial_z_cm' else self._cfg['initial_z_cm']
+                th = p.value if p.name == 'initial_pitch_deg' else self._cfg['initial_pitch_deg']
+                half = 0.5 * self.params.model.magnet_length
+                ends = (z0 + half * math.sin(math.radians(th)),
+                        z0 - half * math.sin(math.radians(th)))
+                s = self.params.stops
+                if not all(s.z_min <= e <= s.z_max for e in ends):
+                    return SetParametersResult(
+                        successful=False,
+                        reason=f'initial pose puts an end outside the stops {ends}')
+            if p.name == 'dynamic_pressure' and p.value < 0.0 and p.value != -1.0:
+                return SetParametersResult(successful=False,
+                                           reason='dynamic_pressure must be >= 0 (or -1)')
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters):
+        for p in parameters:
+            if p.name not in self._cfg:
+                continue
+            self._cfg[p.name] = p.value
+            if p.name == 'dynamic_pressure':
+                q = self.params.aero.dynamic_pressure if p.value < 0.0 else p.value
+                self._plant.set_dynamic_pressure(float(q))
+                self.get_logger().info(f'dynamic pressure set to {q} Pa')
+            elif p.name in ('variant', 'initial_z_cm', 'initial_pitch_deg'):
+                self.get_logger().info(f'{p.name} = {p.value} (applies at the next reset)')
+
+    def _publish(self, s):
+        clock = Clock()
+        sec, nsec = stamp_from_step(s.step, self.period_ns)
+        clock.clock.sec = sec
+        clock.clock.nanosec = nsec
+        self.clock_pub.publish(clock)
+
+        t = PlantTruth()
+        t.header.stamp = clock.clock
+        t.step = s.step
+        t.variant = s.variant
+        for name in ('z_cm', 'pitch', 'z_cm_rate', 'pitch_rate', 'z_front', 'z_rear',
+                     'z_front_rate', 'z_rear_rate', 'current_front', 'current_rear',
+                     'voltage_front', 'voltage_rear', 'force_front', 'force_rear',
+                     'contact_force_front', 'contact_force_rear', 'aero_lift',
+                     'aero_pitching_moment', 'dynamic_pressure'):
+            setattr(t, name, float(getattr(s, name)))
+        for name in ('contact_front', 'contact_rear', 'voltage_saturated_front',
+                     'voltage_saturated_rear', 'current_limited_front', 'current_limited_rear'):
+            setattr(t, name, bool(getattr(s, name)))
+        t.commands_missed = self.commands_missed
+        t.commands_rejected = self.commands_rejected + s.commands_rejected
+        t.failsafe_active = self.failsafe_active
+        self.truth_pub.publish(t)
+
+        m = Measurement()
+        m.header.stamp = clock.clock
+        m.step = s.step
+        m.z_front = float(s.z_front)
+        m.z_rear = float(s.z_rear)
+        m.current_front = float(s.current_front)
+        m.current_rear = float(s.current_rear)
+        m.z_front_valid = m.z_rear_valid = True
+        m.current_front_valid = m.current_rear_valid = True
+        self.meas_pub.publish(m)
+
+    def _checked_voltages(self, msg):
+        """Return the command's voltages, or None (counted, logged once per burst)."""
+        u = (msg.voltage_front, msg.voltage_rear)
+        limit = self._cfg['command_reject_voltage']
+        if all(math.isfinite(v) and abs(v) <= limit for v in u):
+            if self._rejecting:
+                self.get_logger().info('valid commands again')
+            self._rejecting = False
+            return u
+        self.commands_rejected += 1
+        if not self._rejecting:
+            self.get_logger().warning(
+                f'rejecting command {u} of step {msg.step} (non-finite or |u| > {limit} V); '
+                'holding the previous command')
+        self._rejecting = True
+        return None
+
+    def _limit_reached(self) -> bool:
+        max_steps = self._cfg['max_steps']
+        if max_steps and self._plant.step_index >= max_steps:
+            if not self._stopped_logged:
+                self.get_logger().info(f'max_steps = {max_steps} reached; plant stopped')
+                self._stopped_logged = True
+            return True
+        return False
+
+    def _held_voltages(self):
+        s = self._plant.sample()
+        return s.voltage_front, s.voltage_rear
+
+    # ------------------------------------------------------------------ callbacks
+    def _on_command(self, msg):
+        if self.mode == 'realtime':
+            u = self._checked_voltages(msg)
+            if u is not None:
+                self._latest_command = u
+            self._latest_command_time = self._wall()
+            return
+        k = self._plant.step_index
+        if msg.step != k:
+            self.get_logger().debug(f'ignoring command for step {msg.step} (at step {k})')
+            return
+        if self._limit_reached():
+            return
+        self._waiting_first = False
+        u = self._checked_voltages(msg)
+        if u is None:
+            u = self._held_voltages()
+        self._publish(self._plant.step(u))
+
+    def _republish(self):
+        if self._waiting_first:
+            self._publish(self._plant.sample())
+
+    def _tick(self):
+        if self._limit_reached():
+            return
+        now = self._wall()
+        last = self._latest_command_time
+        age = now - (last if last is not None else self._start_time)
+        if age > self._cfg['failsafe_timeout']:
+            if not self.failsafe_active:
+                self.get_logger().warning(
+                    f'no command for {age:.3f} s: fail-safe output 0 V on both pairs')
+            self.failsafe_active = True
+            u = (0.0, 0.0)
+        else:
+            if self.failsafe_active:
+                self.get_logger().info('commands again: fail-safe cleared')
+            self.failsafe_active = False
+            if age > self._cfg['command_timeout']:
+                self.commands_missed += 1
+            u = self._latest_command if self._latest_command is not None \
+                else self._held_voltages()
+        self._publish(self._plant.step(u))
+
+    def _on_reset(self, request, response):
+        del request
+        try:
+            self._build_plant()
+        except ValueError as exc:
+            response.success = False
+            response.message = f'reset failed: {exc}'
+            return response
+        self._waiting_first = True
+        self._stopped_logged = False
+        self.failsafe_active = False
+        self._latest_command = None
+        self._latest_command_time = None
+        if self.mode == 'realtime':
+            self._start_time = self._wall()
+        self._publish(self._plant.sample())
+        response.success = True
+        response.message = (f'reset to z_cm={self._cfg["initial_z_cm"]} m, pitch='
+                            f'{self._cfg["initial_pitch_deg"]} deg, variant '
+                            f'{self._plant.variant}')
+        return response
+
+
+def main(args=None):
+    """Run the plant node."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = PlantNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
