@@ -108,7 +108,8 @@ def load_claims(path) -> List[Claim]:
 def _matches(row: Mapping, claim: Claim) -> bool:
     if claim.scenario not in (row.get('scenario'), row.get('run')):
         return False
-    if claim.strategy is not None and row.get('strategy') != claim.strategy:
+    if claim.strategy is not None and claim.strategy not in (row.get('strategy'),
+                                                             row.get('label')):
         return False
     return claim.segment is None or row.get('segment') == claim.segment
 

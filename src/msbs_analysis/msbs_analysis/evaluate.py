@@ -106,7 +106,8 @@ def segment_metrics(run: Run, segment: Segment, options: MetricOptions = MetricO
         z_cm = 0.5 * (data['z_front'] + data['z_rear'])
     row: Dict[str, object] = {
         'run': run.name, 'scenario': run.scenario, 'segment': segment.index,
-        'strategy': segment.strategy, 'source': source, 't_start': segment.t_start,
+        'strategy': segment.strategy, 'label': segment.label or segment.strategy,
+        'source': source, 't_start': segment.t_start,
         't_end': segment.t_end, 'duration': segment.duration, 'samples': len(data)}
     if len(data) < 2:
         return row

@@ -28,7 +28,7 @@ __all__ = ['BalanceConfig', 'Report', 'SUMMARY_COLUMNS', 'format_value', 'summar
 
 #: Columns of the summary table (CLI and report), in order.
 SUMMARY_COLUMNS = (
-    'run', 'segment', 'strategy', 'duration', 'steady_state_error_front',
+    'run', 'segment', 'label', 'strategy', 'duration', 'steady_state_error_front',
     'steady_state_error_rear', 'peak_front', 'peak_rear', 'vibration_frequency_front',
     'vibration_amplitude_front', 'phase_difference', 'antiphase_index', 'pitch_amplitude_deg',
     'pitch_overshoot', 'settling_time_front', 'rms_error_front', 'rms_voltage_front',

@@ -1,6 +1,14 @@
-"""Split a run into strategy segments at the strategy switches of the controller status."""
+"""
+Split a run into strategy segments.
+
+When the bag carries the runner's segment plan (custom metadata ``segments``: label, strategy,
+start, duration of each segment) the plan gives the boundaries, so two segments of the same
+strategy (e.g. exact vs mismatched model) stay apart; otherwise the run is split at the
+strategy switches of the controller status.
+"""
 
 from dataclasses import dataclass
+import json
 from typing import List
 
 import numpy as np
@@ -31,6 +39,8 @@ class Segment:
         Stamp of the first status of the next segment, or of the run's last sample [s].
     last : bool
         This is the run's last segment (its end is inclusive).
+    label : str
+        Name of the segment in the runner's plan (the strategy when there is no plan).
 
     """
 
@@ -39,6 +49,7 @@ class Segment:
     t_start: float
     t_end: float
     last: bool
+    label: str = ''
 
     @property
     def duration(self) -> float:
@@ -70,6 +81,14 @@ def split_segments(run: Run) -> List[Segment]:
     """
     main = _main_series(run)
     t_end = float(main.t[-1])
+    plan = run.metadata.get('segments')
+    if plan:
+        entries = json.loads(plan)
+        return [Segment(i, str(e['strategy']), float(e['start']),
+                        t_end if i == len(entries) - 1
+                        else float(e['start']) + float(e['duration']),
+                        i == len(entries) - 1, str(e.get('label') or e['strategy']))
+                for i, e in enumerate(entries)]
     if run.status is None or len(run.status) == 0:
         return [Segment(0, 'unknown', float(main.t[0]), t_end, True)]
     starts = [(float(run.status.t[0]), str(run.status['strategy'][0]))]
@@ -78,7 +97,7 @@ def split_segments(run: Run) -> List[Segment]:
     for i, (t0, strategy) in enumerate(starts):
         last = i == len(starts) - 1
         t1 = t_end if last else starts[i + 1][0]
-        segments.append(Segment(i, strategy, t0, max(t1, t0), last))
+        segments.append(Segment(i, strategy, t0, max(t1, t0), last, strategy))
     return segments
 
 

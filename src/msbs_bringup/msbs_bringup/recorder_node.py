@@ -109,6 +109,8 @@ class RecorderNode(Node):
                              if spec.qos == 'graph']
         self._write_provenance(scenario)
 
+        self._last_raw = {}
+        self.repeats_dropped = 0
         self._subscriptions_by_topic = {}
         for name, spec in topics.items():
             qos = qos_profile_parameter_events if spec.qos == 'parameter_events' else GRAPH_QOS
@@ -136,6 +138,9 @@ class RecorderNode(Node):
         self.declare_parameter(
             'output_dir', '', text('bag directory to create (must not exist); empty: '
                                    'bags/<scenario>_<date>_<time>'))
+        self.declare_parameter(
+            'segments', '', text('segment plan of the run as JSON (list of {label, strategy, '
+                                 'start [s], duration [s], reset}); stored in the bag'))
         self.declare_parameter(
             'msg_dir', '', text('directory of the msbs_interfaces .msg files; empty: '
                                 'share/msbs_interfaces/msg of the installed package'))
@@ -171,12 +176,22 @@ class RecorderNode(Node):
         if params_file:
             shutil.copyfile(params_file, self._output / 'params.yaml')
             self._bag.set_custom_data('params_copy', 'params.yaml')
+        segments = self.get_parameter('segments').value
+        if segments:
+            self._bag.set_custom_data('segments', segments)
         self._bag.set_custom_data('recorder_started', datetime.now().isoformat())
 
     def _make_callback(self, topic, spec):
         is_status = spec.msgtype == _STATUS_TYPE
 
         def callback(data):
+            # A lockstep plant re-publishes the step it waits on (start-up, restart of the
+            # loop nodes at a segment boundary): a byte-identical repeat of the previous
+            # message of a topic carries nothing new and is not recorded again.
+            if data == self._last_raw.get(topic):
+                self.repeats_dropped += 1
+                return
+            self._last_raw[topic] = data
             if spec.stamp == 'receive':
                 stamp = self._sim_now_ns
             else:
@@ -213,6 +228,7 @@ class RecorderNode(Node):
         bag, self._bag = self._bag, None
         bag.set_custom_data('strategy_timeline', timeline_json(self._timeline.as_dicts()))
         bag.set_custom_data('message_counts', json.dumps(bag.counts(), sort_keys=True))
+        bag.set_custom_data('repeats_dropped', str(self.repeats_dropped))
         bag.close()
         print(f'recorder: closed {bag.path}', flush=True)
         for name, count in bag.counts().items():

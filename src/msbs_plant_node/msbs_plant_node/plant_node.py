@@ -6,7 +6,13 @@ Thin ROS shell around :class:`msbs_core.plant.Plant`. Two modes (parameter ``mod
 * ``lockstep`` (default): publish step k; integrate to k+1 only when the command with
   ``step == k`` arrives, then publish k+1 from the command callback. Until the first command
   arrives, step 0 is re-published every ``republish_period`` (same stamp and step; time does
-  not advance). After ``max_steps`` steps (0 = unlimited) the plant stops advancing.
+  not advance). ``start_step`` (read-only) is the index of the first step, so a plant started
+  in the middle of a run continues its simulated time. ``max_steps`` (0 = unlimited, settable
+  live) pauses the plant at that absolute step: it integrates to step ``max_steps`` and
+  publishes its ``/clock`` (time has advanced; a watcher of ``/clock`` knows the plant is there
+  and that the command of the step before was applied), but withholds that step's truth and
+  measurement until ``max_steps`` is raised. A runner can therefore change parameters of any
+  node at an exact step (msbs_bringup.run_scenarios), and a run reproduces exactly.
 * ``realtime``: a wall-clock timer at the control rate integrates with the latest command. A
   command older than ``command_timeout`` at a tick is counted in ``commands_missed`` (the last
   command is held); after ``failsafe_timeout`` without a command the fail-safe output (0 V on
@@ -19,6 +25,7 @@ previous command is held, ``commands_rejected`` counts them, one log line per bu
 
 import math
 
+from msbs_core.environment import apply_ros_defaults
 from msbs_core.params import default_params_path, load_params
 from msbs_core.plant import Plant, VARIANTS
 from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
@@ -99,7 +106,12 @@ class PlantNode(Node):
             'plant saturates at v_max)', 1.0, 1.0e6))
         self.declare_parameter('max_steps', 0, ParameterDescriptor(
             type=ParameterType.PARAMETER_INTEGER,
-            description='stop advancing after this many steps (0 = unlimited)',
+            description='pause at this absolute step: integrate to it, publish its /clock, '
+                        'withhold its truth and measurement until raised (0 = unlimited)',
+            integer_range=[IntegerRange(from_value=0, to_value=2 ** 31 - 1, step=1)]))
+        self.declare_parameter('start_step', 0, ParameterDescriptor(
+            type=ParameterType.PARAMETER_INTEGER, read_only=True,
+            description='index of the first step; simulated time starts at start_step * dt',
             integer_range=[IntegerRange(from_value=0, to_value=2 ** 31 - 1, step=1)]))
 
         path = self.get_parameter('params_file').value or str(default_params_path())
@@ -111,6 +123,8 @@ class PlantNode(Node):
         if variant not in VARIANTS:
             raise ValueError(f'variant must be one of {VARIANTS}, got {variant!r}')
         self.period_ns = int(round(self.params.timing.control_period * 1e9))
+        self._step0 = int(self.get_parameter('start_step').value)
+        self._withheld = None
         self._cfg = {}
         for name in ('variant', 'initial_z_cm', 'initial_pitch_deg', 'dynamic_pressure',
                      'command_timeout', 'failsafe_timeout', 'republish_period',
@@ -197,23 +211,36 @@ class PlantNode(Node):
             if p.name not in self._cfg:
                 continue
             self._cfg[p.name] = p.value
-            if p.name == 'dynamic_pressure':
+            if p.name == 'max_steps':
+                self._release_withheld()
+            elif p.name == 'dynamic_pressure':
                 q = self.params.aero.dynamic_pressure if p.value < 0.0 else p.value
                 self._plant.set_dynamic_pressure(float(q))
                 self.get_logger().info(f'dynamic pressure set to {q} Pa')
             elif p.name in ('variant', 'initial_z_cm', 'initial_pitch_deg'):
                 self.get_logger().info(f'{p.name} = {p.value} (applies at the next reset)')
 
-    def _publish(self, s):
+    def _publish(self, s, clock_only_if_paused=False):
         clock = Clock()
-        sec, nsec = stamp_from_step(s.step, self.period_ns)
+        step = s.step + self._step0
+        sec, nsec = stamp_from_step(step, self.period_ns)
         clock.clock.sec = sec
         clock.clock.nanosec = nsec
+        if not clock_only_if_paused:
+            self._withheld = None
         self.clock_pub.publish(clock)
+        if clock_only_if_paused and self._paused_at(step):
+            self._withheld = (s, clock)
+            self._log_pause(step)
+            return
+        self._publish_state(s, clock)
+
+    def _publish_state(self, s, clock):
+        step = s.step + self._step0
 
         t = PlantTruth()
         t.header.stamp = clock.clock
-        t.step = s.step
+        t.step = step
         t.variant = s.variant
         for name in ('z_cm', 'pitch', 'z_cm_rate', 'pitch_rate', 'z_front', 'z_rear',
                      'z_front_rate', 'z_rear_rate', 'current_front', 'current_rear',
@@ -231,7 +258,7 @@ class PlantNode(Node):
 
         m = Measurement()
         m.header.stamp = clock.clock
-        m.step = s.step
+        m.step = step
         m.z_front = float(s.z_front)
         m.z_rear = float(s.z_rear)
         m.current_front = float(s.current_front)
@@ -257,14 +284,31 @@ class PlantNode(Node):
         self._rejecting = True
         return None
 
-    def _limit_reached(self) -> bool:
+    def _paused_at(self, step: int) -> bool:
         max_steps = self._cfg['max_steps']
-        if max_steps and self._plant.step_index >= max_steps:
-            if not self._stopped_logged:
-                self.get_logger().info(f'max_steps = {max_steps} reached; plant stopped')
-                self._stopped_logged = True
+        return bool(max_steps) and step >= max_steps
+
+    def _log_pause(self, step):
+        if not self._stopped_logged:
+            self.get_logger().info(f'paused at step {step} (max_steps = {self._cfg["max_steps"]})')
+            self._stopped_logged = True
+
+    def _limit_reached(self) -> bool:
+        step = self._plant.step_index + self._step0
+        if self._paused_at(step):
+            self._log_pause(step)
             return True
         return False
+
+    def _release_withheld(self):
+        """Publish the truth and measurement held back at a pause, once max_steps allows."""
+        if self._withheld is None:
+            return
+        s, clock = self._withheld
+        if not self._paused_at(s.step + self._step0):
+            self._withheld = None
+            self._stopped_logged = False
+            self._publish_state(s, clock)
 
     def _held_voltages(self):
         s = self._plant.sample()
@@ -278,7 +322,7 @@ class PlantNode(Node):
                 self._latest_command = u
             self._latest_command_time = self._wall()
             return
-        k = self._plant.step_index
+        k = self._plant.step_index + self._step0
         if msg.step != k:
             self.get_logger().debug(f'ignoring command for step {msg.step} (at step {k})')
             return
@@ -288,7 +332,7 @@ class PlantNode(Node):
         u = self._checked_voltages(msg)
         if u is None:
             u = self._held_voltages()
-        self._publish(self._plant.step(u))
+        self._publish(self._plant.step(u), clock_only_if_paused=True)
 
     def _republish(self):
         if self._waiting_first:
@@ -314,7 +358,7 @@ class PlantNode(Node):
                 self.commands_missed += 1
             u = self._latest_command if self._latest_command is not None \
                 else self._held_voltages()
-        self._publish(self._plant.step(u))
+        self._publish(self._plant.step(u), clock_only_if_paused=True)
 
     def _on_reset(self, request, response):
         del request
@@ -341,6 +385,7 @@ class PlantNode(Node):
 
 def main(args=None):
     """Run the plant node."""
+    apply_ros_defaults()
     rclpy.init(args=args)
     node = None
     try:

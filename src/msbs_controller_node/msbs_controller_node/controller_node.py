@@ -1,0 +1,284 @@
+"""
+Controller node: sensor measurements in, coil voltage commands and controller status out.
+
+Thin ROS shell around :class:`msbs_core.control.controller.Controller`. Subscribes
+``msbs/sensor/measurement`` and, from the subscription callback (lockstep: one command per
+measurement), publishes ``msbs/controller/command`` with the stamp and step of the measurement
+it answers, and ``msbs/controller/status``. A repeated step (the plant re-publishes step 0 at
+start-up) is answered with the same command without advancing the controller; a step that goes
+backwards (plant reset) restarts the controller.
+
+Parameters (all validated in the on-set callback, applied in the post-set callback):
+``strategy`` (pid | feedback_decoupling | geometric), the gains ``pid.*``, ``geometric.*``,
+``feedback_decoupling.*``, ``current_loop.*``, ``setpoint.front`` / ``setpoint.rear`` [m],
+``max_measurement_age`` [s]; read-only: ``params_file``, ``model_mismatch.*`` (factors on the
+controller's model), ``estimator.*``. See ``docs/control.md``.
+"""
+
+import math
+
+from msbs_core.control import STRATEGIES
+from msbs_core.control.controller import (
+    Controller, ControllerStepError, EstimatorSettings, SetpointError)
+from msbs_core.control.gains import ANTI_WINDUP_STRATEGIES, default_gains, GainError
+from msbs_core.params import default_params_path, load_params
+from msbs_interfaces.msg import ControllerStatus, Measurement, VoltageCommand
+from rcl_interfaces.msg import (
+    FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+__all__ = ['ControllerNode', 'main']
+
+QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                 depth=100)
+MISMATCH_NAMES = ('mass', 'inertia', 'stiffness', 'current_gain', 'resistance', 'inductance')
+GAIN_GROUPS = ('pid', 'geometric', 'feedback_decoupling', 'current_loop')
+
+_GAIN_TEXT = {
+    'pid': 'per-end PID (Eq. 38/39), current-deviation demand per m of error',
+    'geometric': 'geometric strategy PIDs on z_c [A/m] and theta [A/rad] (Eq. 35/36)',
+    'feedback_decoupling': 'nominal controller of the decoupled 1/s^3 channels (Eq. 29)',
+    'current_loop': 'inner PI current loop',
+}
+_UNITS = {
+    'kp': 'proportional gain', 'ki': 'integral gain', 'kd': 'derivative gain',
+    'n': 'derivative filter coefficient N [rad/s]', 'kdd': 'acceleration gain [1/s]',
+    'bandwidth': 'closed-loop bandwidth [Hz]',
+    'tracking_time_constant': 'back-calculation tracking time constant [s] (0 = default)',
+}
+
+
+def _float_descriptor(description, lo, hi, *, read_only=False):
+    return ParameterDescriptor(
+        type=ParameterType.PARAMETER_DOUBLE, description=description, read_only=read_only,
+        floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)])
+
+
+def _seconds(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def _stamp_from_seconds(msg, seconds: float):
+    total = max(0, int(round(seconds * 1e9)))
+    msg.sec, msg.nanosec = total // 1_000_000_000, total % 1_000_000_000
+    return msg
+
+
+class ControllerNode(Node):
+    """ROS node wrapping :class:`msbs_core.control.controller.Controller`."""
+
+    def __init__(self, **kwargs):
+        """Declare the parameters, build the controller, create the topics."""
+        super().__init__('controller_node', **kwargs)
+        self.declare_parameter('params_file', '', ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING, read_only=True,
+            description='parameter YAML of the controller model (empty: package default)'))
+        self.declare_parameter('strategy', 'pid', ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING,
+            description='control strategy: ' + ' | '.join(STRATEGIES)))
+        for name in MISMATCH_NAMES:
+            self.declare_parameter(f'model_mismatch.{name}', 1.0, _float_descriptor(
+                f'factor on the controller model {name} (1 = the plant value)', 0.1, 10.0,
+                read_only=True))
+        settings = EstimatorSettings()
+        self.declare_parameter('estimator.latency_steps', settings.latency_steps,
+                               ParameterDescriptor(
+                                   type=ParameterType.PARAMETER_INTEGER, read_only=True,
+                                   description='measurement latency assumed [control periods]',
+                                   integer_range=[IntegerRange(from_value=0, to_value=100,
+                                                               step=1)]))
+        for name, unit in (('position_std', 'm'), ('current_std', 'A'),
+                           ('acceleration_std', 'm/s^2'), ('current_process_std', 'A')):
+            self.declare_parameter(f'estimator.{name}', float(getattr(settings, name)),
+                                   _float_descriptor(f'Kalman filter {name} [{unit}]', 1e-12,
+                                                     1e6, read_only=True))
+        self.declare_parameter('setpoint.front', 0.0, _float_descriptor(
+            'target height of the front end z_e1 [m]', -0.015, 0.015))
+        self.declare_parameter('setpoint.rear', 0.0, _float_descriptor(
+            'target height of the rear end z_e5 [m]', -0.015, 0.015))
+        self.declare_parameter('max_measurement_age', 0.005, _float_descriptor(
+            'fail-safe when no valid positions for longer than this [s]', 1e-4, 10.0))
+        for key, value in default_gains().to_flat().items():
+            group, name = key.split('.', 1)
+            text = f'{_GAIN_TEXT[group]}: {_UNITS.get(name.split("_")[0], name)}'
+            if isinstance(value, str):
+                self.declare_parameter(key, value, ParameterDescriptor(
+                    type=ParameterType.PARAMETER_STRING,
+                    description=f'{_GAIN_TEXT[group]}: anti-windup, one of '
+                                + ' | '.join(ANTI_WINDUP_STRATEGIES)))
+            else:
+                self.declare_parameter(key, float(value), _float_descriptor(text, 0.0, 1e12))
+        self._controller = self._build_controller()
+        self._switches_logged = 0
+        self._last_stamp = 0.0
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.command_pub = self.create_publisher(VoltageCommand, 'msbs/controller/command', QOS)
+        self.status_pub = self.create_publisher(ControllerStatus, 'msbs/controller/status', QOS)
+        self.create_subscription(Measurement, 'msbs/sensor/measurement', self._on_measurement,
+                                 QOS)
+        self.get_logger().info(f'controller ready, strategy {self._controller.strategy}')
+
+    # ------------------------------------------------------------------ build
+    def _value(self, name):
+        return self.get_parameter(name).value
+
+    def _gains_from_parameters(self, overrides=None):
+        gains = default_gains()
+        overrides = overrides or {}
+        for group in GAIN_GROUPS:
+            changes = {}
+            for key in gains.to_flat():
+                if key.startswith(group + '.'):
+                    changes[key.split('.', 1)[1]] = overrides.get(key, self._value(key))
+            gains = gains.with_strategy_gains(group, changes)
+        return gains
+
+    def _build_controller(self) -> Controller:
+        path = self._value('params_file') or str(default_params_path())
+        params = load_params(path)
+        factors = {name: self._value(f'model_mismatch.{name}') for name in MISMATCH_NAMES}
+        if any(value != 1.0 for value in factors.values()):
+            params = params.mismatched(**factors)
+            self.get_logger().info(f'controller model mismatched: {factors}')
+        settings = EstimatorSettings(
+            **{name: self._value(f'estimator.{name}') for name in EstimatorSettings._fields})
+        strategy = self._value('strategy')
+        if strategy not in STRATEGIES:
+            raise ValueError(f'strategy must be one of {STRATEGIES}, got {strategy!r}')
+        return Controller(
+            params, strategy=strategy, gains=self._gains_from_parameters(),
+            setpoints=(self._value('setpoint.front'), self._value('setpoint.rear')),
+            max_measurement_age=self._value('max_measurement_age'), estimator=settings)
+
+    # ------------------------------------------------------------------ parameters
+    def _validate_parameters(self, parameters):
+        """Reject invalid values (on-set callback); nothing is applied here."""
+        changes = {p.name: p.value for p in parameters}
+        if 'strategy' in changes and changes['strategy'] not in STRATEGIES:
+            return SetParametersResult(
+                successful=False,
+                reason=f'unknown strategy {changes["strategy"]!r}; valid values: '
+                       + ', '.join(STRATEGIES))
+        for name, value in changes.items():
+            if isinstance(value, float) and not math.isfinite(value):
+                return SetParametersResult(successful=False,
+                                           reason=f'{name} must be finite, got {value!r}')
+        try:
+            self._gains_from_parameters(changes)
+        except GainError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        if 'setpoint.front' in changes or 'setpoint.rear' in changes:
+            front = changes.get('setpoint.front', self._value('setpoint.front'))
+            rear = changes.get('setpoint.rear', self._value('setpoint.rear'))
+            if abs(front - rear) >= self._controller.length:
+                return SetParametersResult(successful=False,
+                                           reason=f'setpoints {(front, rear)} impossible')
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters):
+        """Apply accepted values (post-set callback)."""
+        names = {p.name for p in parameters}
+        ctrl = self._controller
+        if names & {key for key in default_gains().to_flat()}:
+            gains = self._gains_from_parameters()
+            for group in GAIN_GROUPS:
+                if any(name.startswith(group + '.') for name in names):
+                    ctrl.set_gains(group, **getattr(gains, group).__dict__)
+            self.get_logger().info(f'gains updated: {sorted(names)}')
+        if names & {'setpoint.front', 'setpoint.rear'}:
+            try:
+                ctrl.set_setpoints(self._value('setpoint.front'), self._value('setpoint.rear'))
+            except SetpointError as error:
+                self.get_logger().error(f'setpoints not applied: {error}')
+        if 'max_measurement_age' in names:
+            ctrl.set_max_measurement_age(self._value('max_measurement_age'))
+        if 'strategy' in names:
+            new = self._value('strategy')
+            old = ctrl.strategy
+            if ctrl.switch(new, self._last_stamp):
+                self.get_logger().info(
+                    f'strategy switch requested: {old} -> {new} (t = {self._last_stamp:.6f} s)')
+
+    # ------------------------------------------------------------------ loop
+    def _on_measurement(self, msg: Measurement):
+        """Answer one measurement with one command and one status (lockstep)."""
+        t = _seconds(msg.header.stamp)
+        self._last_stamp = t
+        now = None
+        if self.get_parameter('use_sim_time').value:
+            now = self.get_clock().now().nanoseconds * 1e-9
+        z = (msg.z_front, msg.z_rear)
+        i = (msg.current_front, msg.current_rear)
+        valid = (msg.z_front_valid, msg.z_rear_valid, msg.current_front_valid,
+                 msg.current_rear_valid)
+        try:
+            out = self._controller.update(msg.step, t, z, i, valid, now=now)
+        except ControllerStepError as error:
+            self.get_logger().warn(f'{error}: the plant restarted, restarting the controller')
+            self._controller = self._build_controller()
+            self._switches_logged = 0
+            out = self._controller.update(msg.step, t, z, i, valid, now=now)
+        switches = self._controller.switches
+        for record in switches[self._switches_logged:]:
+            self.get_logger().info(
+                f'strategy switch {record.from_strategy} -> {record.to_strategy} applied at '
+                f'step {record.step} (requested t = {record.t:.6f} s), voltage jump '
+                f'[{record.voltage_jump[0]:+.2e}, {record.voltage_jump[1]:+.2e}] V')
+        self._switches_logged = len(switches)
+        command = VoltageCommand()
+        command.header = msg.header
+        command.step = msg.step
+        command.voltage_front = float(out.voltage[0])
+        command.voltage_rear = float(out.voltage[1])
+        self.command_pub.publish(command)
+        self.status_pub.publish(self._status(msg, out))
+
+    @staticmethod
+    def _status(msg, out) -> ControllerStatus:
+        status = ControllerStatus()
+        status.header = msg.header
+        status.step = msg.step
+        status.strategy = out.strategy
+        status.previous_strategy = out.previous_strategy
+        _stamp_from_seconds(status.last_switch_stamp, out.last_switch_time)
+        status.switch_count = out.switch_count
+        status.error_names = list(out.error_names)
+        status.errors = [float(v) for v in out.errors]
+        status.error_units = list(out.error_units)
+        status.current_demand_front = float(out.current_demand[0])
+        status.current_demand_rear = float(out.current_demand[1])
+        status.voltage_front = float(out.voltage[0])
+        status.voltage_rear = float(out.voltage[1])
+        status.voltage_saturated_front = bool(out.voltage_saturated[0])
+        status.voltage_saturated_rear = bool(out.voltage_saturated[1])
+        status.failsafe_active = bool(out.failsafe_active)
+        status.measurement_valid = bool(out.measurement_valid)
+        status.invalid_measurements = int(out.invalid_measurements)
+        status.stale_measurements = int(out.stale_measurements)
+        status.state_estimate = [float(v) for v in out.state_estimate]
+        status.z_cm_estimate = float(out.z_cm_estimate)
+        status.pitch_estimate = float(out.pitch_estimate)
+        return status
+
+
+def main(args=None):
+    """Run the controller node."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ControllerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

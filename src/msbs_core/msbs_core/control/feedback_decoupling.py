@@ -1,0 +1,285 @@
+"""
+State-feedback decoupling (Eq. 23-29) and its nominal per-channel controllers.
+
+On the linear model dX = A X + B u, y = C X (Eq. 22, deviations from the operating point):
+
+* relative degree d_i of output i (Eq. 23): the smallest j >= 0 with c_i A^j B != 0, and
+  n - 1 if there is none;
+* decoupling matrix E_v, row i = c_i A^{d_i} B (Eq. 24), required nonsingular (Eq. 25);
+* L_v, row i = c_i A^{d_i + 1} (Eq. 26);
+* u = -K_bar X + F_bar v with K_bar = E_v^-1 L_v and F_bar = E_v^-1 (Eq. 27), which makes
+  y_i^(d_i + 1) = v_i: for this plant d = (2, 2) and the channels are 1/s^3 (Eq. 28).
+
+A filtered PID cannot stabilise 1/s^3 (its closed-loop polynomial
+s^5 + N s^4 + 0 s^3 + ... has a zero s^3 coefficient), so the nominal controller of Eq. 29
+feeds back the integral of e, e, de/dt and d2e/dt2 (e = y - r, the derivatives taken from
+the estimated state through the model: e^(j) = c_i A^j X for j <= d_i):
+v_i = -(ki int(e) + kp e + kd de/dt + kdd d2e/dt2). See ``docs/control.md``.
+"""
+
+from typing import NamedTuple, Tuple
+
+import numpy as np
+
+from .gains import DecouplingGains
+
+__all__ = [
+    'DecouplingLaw',
+    'FeedbackDecouplingController',
+    'FeedbackDecouplingOutput',
+    'SingularDecouplingError',
+    'decoupling_law',
+    'relative_degrees',
+]
+
+#: Relative tolerance under which c_i A^j B counts as zero (Eq. 23).
+_ZERO_RTOL = 1e-10
+#: Condition number above which E_v counts as singular (Eq. 25).
+_MAX_CONDITION = 1e12
+
+
+class SingularDecouplingError(ValueError):
+    """The decoupling matrix E_v is singular: Eq. 25 is violated, no decoupling exists."""
+
+
+def _as_matrices(a, b, c):
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    c = np.asarray(c, dtype=float)
+    n = a.shape[0]
+    if a.shape != (n, n) or b.ndim != 2 or b.shape[0] != n or c.ndim != 2 or c.shape[1] != n:
+        raise ValueError(f'inconsistent shapes A {a.shape}, B {b.shape}, C {c.shape}')
+    return a, b, c
+
+
+def relative_degrees(a, b, c) -> Tuple[int, ...]:
+    """
+    Return the relative degree d_i of every output (Eq. 23).
+
+    d_i is the smallest j in 0 .. n-1 with c_i A^j B != 0 (relative to the scale
+    |c_i| |A|^j |B|); n - 1 when there is none (the paper's convention).
+
+    Parameters
+    ----------
+    a : array_like, shape (n, n)
+        State matrix A_v.
+    b : array_like, shape (n, m)
+        Input matrix B_v.
+    c : array_like, shape (p, n)
+        Output matrix C_v.
+
+    Returns
+    -------
+    tuple of int, length p
+
+    """
+    a, b, c = _as_matrices(a, b, c)
+    n = a.shape[0]
+    norm_a = max(np.linalg.norm(a, 2), 1e-300)
+    norm_b = np.linalg.norm(b, 2)
+    degrees = []
+    for ci in c:
+        row = ci.copy()
+        scale = np.linalg.norm(ci) * norm_b
+        degree = n - 1
+        for j in range(n):
+            if np.linalg.norm(row @ b) > _ZERO_RTOL * scale:
+                degree = j
+                break
+            row = row @ a
+            scale *= norm_a
+        degrees.append(degree)
+    return tuple(degrees)
+
+
+class DecouplingLaw(NamedTuple):
+    """Matrices of the decoupling law (Eq. 24-27)."""
+
+    #: Relative degrees d_i (Eq. 23).
+    relative_degrees: Tuple[int, ...]
+    #: Decoupling matrix E_v (Eq. 24), shape (p, m).
+    E: np.ndarray
+    #: L_v (Eq. 26), shape (p, n).
+    L: np.ndarray
+    #: State feedback K_bar = E_v^-1 L_v (Eq. 27), shape (m, n).
+    K_bar: np.ndarray
+    #: Input transformation F_bar = E_v^-1 (Eq. 27), shape (m, p).
+    F_bar: np.ndarray
+    #: Output-derivative maps: T[i][j] = c_i A^j for j = 0 .. d_i, shape (d_i + 1, n) each.
+    derivative_maps: Tuple[np.ndarray, ...]
+
+
+def decoupling_law(a, b, c) -> DecouplingLaw:
+    """
+    Compute E_v, L_v, K_bar and F_bar of Eq. 24-27 from a linear model.
+
+    Parameters
+    ----------
+    a : array_like, shape (n, n)
+        State matrix A_v.
+    b : array_like, shape (n, m)
+        Input matrix B_v.
+    c : array_like, shape (p, n), p == m
+        Output matrix C_v.
+
+    Returns
+    -------
+    DecouplingLaw
+
+    Raises
+    ------
+    SingularDecouplingError
+        When E_v is singular (Eq. 25: det E_v = 0, here: condition number > 1e12).
+
+    """
+    a, b, c = _as_matrices(a, b, c)
+    if c.shape[0] != b.shape[1]:
+        raise ValueError('decoupling needs as many inputs as outputs')
+    degrees = relative_degrees(a, b, c)
+    maps = []
+    e_rows = []
+    l_rows = []
+    for ci, d in zip(c, degrees):
+        powers = [ci]
+        for _ in range(d + 1):
+            powers.append(powers[-1] @ a)
+        maps.append(np.array(powers[:d + 1]))
+        e_rows.append(powers[d] @ b)                                   # Eq. 24
+        l_rows.append(powers[d + 1])                                   # Eq. 26
+    e = np.array(e_rows)
+    el = np.array(l_rows)
+    condition = np.linalg.cond(e)
+    if not np.isfinite(condition) or condition > _MAX_CONDITION:
+        raise SingularDecouplingError(
+            f'decoupling matrix E_v is singular (Eq. 25: det E_v = {np.linalg.det(e):.3g}, '
+            f'condition number {condition:.3g}); relative degrees {degrees}')
+    f_bar = np.linalg.inv(e)                                           # Eq. 27
+    return DecouplingLaw(relative_degrees=degrees, E=e, L=el, K_bar=f_bar @ el, F_bar=f_bar,
+                         derivative_maps=tuple(maps))
+
+
+class FeedbackDecouplingOutput(NamedTuple):
+    """Output of one :meth:`FeedbackDecouplingController.update`."""
+
+    #: Voltage deviation du from the operating point u_op [V], shape (m,).
+    voltage_deviation: np.ndarray
+    #: New input v of Eq. 27 [m/s^3], shape (p,).
+    v: np.ndarray
+    #: Errors e_i = y_i - r_i [m], shape (p,).
+    error: np.ndarray
+
+
+class FeedbackDecouplingController:
+    """
+    Decoupling law (Eq. 27) with the nominal controllers K_vn of Eq. 29.
+
+    Parameters
+    ----------
+    a, b, c : array_like
+        The controller's linear model (deviation coordinates, Eq. 22).
+    gains : DecouplingGains
+        Nominal controller gains (same for every channel).
+    dt : float
+        Control period [s] (integrator step).
+
+    Raises
+    ------
+    SingularDecouplingError
+        When E_v is singular (Eq. 25).
+    ValueError
+        When a relative degree is not 2 (the gain set is the one of 1/s^3 channels).
+
+    """
+
+    def __init__(self, a, b, c, *, gains: DecouplingGains, dt: float):
+        """Compute the decoupling law and reset the integrators."""
+        self.law = decoupling_law(a, b, c)
+        if any(d != 2 for d in self.law.relative_degrees):
+            raise ValueError(f'nominal gains are for 1/s^3 channels (relative degree 2), '
+                             f'the model has relative degrees {self.law.relative_degrees}')
+        self.dt = float(dt)
+        self.gains = gains
+        self._integral = np.zeros(len(self.law.relative_degrees))
+
+    def set_gains(self, gains: DecouplingGains):
+        """Replace the nominal gains (the integral of e is kept)."""
+        self.gains = gains
+
+    def reset(self):
+        """Zero the integrators."""
+        self._integral[:] = 0.0
+
+    def initialise_integral(self, integral):
+        """Set the integral of e per channel [m s] (e.g. kept across a re-linearisation)."""
+        self._integral = np.asarray(integral, dtype=float).reshape(self._integral.shape).copy()
+
+    @property
+    def integral(self) -> np.ndarray:
+        """Return the integral of e per channel [m s]."""
+        return self._integral.copy()
+
+    def output_derivatives(self, x) -> np.ndarray:
+        """Return [y_i, dy_i/dt, d2y_i/dt2] per channel from a state, shape (p, 3)."""
+        x = np.asarray(x, dtype=float)
+        return np.array([m @ x for m in self.law.derivative_maps])
+
+    def _v(self, x, r, integral):
+        k = self.gains
+        derivs = self.output_derivatives(x)
+        error = derivs[:, 0] - np.asarray(r, dtype=float)
+        v = -(k.ki * integral + k.kp * error + k.kd * derivs[:, 1]
+              + k.kdd * derivs[:, 2])                                  # K_vn, Eq. 29
+        return v, error
+
+    def _u(self, x, v):
+        x = np.asarray(x, dtype=float)
+        return -self.law.K_bar @ x + self.law.F_bar @ v                # Eq. 27
+
+    def preview(self, x, r) -> np.ndarray:
+        """Return the voltage deviation update() would give, without changing the state."""
+        v, _ = self._v(x, r, self._integral)
+        return self._u(x, v)
+
+    def initialise(self, *, voltage_deviation, x, r):
+        """
+        Set the integrators so that the law outputs ``voltage_deviation`` now (bumpless).
+
+        Solves E_v (du + K_bar x) = v for v, then v = -(ki I + ...) for the integral I.
+        With ki = 0 the integrators stay at zero.
+        """
+        du = np.asarray(voltage_deviation, dtype=float)
+        x = np.asarray(x, dtype=float)
+        v_needed = self.law.E @ (du + self.law.K_bar @ x)
+        k = self.gains
+        if k.ki <= 0.0:
+            self._integral[:] = 0.0
+            return
+        derivs = self.output_derivatives(x)
+        error = derivs[:, 0] - np.asarray(r, dtype=float)
+        rest = k.kp * error + k.kd * derivs[:, 1] + k.kdd * derivs[:, 2]
+        self._integral = (-v_needed - rest) / k.ki
+
+    def update(self, x, r, *, integrate: bool = True) -> FeedbackDecouplingOutput:
+        """
+        Advance one control period.
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            Estimated state deviation X_v - x_op.
+        r : array_like, shape (p,)
+            Output references as deviations from the operating point [m].
+        integrate : bool
+            False freezes the integrators (conditional integration while the voltage is
+            clipped and the error drives it further into the limit).
+
+        Returns
+        -------
+        FeedbackDecouplingOutput
+
+        """
+        v, error = self._v(x, r, self._integral)
+        du = self._u(x, v)
+        if integrate:
+            self._integral = self._integral + self.dt * error
+        return FeedbackDecouplingOutput(du, v, error)

@@ -1,0 +1,181 @@
+"""
+Decoupling by geometric feature transformation (Eq. 30-37).
+
+The measured end heights are transformed into the centre-of-mass height and the pitch
+(Eq. 32/33, exact arctan), the references likewise (Eq. 30/31); a PID on each feature
+(Eq. 35/36) gives u_c,z and u_c,theta, allocated differentially to the two coil pairs,
+u_l = u_c,z + u_c,theta and u_r = u_c,z - u_c,theta (Section 3.3), as current-deviation
+demands for the inner current loop.
+
+Error sign: Eq. 37 defines e = F1 y - F1 r (measured minus reference); the PID acts on the
+control error -e (reference minus measured) so that positive gains are stabilising.
+"""
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .gains import GeometricGains
+from .pid import Pid
+
+__all__ = [
+    'GeometricController',
+    'GeometricOutput',
+    'feature_matrix',
+    'geometric_features',
+]
+
+
+def feature_matrix(magnet_length: float) -> np.ndarray:
+    """Return the geometric transformation matrix F1 of Eq. 34, shape (2, 2)."""
+    length = float(magnet_length)
+    return np.array([[0.5, 0.5], [1.0 / length, -1.0 / length]])
+
+
+def geometric_features(z_front, z_rear, magnet_length: float) -> np.ndarray:
+    """
+    Return [z_c, theta] from the end heights (Eq. 32/33; Eq. 30/31 for the references).
+
+    Parameters
+    ----------
+    z_front, z_rear : float or array_like
+        Front and rear end heights [m].
+    magnet_length : float
+        Distance L_per between the suspension points [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        [z_c [m], theta [rad]] (stacked along the first axis for array input).
+
+    """
+    z_front = np.asarray(z_front, dtype=float)
+    z_rear = np.asarray(z_rear, dtype=float)
+    z_c = 0.5 * (z_front + z_rear)                                     # Eq. 30/32
+    theta = np.arctan((z_front - z_rear) / float(magnet_length))       # Eq. 31/33
+    return np.array([z_c, theta])
+
+
+class GeometricOutput(NamedTuple):
+    """Output of one :meth:`GeometricController.update`."""
+
+    #: Current-deviation demands [front, rear] after allocation [A], shape (2,).
+    current_deviation: np.ndarray
+    #: [u_c,z, u_c,theta] [A], shape (2,).
+    feature_demand: np.ndarray
+    #: Errors of Eq. 37, [e_zc [m], e_theta [rad]] (measured minus reference).
+    error: np.ndarray
+    #: Measured features [z_c [m], theta [rad]].
+    features: np.ndarray
+
+
+class GeometricController:
+    """
+    PID on z_c and theta with differential allocation (Section 3.3).
+
+    Parameters
+    ----------
+    gains : GeometricGains
+    magnet_length : float
+        L_per [m] (the controller's model).
+    dt : float
+        Control period [s].
+    deviation_min, deviation_max : array_like, shape (2,)
+        Limits of the allocated current-deviation demands [A]. The z_c PID is limited to
+        them, the theta PID to +-half their span; the allocation is clipped to them.
+
+    """
+
+    def __init__(self, gains: GeometricGains, *, magnet_length: float, dt: float,
+                 deviation_min, deviation_max):
+        """Build the two feature PIDs."""
+        self.magnet_length = float(magnet_length)
+        self._pid = Pid([gains.z_channel(), gains.theta_channel()], dt=dt,
+                        output_min=[-1.0, -1.0], output_max=[1.0, 1.0])
+        self.set_limits(deviation_min, deviation_max)
+        self.gains = gains
+
+    def set_limits(self, deviation_min, deviation_max):
+        """Set the limits of the allocated current-deviation demands [A], shape (2,)."""
+        lo = np.asarray(deviation_min, dtype=float).reshape(2)
+        hi = np.asarray(deviation_max, dtype=float).reshape(2)
+        span = float(np.min(hi - lo))
+        self._alloc_lo, self._alloc_hi = lo, hi
+        self._pid.set_limits([float(np.max(lo)), -span / 2.0],
+                             [float(np.min(hi)), span / 2.0])
+
+    def set_gains(self, gains: GeometricGains):
+        """Replace the gains (the integrator contributions are kept)."""
+        self._pid.set_gains([gains.z_channel(), gains.theta_channel()])
+        self.gains = gains
+
+    def reset(self):
+        """Reset both feature PIDs."""
+        self._pid.reset()
+
+    @staticmethod
+    def allocate(feature_demand) -> np.ndarray:
+        """Return [u_l, u_r] = [u_cz + u_ctheta, u_cz - u_ctheta] (Section 3.3)."""
+        u_cz, u_ct = np.asarray(feature_demand, dtype=float)
+        return np.array([u_cz + u_ct, u_cz - u_ct])
+
+    @staticmethod
+    def deallocate(current_deviation) -> np.ndarray:
+        """Return [u_cz, u_ctheta] from [u_l, u_r] (inverse of :meth:`allocate`)."""
+        u_l, u_r = np.asarray(current_deviation, dtype=float)
+        return np.array([0.5 * (u_l + u_r), 0.5 * (u_l - u_r)])
+
+    def _errors(self, z, reference):
+        features = geometric_features(z[0], z[1], self.magnet_length)
+        ref = geometric_features(reference[0], reference[1], self.magnet_length)
+        return features, features - ref                               # Eq. 37
+
+    def initialise(self, *, current_deviation, z, reference, rate):
+        """
+        Bumpless start: make the allocated output equal ``current_deviation`` now.
+
+        Parameters
+        ----------
+        current_deviation : array_like, shape (2,)
+            [front, rear] current-deviation demand to continue from [A].
+        z, reference : array_like, shape (2,)
+            Measured and reference end heights [m].
+        rate : array_like, shape (2,)
+            Estimated end velocities [m/s].
+
+        """
+        z = np.asarray(z, dtype=float)
+        features, error = self._errors(z, np.asarray(reference, dtype=float))
+        rate = np.asarray(rate, dtype=float)
+        feature_rate = np.array([0.5 * (rate[0] + rate[1]),
+                                 (rate[0] - rate[1]) / self.magnet_length])
+        self._pid.initialise(output=self.deallocate(current_deviation), error=-error,
+                             measurement=features, rate=feature_rate)
+
+    def preview(self, z, reference) -> np.ndarray:
+        """Return the allocated demand update() would give, without changing the state."""
+        features, error = self._errors(np.asarray(z, dtype=float),
+                                       np.asarray(reference, dtype=float))
+        return self.allocate(self._pid.preview(-error, features))
+
+    def update(self, z, reference) -> GeometricOutput:
+        """
+        Advance one control period.
+
+        Parameters
+        ----------
+        z : array_like, shape (2,)
+            Measured end heights [front, rear] [m].
+        reference : array_like, shape (2,)
+            Target end heights [front, rear] [m].
+
+        Returns
+        -------
+        GeometricOutput
+
+        """
+        features, error = self._errors(np.asarray(z, dtype=float),
+                                       np.asarray(reference, dtype=float))
+        out = self._pid.update(-error, features)                      # Eq. 35/36
+        demand = np.clip(self.allocate(out.output), self._alloc_lo, self._alloc_hi)
+        return GeometricOutput(demand, out.output, error, features)

@@ -1,0 +1,219 @@
+"""
+Offline closed loop without ROS: plant + sensor model + controller, in lockstep.
+
+The same modules as the nodes (:mod:`msbs_core.plant`, :mod:`msbs_core.sensor`,
+:mod:`msbs_core.control.controller`) and the same protocol: the plant's sample of step k
+goes through the sensor to the controller, whose command is held by the plant over the
+period to step k+1. The controller sees only the sensor readings, never the plant's truth.
+"""
+
+import math
+from typing import NamedTuple, Optional, Sequence, Tuple
+
+import numpy as np
+
+from .control.controller import Controller, EstimatorSettings
+from .control.gains import ControllerGains
+from .params import MsbsParams
+from .plant import Plant
+from .sensor import SensorModel, SensorParams
+
+__all__ = ['ResponseMetrics', 'SimulationResult', 'response_metrics', 'simulate']
+
+
+class SimulationResult(NamedTuple):
+    """Arrays of one offline run, one row per control step k = 0 .. N-1."""
+
+    #: Step times [s], shape (N,).
+    t: np.ndarray
+    #: Plant state [z_o, theta, dz_o, dtheta, I_vf, I_vb] at each step, shape (N, 6).
+    truth: np.ndarray
+    #: True end heights [z_e1, z_e5] [m], shape (N, 2).
+    z_true: np.ndarray
+    #: Sensor readings [z_front, z_rear, I_front, I_rear] (NaN when invalid), shape (N, 4).
+    measured: np.ndarray
+    #: Validity flags of the readings, shape (N, 4).
+    measured_valid: np.ndarray
+    #: Voltage commands answering each step [V], shape (N, 2).
+    voltage: np.ndarray
+    #: Total current demands [A] (NaN under feedback_decoupling), shape (N, 2).
+    current_demand: np.ndarray
+    #: Voltage clipped at +-v_max, shape (N, 2).
+    voltage_saturated: np.ndarray
+    #: Controller in fail-safe, shape (N,).
+    failsafe: np.ndarray
+    #: Active strategy per step, shape (N,).
+    strategy: np.ndarray
+    #: Estimated X_v, shape (N, 6).
+    state_estimate: np.ndarray
+    #: Estimated pitch [rad], shape (N,).
+    pitch_estimate: np.ndarray
+    #: Plant contact with a stop at either end, shape (N,).
+    contact: np.ndarray
+    #: :class:`~msbs_core.control.controller.SwitchRecord` of every switch.
+    switches: list
+
+    @property
+    def pitch(self) -> np.ndarray:
+        """Return the true pitch [rad], shape (N,)."""
+        return self.truth[:, 1]
+
+
+def simulate(params: MsbsParams, *, strategy: str = 'pid', duration: float = 1.0,
+             variant: str = 'nonlinear', pitch0_deg: float = 0.0, z_cm0: float = 0.0,
+             controller_params: Optional[MsbsParams] = None,
+             sensor_params: Optional[SensorParams] = None, seed: int = 0,
+             switch_at: Optional[Sequence[Tuple[float, str]]] = None,
+             gains: Optional[ControllerGains] = None,
+             setpoints: Tuple[float, float] = (0.0, 0.0),
+             max_measurement_age: float = 0.005,
+             estimator: Optional[EstimatorSettings] = None) -> SimulationResult:
+    """
+    Run the closed loop offline.
+
+    Parameters
+    ----------
+    params : MsbsParams
+        The plant's parameters.
+    strategy : str
+        Initial strategy.
+    duration : float
+        Simulated time [s]; N = round(duration / control_period) steps.
+    variant : {'nonlinear', 'linear'}
+        Plant variant.
+    pitch0_deg : float
+        Initial pitch [deg].
+    z_cm0 : float
+        Initial centre-of-mass height [m].
+    controller_params : MsbsParams, optional
+        The controller's model (default: the plant's ``params``; pass
+        ``params.mismatched(...)`` for robustness studies).
+    sensor_params : SensorParams, optional
+        Default ``SensorParams()``; its seed is replaced by ``seed``.
+    seed : int
+        Seed of the sensor noise.
+    switch_at : sequence of (float, str), optional
+        Strategy switches (time [s], strategy), applied at the first step with t >= time.
+    gains : ControllerGains, optional
+        Controller gains (default gains otherwise).
+    setpoints : tuple of float
+        Target heights (front, rear) [m].
+    max_measurement_age : float
+        Controller fail-safe threshold [s].
+    estimator : EstimatorSettings, optional
+        Controller's Kalman filter settings.
+
+    Returns
+    -------
+    SimulationResult
+
+    """
+    dt = params.timing.control_period
+    n = int(round(float(duration) / dt))
+    if n < 1:
+        raise ValueError(f'duration {duration!r} is shorter than one control period')
+    plant = Plant(params, variant=variant, z_cm0=z_cm0, pitch0=math.radians(pitch0_deg))
+    sensor_params = SensorParams() if sensor_params is None else sensor_params
+    sensor = SensorModel(sensor_params.replace(seed=int(seed)), control_period=dt)
+    controller = Controller(params if controller_params is None else controller_params,
+                            strategy=strategy, gains=gains, setpoints=setpoints,
+                            max_measurement_age=max_measurement_age, estimator=estimator)
+    pending = sorted(switch_at or [], key=lambda item: item[0])
+    out = {name: [] for name in ('t', 'truth', 'z_true', 'measured', 'valid', 'voltage',
+                                 'demand', 'sat', 'failsafe', 'strategy', 'xhat', 'pitch_hat',
+                                 'contact')}
+    sample = plant.reset()
+    for k in range(n):
+        t = sample.time
+        reading = sensor.sample(k, t, sample.z_front, sample.z_rear, sample.current_front,
+                                sample.current_rear)
+        while pending and t >= pending[0][0] - 1e-12:
+            controller.switch(pending.pop(0)[1], t)
+        valid = (reading.z_front_valid, reading.z_rear_valid, reading.current_front_valid,
+                 reading.current_rear_valid)
+        command = controller.update(k, t, (reading.z_front, reading.z_rear),
+                                    (reading.current_front, reading.current_rear), valid)
+        out['t'].append(t)
+        out['truth'].append(sample.state)
+        out['z_true'].append((sample.z_front, sample.z_rear))
+        out['measured'].append((reading.z_front, reading.z_rear, reading.current_front,
+                                reading.current_rear))
+        out['valid'].append(valid)
+        out['voltage'].append(command.voltage)
+        out['demand'].append(command.current_demand)
+        out['sat'].append(command.voltage_saturated)
+        out['failsafe'].append(command.failsafe_active)
+        out['strategy'].append(command.strategy)
+        out['xhat'].append(command.state_estimate)
+        out['pitch_hat'].append(command.pitch_estimate)
+        out['contact'].append(sample.contact_front or sample.contact_rear)
+        sample = plant.step(command.voltage)
+    return SimulationResult(
+        t=np.array(out['t']), truth=np.array(out['truth']), z_true=np.array(out['z_true']),
+        measured=np.array(out['measured']), measured_valid=np.array(out['valid'], dtype=bool),
+        voltage=np.array(out['voltage']), current_demand=np.array(out['demand']),
+        voltage_saturated=np.array(out['sat'], dtype=bool),
+        failsafe=np.array(out['failsafe'], dtype=bool), strategy=np.array(out['strategy']),
+        state_estimate=np.array(out['xhat']), pitch_estimate=np.array(out['pitch_hat']),
+        contact=np.array(out['contact'], dtype=bool), switches=controller.switches)
+
+
+class ResponseMetrics(NamedTuple):
+    """Transient figures of one signal relaxing from ``initial`` to ``final``."""
+
+    #: Last time the signal is outside the band around ``final`` [s] (0 if never); inf when
+    #: it is outside at the end.
+    settling_time: float
+    #: Largest excursion beyond ``final`` away from ``initial`` [% of |initial - final|].
+    overshoot_percent: float
+    #: Peak-to-peak of the signal over the last ``window`` seconds [signal unit].
+    residual_peak_to_peak: float
+    #: Largest |signal - final| over the last ``window`` seconds [signal unit].
+    residual_max_error: float
+
+
+def response_metrics(t, signal, *, initial: float, final: float = 0.0,
+                     band_fraction: float = 0.02, window: float = 0.5) -> ResponseMetrics:
+    """
+    Return settling time, overshoot and residual oscillation of a transient.
+
+    Definitions: band = ``band_fraction`` * |initial - final| around ``final`` (2 % band by
+    default); settling time = time of the last sample outside the band; overshoot = the
+    largest excursion past ``final`` on the side opposite ``initial``, in percent of
+    |initial - final|; residual = peak-to-peak and maximal error over the last ``window``.
+
+    Parameters
+    ----------
+    t, signal : array_like, shape (N,)
+        Times [s] and samples.
+    initial, final : float
+        Initial offset and target value.
+    band_fraction : float
+        Settling band as a fraction of the initial offset.
+    window : float
+        Length of the final window for the residual figures [s].
+
+    Returns
+    -------
+    ResponseMetrics
+
+    """
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(signal, dtype=float)
+    span = abs(float(initial) - float(final))
+    if span == 0.0:
+        raise ValueError('initial and final must differ')
+    err = x - final
+    outside = np.abs(err) > band_fraction * span
+    if outside[-1]:
+        settling = math.inf
+    elif np.any(outside):
+        settling = float(t[np.nonzero(outside)[0][-1] + 1])
+    else:
+        settling = 0.0
+    direction = math.copysign(1.0, float(initial) - float(final))
+    beyond = -direction * err
+    overshoot = max(0.0, float(np.max(beyond))) / span * 100.0
+    tail = x[t >= t[-1] - window]
+    return ResponseMetrics(settling, overshoot, float(np.ptp(tail)),
+                           float(np.max(np.abs(tail - final))))

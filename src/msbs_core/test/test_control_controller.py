@@ -1,0 +1,154 @@
+"""Controller facade: strategy names, lockstep repeat, fail-safe, bumpless switching, gains."""
+
+import math
+
+import numpy as np
+import pytest
+
+from msbs_core.control.controller import Controller, UnknownStrategyError
+from msbs_core.control.estimator import SteadyStateKalman
+from msbs_core.control.gains import GainError
+from msbs_core.linearization import analytic_linear_model
+from msbs_core.params import load_params
+from msbs_core.simulation import simulate
+
+PARAMS = load_params()
+ALL_VALID = (True, True, True, True)
+
+
+def _controller(**kw):
+    return Controller(PARAMS, **kw)
+
+
+def _feed(ctrl, steps, start=0, z=(0.0, 0.0), i=None, valid=ALL_VALID):
+    i = ctrl.bias if i is None else i
+    out = None
+    for k in range(start, start + steps):
+        out = ctrl.update(k, k * ctrl.dt, z, i, valid)
+    return out
+
+
+def test_unknown_strategy_is_rejected_naming_the_valid_ones_and_nothing_changes():
+    ctrl = _controller(strategy='geometric')
+    with pytest.raises(UnknownStrategyError) as info:
+        ctrl.switch('bogus', 0.1)
+    for name in ('pid', 'feedback_decoupling', 'geometric'):
+        assert name in str(info.value)
+    assert ctrl.strategy == 'geometric'
+    assert _feed(ctrl, 3).strategy == 'geometric'
+    assert ctrl.switches == []
+
+
+def test_the_same_step_twice_returns_the_same_command_without_advancing():
+    ctrl = _controller()
+    first = ctrl.update(0, 0.0, (1e-4, -1e-4), ctrl.bias, ALL_VALID)
+    again = ctrl.update(0, 0.0, (5e-3, 5e-3), ctrl.bias, ALL_VALID)
+    assert again is first
+    fresh = _controller()
+    fresh.update(0, 0.0, (1e-4, -1e-4), fresh.bias, ALL_VALID)
+    a = ctrl.update(1, 5e-4, (1e-4, -1e-4), ctrl.bias, ALL_VALID)
+    b = fresh.update(1, 5e-4, (1e-4, -1e-4), fresh.bias, ALL_VALID)
+    assert np.array_equal(a.voltage, b.voltage)
+
+
+def test_stale_measurements_put_the_controller_in_its_fail_safe():
+    ctrl = _controller(max_measurement_age=0.005)
+    nan = (math.nan, math.nan)
+    _feed(ctrl, 5)
+    out = _feed(ctrl, 9, start=5, z=nan, valid=(False, False, True, True))
+    assert not out.failsafe_active                      # 4.5 ms without positions
+    out = _feed(ctrl, 3, start=14, z=nan, valid=(False, False, True, True))
+    assert out.failsafe_active
+    assert np.allclose(out.voltage, ctrl.u_op)
+    assert out.stale_measurements >= 1
+    assert out.invalid_measurements == 12
+    late = ctrl.update(17, 17 * ctrl.dt, (0.0, 0.0), ctrl.bias, ALL_VALID, now=1.0)
+    assert late.failsafe_active, 'a measurement older than the age limit is stale too'
+    back = _feed(ctrl, 1, start=18)
+    assert not back.failsafe_active
+
+
+@pytest.mark.parametrize('strategy', ['pid', 'geometric', 'feedback_decoupling'])
+def test_non_finite_input_never_gives_a_non_finite_voltage(strategy):
+    ctrl = _controller(strategy=strategy)
+    rng = np.random.default_rng(1)
+    for k in range(200):
+        z = rng.choice([math.nan, math.inf, -math.inf, 1e300, 1e-3], size=2)
+        i = rng.choice([math.nan, 1e300, 5.0], size=2)
+        valid = rng.random(4) < 0.5
+        out = ctrl.update(k, k * ctrl.dt, z, i, valid)
+        assert np.all(np.isfinite(out.voltage))
+        assert np.all(np.abs(out.voltage) <= PARAMS.coils.v_max)
+
+
+def test_invalid_channel_is_not_used_by_the_estimator():
+    lin = analytic_linear_model(PARAMS)
+    kf = SteadyStateKalman(lin.A, lin.B, x_op=lin.x_op, u_op=lin.u_op,
+                           dt=PARAMS.timing.control_period)
+    ref = SteadyStateKalman(lin.A, lin.B, x_op=lin.x_op, u_op=lin.u_op,
+                            dt=PARAMS.timing.control_period)
+    y = np.array([1e-3, 0.0, lin.x_op[2], lin.x_op[5]])
+    kf.update(y, [True] * 4)
+    ref.update(y, [True] * 4)
+    out = kf.update([123.0, 0.0, lin.x_op[2], lin.x_op[5]], [False, True, True, True])
+    expected = ref.update([np.nan, 0.0, lin.x_op[2], lin.x_op[5]], [True, True, True, True])
+    assert np.allclose(out.state, expected.state)
+    assert list(out.used) == [False, True, True, True]
+
+
+def test_estimator_recovers_the_rates_of_the_linear_model_through_latency():
+    lin = analytic_linear_model(PARAMS)
+    dt = PARAMS.timing.control_period
+    kf = SteadyStateKalman(lin.A, lin.B, x_op=lin.x_op, u_op=lin.u_op, dt=dt,
+                           latency_steps=1)
+    x = np.array([1e-4, 0.0, 0.0, -1e-4, 0.0, 0.0])
+    prev = x.copy()
+    rng = np.random.default_rng(0)
+    errors = []
+    for k in range(400):
+        y = lin.x_op[[0, 3, 2, 5]] + prev[[0, 3, 2, 5]] + rng.normal(0, [5e-6, 5e-6, .01, .01])
+        est = kf.update(y, [True] * 4)
+        errors.append(est.deviation - x)
+        u = np.array([0.5 * math.sin(k * 0.05), -0.5 * math.cos(k * 0.03)])
+        kf.push_input(lin.u_op + u)
+        prev = x.copy()
+        x = kf.ad @ x + kf.bd @ u
+    errors = np.array(errors[100:])
+    assert np.sqrt(np.mean(errors[:, [1, 4]] ** 2)) < 2e-3          # rates [m/s]
+    assert np.sqrt(np.mean(errors[:, [0, 3]] ** 2)) < 5e-6          # positions [m]
+
+
+def test_gains_are_validated_and_applied_live():
+    ctrl = _controller()
+    with pytest.raises(GainError):
+        ctrl.set_gains('pid', kp=-1.0)
+    with pytest.raises(GainError):
+        ctrl.set_gains('geometric', kp_theta=math.nan)
+    with pytest.raises(GainError):
+        ctrl.set_gains('feedback_decoupling', ki=1e12)
+    ctrl.set_gains('pid', kp=1000.0)
+    assert ctrl.pid.gains[0].kp == 1000.0
+    ctrl.set_gains('feedback_decoupling', pole=40.0, integral_pole=1.0)
+    assert ctrl.decoupling.gains.kdd == pytest.approx(121.0)
+    ctrl.set_gains('current_loop', bandwidth=50.0)
+    assert ctrl.current_loop.pi_gains[0][0] == pytest.approx(
+        PARAMS.coils.inductance_front * 2 * math.pi * 50.0)
+
+
+@pytest.mark.parametrize('old,new', [('pid', 'geometric'), ('geometric', 'feedback_decoupling'),
+                                     ('feedback_decoupling', 'pid')])
+def test_a_switch_at_steady_state_moves_the_voltage_by_less_than_one_percent(old, new):
+    # the controller's model is off by 5 % in current gain, so at steady state the
+    # integrators hold a non-zero share of the command that a bumpy switch would lose
+    model = PARAMS.mismatched(current_gain=0.95)
+    kwargs = dict(strategy=old, duration=0.2, controller_params=model, seed=3)
+    base = simulate(PARAMS, **kwargs)
+    switched = simulate(PARAMS, switch_at=[(0.15, new)], **kwargs)
+    k = int(np.searchsorted(base.t, 0.15))
+    assert switched.strategy[k] == new and switched.strategy[k - 1] == old
+    assert np.allclose(switched.voltage[:k], base.voltage[:k])
+    jump = np.abs(switched.voltage[k] - base.voltage[k])
+    assert np.all(jump < 0.01 * PARAMS.coils.v_max), jump
+    record = switched.switches[0]
+    assert (record.from_strategy, record.to_strategy, record.step) == (old, new, k)
+    assert np.all(np.abs(record.voltage_jump) < 1e-9)

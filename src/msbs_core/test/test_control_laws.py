@@ -1,0 +1,134 @@
+"""Unit tests of the PID, current loop, gains and geometric transform (no plant)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from msbs_core.control.current_loop import CurrentLoop
+from msbs_core.control.gains import (
+    ControllerGains, CurrentLoopGains, DecouplingGains, default_gains, GainError,
+    GeometricGains, PidGains)
+from msbs_core.control.geometric import feature_matrix, geometric_features, \
+    GeometricController
+from msbs_core.control.pid import Pid
+from msbs_core.linearization import analytic_linear_model
+from msbs_core.params import load_params
+
+DT = 5e-4
+
+
+def _pid(**kw):
+    gains = PidGains(**{**dict(kp=2.0, ki=10.0, kd=0.5, n=100.0), **kw})
+    return Pid([gains], dt=DT, output_min=[-5.0], output_max=[5.0])
+
+
+def test_pid_integrates_the_error_with_forward_euler():
+    pid = _pid(kd=0.0)
+    outs = [pid.update([0.1], [0.0]).output[0] for _ in range(11)]
+    assert outs[0] == pytest.approx(2.0 * 0.1)
+    assert outs[10] == pytest.approx(0.2 + 10 * DT * 10.0 * 0.1)
+
+
+def test_pid_derivative_acts_on_measurement_and_settles_to_minus_kd_rate():
+    pid = _pid(kp=0.0, ki=0.0, kd=0.5, n=100.0)
+    slope = 0.2
+    out = None
+    for k in range(4000):
+        out = pid.update([0.0], [slope * k * DT]).output[0]
+    assert out == pytest.approx(-0.5 * slope, rel=1e-3)
+    first = _pid(kp=0.0, ki=0.0).update([1.0], [0.0]).output[0]
+    assert first == 0.0, 'a setpoint step must not kick the derivative'
+
+
+@pytest.mark.parametrize('strategy', ['back_calculation', 'conditional_integration'])
+def test_anti_windup_keeps_the_integrator_bounded_in_saturation(strategy):
+    wound = _pid(anti_windup='none', kd=0.0)
+    guarded = _pid(anti_windup=strategy, kd=0.0)
+    for _ in range(20000):
+        wound.update([10.0], [0.0])
+        out = guarded.update([10.0], [0.0])
+    assert out.saturated[0]
+    assert wound.integral[0] > 900.0
+    assert guarded.integral[0] < 5.0
+
+
+def test_pid_initialise_makes_the_next_output_equal_the_target():
+    pid = _pid()
+    pid.update([0.3], [0.1])
+    pid.initialise(output=[1.234], error=[0.05], measurement=[0.02], rate=[0.3])
+    assert pid.update([0.05], [0.02]).output[0] == pytest.approx(1.234, abs=1e-12)
+
+
+@pytest.mark.parametrize('bad', [dict(kp=-1.0), dict(ki=math.nan), dict(kd=math.inf),
+                                 dict(n=0.0), dict(anti_windup='clamp'), dict(kp='1')])
+def test_invalid_pid_gains_are_rejected(bad):
+    with pytest.raises(GainError):
+        PidGains(**{**dict(kp=1.0, ki=1.0, kd=0.1, n=100.0), **bad})
+
+
+def test_decoupling_gains_must_stabilise_the_triple_integrator():
+    with pytest.raises(GainError, match='stabilise'):
+        DecouplingGains(ki=1e9, kp=1.0, kd=1.0, kdd=1.0)
+    gains = DecouplingGains.from_poles(60.0, 2.0)
+    roots = np.roots([1.0, gains.kdd, gains.kd, gains.kp, gains.ki])
+    assert np.allclose(np.sort(roots.real), [-60.0, -60.0, -60.0, -2.0], atol=0.05)
+
+
+def test_unknown_gain_names_are_rejected_with_the_valid_ones():
+    with pytest.raises(GainError, match='kp'):
+        default_gains().with_strategy_gains('pid', {'kq': 1.0})
+    with pytest.raises(GainError):
+        default_gains().with_strategy_gains('bogus', {})
+    assert isinstance(default_gains(), ControllerGains)
+
+
+def test_current_loop_tracks_a_demand_with_its_bandwidth_on_an_ideal_coil():
+    inductance, resistance = 0.0115, 0.23
+    loop = CurrentLoop(CurrentLoopGains(bandwidth=80.0), dt=DT, inductance=[inductance] * 2,
+                       resistance=[resistance] * 2, v_max=20.0)
+    current = np.zeros(2)
+    delayed = np.zeros(2)
+    trace = []
+    for _ in range(400):
+        u = loop.update([1.0, -0.5], delayed).voltage
+        delayed = current.copy()                    # one-sample current-sensor latency
+        current = current + DT * (u - resistance * current) / inductance
+        trace.append(current.copy())
+    trace = np.array(trace)
+    assert np.allclose(trace[-1], [1.0, -0.5], atol=1e-3)
+    assert np.max(trace[:, 0]) < 1.02, 'the current loop must not ring (double pole, wT = 1/4)'
+    # with the latency the discrete loop z^2 - z + w T has a double pole at z = 1/2
+    steps_to_63 = int(np.argmax(trace[:, 0] > 0.632))
+    assert 1 <= steps_to_63 <= 4
+
+
+def test_geometric_features_use_the_exact_arctan_of_eq_33():
+    length = 0.4
+    zc, theta = geometric_features(0.003, -0.001, length)
+    assert zc == pytest.approx(0.001)
+    assert theta == pytest.approx(math.atan(0.004 / length), rel=1e-15)
+    f1 = feature_matrix(length)
+    assert np.allclose(f1 @ [0.003, -0.001], [0.001, 0.004 / length])
+
+
+def test_geometric_allocation_is_differential():
+    alloc = GeometricController.allocate([1.0, 0.25])
+    assert np.allclose(alloc, [1.25, 0.75])
+    assert np.allclose(GeometricController.deallocate(alloc), [1.0, 0.25])
+
+
+def test_default_theta_gains_give_the_pitch_loop_the_heave_loop_shape():
+    params = load_params()
+    lin = analytic_linear_model(params)
+    heave_gain = lin.A[1, 2] + lin.A[1, 5]          # per-end current -> z_c acceleration
+    pitch_gain = lin.A[1, 2] - lin.A[1, 5]          # differential current -> (z1 - z5)/2
+    scale = 0.5 * params.model.magnet_length * heave_gain / pitch_gain
+    geo = default_gains().geometric
+    assert isinstance(geo, GeometricGains)
+    for name in ('kp', 'kd'):
+        ratio = getattr(geo, name + '_theta') / getattr(geo, name + '_z')
+        assert ratio == pytest.approx(scale, rel=0.01), name
+    assert geo.n_theta == geo.n_z
+    # the pitch integrator is deliberately slow (zero at 0.5 rad/s): overshoot < 2 %
+    assert geo.ki_theta / geo.kp_theta == pytest.approx(0.5)

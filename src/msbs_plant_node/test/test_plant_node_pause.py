@@ -1,0 +1,98 @@
+"""
+Node test: ``start_step`` and the ``max_steps`` pause that lets a runner act at an exact step.
+
+With ``start_step`` = 100 and ``max_steps`` = 110 the plant publishes the truth of steps
+100..109, integrates to 110 and publishes only its ``/clock``; raising ``max_steps`` through the
+SetParameters service (what ``ros2 param set`` calls) releases the withheld step 110.
+"""
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import time
+
+import pytest
+
+try:
+    import rclpy
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+except ImportError as exc:  # pragma: no cover - environment without ROS
+    pytest.skip(f'rclpy cannot be imported: {exc}', allow_module_level=True)
+
+INSTALL_BASE = Path(os.environ.get('MSBS_INSTALL_BASE', '/work/main/install'))
+EXECUTABLE = INSTALL_BASE / 'msbs_plant_node' / 'lib' / 'msbs_plant_node' / 'plant_node'
+DOMAIN_ID = int(os.environ.get('MSBS_TEST_DOMAIN_ID', '11')) + 2
+PERIOD_NS = 500_000
+QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                 depth=100)
+
+
+def test_plant_pauses_at_max_steps_with_clock_only_and_resumes_when_it_is_raised(tmp_path):
+    from msbs_interfaces.msg import PlantTruth, VoltageCommand
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from rosgraph_msgs.msg import Clock
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    log = open(tmp_path / 'plant.log', 'w')
+    proc = subprocess.Popen(
+        [str(EXECUTABLE), '--ros-args', '-r', '__node:=plant', '-p', 'republish_period:=0.05',
+         '-p', 'start_step:=100', '-p', 'max_steps:=110'],
+        env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=DOMAIN_ID)
+    node = rclpy.create_node('plant_pause_tester', context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    clocks, truths = [], []
+    node.create_subscription(Clock, '/clock', clocks.append, QOS)
+    node.create_subscription(PlantTruth, 'msbs/plant/truth', truths.append, QOS)
+    pub = node.create_publisher(VoltageCommand, 'msbs/controller/command', QOS)
+    answered = set()
+
+    def spin_for(seconds, until=lambda: False):
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline and not until():
+            assert proc.poll() is None, 'plant_node died:\n' + (tmp_path / 'plant.log').read_text()
+            executor.spin_once(timeout_sec=0.01)
+            for t in list(truths):  # answer each published step once, at the bias voltages
+                if t.step not in answered:
+                    answered.add(t.step)
+                    msg = VoltageCommand(step=t.step, voltage_front=t.voltage_front,
+                                         voltage_rear=t.voltage_rear)
+                    msg.header = t.header
+                    pub.publish(msg)
+        return until()
+
+    def clock_ns():
+        return max((c.clock.sec * 10**9 + c.clock.nanosec for c in clocks), default=-1)
+
+    try:
+        assert spin_for(30.0, lambda: clock_ns() == 110 * PERIOD_NS), 'no pause at 110'
+        spin_for(0.3)
+        assert sorted({t.step for t in truths}) == list(range(100, 110))
+        assert clock_ns() == 110 * PERIOD_NS
+
+        client = node.create_client(SetParameters, '/plant/set_parameters')
+        assert client.wait_for_service(timeout_sec=10.0)
+        value = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=115)
+        future = client.call_async(SetParameters.Request(
+            parameters=[Parameter(name='max_steps', value=value)]))
+        assert spin_for(10.0, future.done) and future.result().results[0].successful
+        assert spin_for(10.0, lambda: clock_ns() == 115 * PERIOD_NS)
+        spin_for(0.3)
+        assert sorted({t.step for t in truths}) == list(range(100, 115))
+        for t in truths:
+            assert t.header.stamp.sec * 10**9 + t.header.stamp.nanosec == t.step * PERIOD_NS
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGINT)
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+        log.close()
