@@ -22,9 +22,10 @@ import time
 ROLES = ('sensor', 'controller')
 
 
-def _qos():
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    return QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+def _qos(kind='pub'):
+    """Return the graph's QoS: the nodes' publisher profile, or the loop's subscription one."""
+    from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
+    return PUBLISHER_QOS if kind == 'pub' else LOOP_QOS
 
 
 def run_relay(role):
@@ -36,7 +37,8 @@ def run_relay(role):
     node = rclpy.create_node(f'relay_{role}')
     if role == 'sensor':
         pub = node.create_publisher(Measurement, 'msbs/sensor/measurement', _qos())
-        node.create_subscription(Measurement, 'msbs/plant/measurement', pub.publish, _qos())
+        node.create_subscription(Measurement, 'msbs/plant/measurement', pub.publish,
+                                 _qos('sub'))
     else:
         cmd_pub = node.create_publisher(VoltageCommand, 'msbs/controller/command', _qos())
         status_pub = node.create_publisher(ControllerStatus, 'msbs/controller/status', _qos())
@@ -48,7 +50,7 @@ def run_relay(role):
             status.header = msg.header
             status.step = msg.step
             status_pub.publish(status)
-        node.create_subscription(Measurement, 'msbs/sensor/measurement', answer, _qos())
+        node.create_subscription(Measurement, 'msbs/sensor/measurement', answer, _qos('sub'))
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -103,7 +105,8 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
         state['k'] += 1
         if state['k'] <= total:
             publish(state['k'])
-    node.create_subscription(VoltageCommand, 'msbs/controller/command', on_command, _qos())
+    node.create_subscription(VoltageCommand, 'msbs/controller/command', on_command,
+                             _qos('sub'))
     try:
         deadline = time.monotonic() + 30.0
         while (meas_pub.get_subscription_count() < 1 or

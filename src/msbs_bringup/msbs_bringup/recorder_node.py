@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 import shutil
 import subprocess
+import sys
 
 from msbs_bringup.bag_io import (
     BagRecorder,
@@ -29,23 +30,16 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
-import rclpy
-from rclpy.executors import ExternalShutdownException
+from msbs_ros_common.node_main import run_node
+from msbs_ros_common.qos import RECORDER_QOS
 from rclpy.node import Node
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    qos_profile_parameter_events,
-    QoSProfile,
-    ReliabilityPolicy,
-)
+from rclpy.qos import qos_profile_parameter_events
 
 __all__ = ['GRAPH_QOS', 'RecorderNode', 'RecordingComplete', 'git_commit_of', 'main']
 
-#: QoS of every graph topic (docs/architecture.md): reliable, keep-last 100, volatile.
-GRAPH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
+#: QoS of every graph topic (msbs_ros_common.qos): reliable, transient local, keeping the
+#: publishers' whole history depth, so a late match or a slow recorder loses nothing.
+GRAPH_QOS = RECORDER_QOS
 
 _STATUS_TYPE = 'msbs_interfaces/msg/ControllerStatus'
 
@@ -87,7 +81,7 @@ class RecorderNode(Node):
     """Record the graph's topics to one bag; close it with provenance on shutdown."""
 
     def __init__(self, **kwargs):
-        super().__init__('recorder', **kwargs)
+        super().__init__('recorder_node', **kwargs)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self._declare_parameters()
         scenario = self.get_parameter('scenario').value
@@ -245,14 +239,8 @@ class RecorderNode(Node):
 
 def main(args=None):
     """Run the recorder until SIGINT/SIGTERM or ``stop_after_steps``; close the bag."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = RecorderNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException, RecordingComplete):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node(RecorderNode, args, name='recorder_node', stop_on=(RecordingComplete,))
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -33,8 +33,10 @@ from msbs_bringup.scenario import load_scenarios, Scenario
 
 __all__ = ['RunResult', 'ScenarioRunner', 'main', 'run_scenario']
 
-NODE_NAMES = {'plant': 'plant', 'sensor': 'sensor', 'controller': 'controller',
-              'recorder': 'recorder'}
+#: Node names: the executables' own defaults, so ``ros2 param set /controller_node strategy ...``
+#: addresses a node of a scenario run exactly as one started with ``ros2 run``.
+NODE_NAMES = {'plant': 'plant_node', 'sensor': 'sensor_node', 'controller': 'controller_node',
+              'recorder': 'recorder_node'}
 
 
 class ScenarioRunError(RuntimeError):
@@ -229,8 +231,8 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
         return proc
 
     def start_loop_nodes(segment, start_step, next_pause, index):
-        sensor = dict(scenario.sensor, seed=scenario.seed, **segment.sensor)
-        controller = dict(scenario.controller, strategy=segment.strategy,
+        sensor = dict(scenario.sensor, seed=scenario.seed, control_period=dt, **segment.sensor)
+        controller = dict(scenario.controller, strategy=segment.strategy, use_sim_time=True,
                           params_file=params_file, **segment.controller)
         plant = dict(scenario.plant, params_file=params_file, start_step=start_step,
                      max_steps=next_pause, **segment.plant)

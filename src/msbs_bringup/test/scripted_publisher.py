@@ -13,14 +13,15 @@ import time
 
 from builtin_interfaces.msg import Time
 from msbs_interfaces.msg import ControllerStatus, Measurement, PlantTruth, VoltageCommand
+from msbs_ros_common.qos import PUBLISHER_QOS
 from rcl_interfaces.msg import Parameter, ParameterEvent, ParameterType, ParameterValue
 import rclpy
-from rclpy.qos import qos_profile_parameter_events, QoSProfile, ReliabilityPolicy
+from rclpy.qos import qos_profile_parameter_events
 from rosgraph_msgs.msg import Clock
 
 DT = 0.0005
 EVENT_NODE = '/scripted_publisher_events'
-QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+QOS = PUBLISHER_QOS  # the graph nodes' publisher QoS
 
 
 def _stamp(k):

@@ -23,17 +23,14 @@ from msbs_core.control.controller import (
 from msbs_core.control.gains import ANTI_WINDUP_STRATEGIES, default_gains, GainError
 from msbs_core.params import default_params_path, load_params
 from msbs_interfaces.msg import ControllerStatus, Measurement, VoltageCommand
+from msbs_ros_common.node_main import run_node
+from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 __all__ = ['ControllerNode', 'main']
 
-QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                 depth=100)
 MISMATCH_NAMES = ('mass', 'inertia', 'stiffness', 'current_gain', 'resistance', 'inductance')
 GAIN_GROUPS = ('pid', 'geometric', 'feedback_decoupling', 'current_loop')
 
@@ -116,10 +113,12 @@ class ControllerNode(Node):
         self._last_stamp = 0.0
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self.command_pub = self.create_publisher(VoltageCommand, 'msbs/controller/command', QOS)
-        self.status_pub = self.create_publisher(ControllerStatus, 'msbs/controller/status', QOS)
+        self.command_pub = self.create_publisher(VoltageCommand, 'msbs/controller/command',
+                                                 PUBLISHER_QOS)
+        self.status_pub = self.create_publisher(ControllerStatus, 'msbs/controller/status',
+                                                PUBLISHER_QOS)
         self.create_subscription(Measurement, 'msbs/sensor/measurement', self._on_measurement,
-                                 QOS)
+                                 LOOP_QOS)
         self.get_logger().info(f'controller ready, strategy {self._controller.strategy}')
 
     # ------------------------------------------------------------------ build
@@ -267,17 +266,7 @@ class ControllerNode(Node):
 
 def main(args=None):
     """Run the controller node."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ControllerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node(ControllerNode, args, name='controller_node')
 
 
 if __name__ == '__main__':

@@ -11,10 +11,19 @@ environment already sets them. To open the graph to other machines, export
 import os
 from typing import MutableMapping, Optional
 
-__all__ = ['DEFAULT_DISCOVERY_RANGE', 'DEFAULT_DOMAIN_ID', 'apply_ros_defaults']
+__all__ = ['DEFAULT_DISCOVERY_RANGE', 'DEFAULT_DOMAIN_ID', 'LOOP_DEPTH', 'PUBLISHER_DEPTH',
+           'apply_ros_defaults']
 
 DEFAULT_DISCOVERY_RANGE = 'LOCALHOST'
 DEFAULT_DOMAIN_ID = 42
+
+#: History depth of the graph's publishers (reliable, transient local): a reader that matches
+#: late (the recorder, when a node restarts at a segment boundary) or falls behind under load
+#: still receives every message of the last PUBLISHER_DEPTH steps, so nothing is lost.
+PUBLISHER_DEPTH = 10000
+#: History depth of the loop's subscriptions (reliable, volatile): lockstep has at most a few
+#: messages in flight.
+LOOP_DEPTH = 100
 
 
 def apply_ros_defaults(env: Optional[MutableMapping[str, str]] = None,

@@ -25,24 +25,20 @@ previous command is held, ``commands_rejected`` counts them, one log line per bu
 
 import math
 
-from msbs_core.environment import apply_ros_defaults
 from msbs_core.params import default_params_path, load_params
 from msbs_core.plant import Plant, VARIANTS
 from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
+from msbs_ros_common.node_main import run_node
+from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 __all__ = ['PlantNode', 'main', 'stamp_from_step']
 
 MODES = ('lockstep', 'realtime')
-QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                 depth=100)
 
 
 def stamp_from_step(step: int, period_ns: int):
@@ -141,11 +137,12 @@ class PlantNode(Node):
         self._plant = None
         self._build_plant()
 
-        self.clock_pub = self.create_publisher(Clock, '/clock', QOS)
-        self.truth_pub = self.create_publisher(PlantTruth, 'msbs/plant/truth', QOS)
-        self.meas_pub = self.create_publisher(Measurement, 'msbs/plant/measurement', QOS)
+        self.clock_pub = self.create_publisher(Clock, '/clock', PUBLISHER_QOS)
+        self.truth_pub = self.create_publisher(PlantTruth, 'msbs/plant/truth', PUBLISHER_QOS)
+        self.meas_pub = self.create_publisher(Measurement, 'msbs/plant/measurement',
+                                              PUBLISHER_QOS)
         self.create_subscription(VoltageCommand, 'msbs/controller/command', self._on_command,
-                                 QOS)
+                                 LOOP_QOS)
         self.create_service(Trigger, 'msbs/plant/reset', self._on_reset)
 
         self._latest_command = None
@@ -385,18 +382,7 @@ class PlantNode(Node):
 
 def main(args=None):
     """Run the plant node."""
-    apply_ros_defaults()
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PlantNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node(PlantNode, args, name='plant_node', fatal=(ValueError,))
 
 
 if __name__ == '__main__':

@@ -15,11 +15,9 @@ from msbs_core.sensor import (
     CHANNELS, SensorModel, SensorParameterError, SensorParams, STUCK_MODES,
     params_from_flat, params_to_flat, sample_ratio)
 from msbs_interfaces.msg import Measurement
-import rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy.logging import get_logger
+from msbs_ros_common.node_main import run_node
+from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 
@@ -118,11 +116,9 @@ class SensorNode(Node):
         self._model = SensorModel(params, control_period=control_period)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-        qos = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
-                         history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH)
-        self._publisher = self.create_publisher(Measurement, OUTPUT_TOPIC, qos)
+        self._publisher = self.create_publisher(Measurement, OUTPUT_TOPIC, PUBLISHER_QOS)
         self._subscription = self.create_subscription(
-            Measurement, INPUT_TOPIC, self._on_measurement, qos)
+            Measurement, INPUT_TOPIC, self._on_measurement, LOOP_QOS)
         self.get_logger().info(
             'sensor model: effective pitch %.3g m, %d control steps per sample, latency %d '
             'samples, seed %d' % (params.effective_pitch, sample_ratio(params, control_period),
@@ -188,22 +184,8 @@ class SensorNode(Node):
 
 
 def main(args=None):
-    """Run the sensor node until shutdown."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SensorNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except SensorParameterError as error:
-        get_logger('sensor_node').fatal('invalid sensor parameter: %s' % error)
-        return 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    """Run the sensor node until shutdown; exit code 1 on an invalid parameter."""
+    return run_node(SensorNode, args, name='sensor_node', fatal=(SensorParameterError,))
 
 
 if __name__ == '__main__':
