@@ -39,6 +39,7 @@ RUN python3 -m pip install --break-system-packages --no-cache-dir \
         rosbags \
         mcap \
         control \
+        mcap-ros2-support \
         "dask[distributed]"
 
 WORKDIR /ws

@@ -9,6 +9,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>msbs_ros_common</exec_depend>
+  <exec_depend>msbs_analysis</exec_depend>
   <exec_depend>msbs_core</exec_depend>
   <exec_depend>msbs_interfaces</exec_depend>
   <exec_depend>msbs_plant_node</exec_depend>

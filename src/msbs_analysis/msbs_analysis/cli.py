@@ -11,7 +11,8 @@ from typing import List, Optional
 
 from .claims import ClaimError, load_claims
 from .evaluate import MetricOptions
-from .report import BalanceConfig, format_value, SUMMARY_COLUMNS, write_report
+from .report import (
+    BalanceConfig, balance_config_from_params, format_value, SUMMARY_COLUMNS, write_report)
 from .run import BagReadError, load_run
 
 __all__ = ['build_parser', 'main']
@@ -51,12 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _balance_config(path: Optional[str]) -> BalanceConfig:
     from msbs_core.params import load_params
 
-    from .balance import core_force_function
-
-    params = load_params(path)
-    return BalanceConfig(mass=params.model.mass, inertia=params.model.pitch_inertia,
-                         magnet_length=params.model.magnet_length,
-                         force_fn=core_force_function(params), gravity=params.gravity)
+    return balance_config_from_params(load_params(path))
 
 
 def main(argv: Optional[List[str]] = None) -> int:

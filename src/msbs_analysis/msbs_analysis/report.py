@@ -23,7 +23,8 @@ from .evaluate import METRIC_UNITS, MetricOptions, run_metrics
 from .run import Run
 from .segments import split_segments
 
-__all__ = ['BalanceConfig', 'Report', 'SUMMARY_COLUMNS', 'format_value', 'summary_table',
+__all__ = ['BalanceConfig', 'Report', 'SUMMARY_COLUMNS', 'balance_config_from_params',
+           'format_value', 'summary_table',
            'write_report', 'write_table']
 
 #: Columns of the summary table (CLI and report), in order.
@@ -64,6 +65,14 @@ class BalanceConfig:
     force_fn: Callable
     gravity: float = 9.80665
     window: float = 0.05
+
+
+def balance_config_from_params(params) -> 'BalanceConfig':
+    """Return the balance constants and force law of an ``msbs_core.params.MsbsParams``."""
+    from .balance import core_force_function
+    return BalanceConfig(mass=params.model.mass, inertia=params.model.pitch_inertia,
+                         magnet_length=params.model.magnet_length,
+                         force_fn=core_force_function(params), gravity=params.gravity)
 
 
 @dataclass(frozen=True)

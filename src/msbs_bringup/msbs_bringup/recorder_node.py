@@ -13,7 +13,6 @@ import importlib
 import json
 from pathlib import Path
 import shutil
-import subprocess
 import sys
 
 from msbs_bringup.bag_io import (
@@ -23,6 +22,7 @@ from msbs_bringup.bag_io import (
     timeline_json,
     TOPICS,
 )
+from msbs_bringup.provenance import git_commit_of
 from msbs_bringup.timeline import StrategyTimeline
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -46,30 +46,6 @@ _STATUS_TYPE = 'msbs_interfaces/msg/ControllerStatus'
 
 class RecordingComplete(Exception):
     """Raised from a callback when ``stop_after_steps`` steps have been recorded."""
-
-
-def git_commit_of(directory) -> str:
-    """
-    Return ``git rev-parse HEAD`` of ``directory`` (``-dirty`` appended), else ``unknown``.
-
-    Parameters
-    ----------
-    directory : str or pathlib.Path
-        Any directory inside the work tree.
-
-    """
-    try:
-        head = subprocess.run(['git', '-C', str(directory), 'rev-parse', 'HEAD'],
-                              capture_output=True, text=True, timeout=5.0, check=True)
-        commit = head.stdout.strip()
-        status = subprocess.run(['git', '-C', str(directory), 'status', '--porcelain',
-                                 '--untracked-files=no'],
-                                capture_output=True, text=True, timeout=5.0, check=True)
-    except (OSError, subprocess.SubprocessError):
-        return 'unknown'
-    if not commit:
-        return 'unknown'
-    return commit + ('-dirty' if status.stdout.strip() else '')
 
 
 def _msg_class(msgtype: str):

@@ -28,7 +28,8 @@ import threading
 import time
 from typing import Dict, Mapping, Optional
 
-from msbs_bringup.processes import NodeProcess, ros_environment, start_node
+from msbs_bringup.processes import install_base, NodeProcess, ros_environment, start_node
+from msbs_bringup.provenance import git_commit_of
 from msbs_bringup.scenario import load_scenarios, Scenario
 
 __all__ = ['RunResult', 'ScenarioRunner', 'main', 'run_scenario']
@@ -76,8 +77,8 @@ class ScenarioRunner:
     def __init__(self, domain_id: int):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
+        from msbs_ros_common.qos import RECORDER_QOS
         from rosgraph_msgs.msg import Clock
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
         self._rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
@@ -86,17 +87,21 @@ class ScenarioRunner:
         self.executor.add_node(self.node)
         self._clock_ns = -1
         self._lock = threading.Lock()
-        self.node.create_subscription(
-            Clock, '/clock', self._on_clock,
-            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        # The recorder's QoS (reliable, transient local): a plant restarted at a segment
+        # boundary may publish before this reader has matched it; its history fills the gap.
+        self.node.create_subscription(Clock, '/clock', self._on_clock, RECORDER_QOS)
         self._clients = {}
+        self._spin_error = None
         self._spinning = True
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
     def _spin(self):
-        while self._spinning and self._rclpy.ok(context=self.context):
-            self.executor.spin_once(timeout_sec=0.05)
+        try:
+            while self._spinning and self._rclpy.ok(context=self.context):
+                self.executor.spin_once(timeout_sec=0.05)
+        except Exception as error:  # noqa: BLE001 - reported by wait_clock
+            self._spin_error = error
 
     def _on_clock(self, msg):
         with self._lock:
@@ -112,6 +117,8 @@ class ScenarioRunner:
         """Wait until ``/clock`` reaches ``target_ns``; raise if a process dies or on timeout."""
         deadline = time.monotonic() + timeout
         while self.clock_ns < target_ns:
+            if self._spin_error is not None:
+                raise ScenarioRunError(f'runner stopped receiving: {self._spin_error!r}')
             for proc in processes:
                 if not proc.alive():
                     raise ScenarioRunError(
@@ -251,6 +258,7 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
         start('recorder', {
             'scenario': scenario.name, 'seed': scenario.seed, 'params_file': params_file,
             'output_dir': str(bag), 'segments': json.dumps(plan),
+            'git_commit': git_commit_of(install_base().parent),
         })
         runner.wait_for_service(NODE_NAMES['recorder'], 30.0)
         restarts = 0

@@ -61,7 +61,7 @@ scenarios:
       initial_pitch_deg: 0.57
     segments:
       - {strategy: pid, duration: 2.0}
-      - {strategy: geometric, duration: 2.0}
+      - {strategy: geometric, duration: 3.0}
 
   s5_wind_on_step:
     title: "Wind on: step in aerodynamic lift and pitching moment, each strategy"

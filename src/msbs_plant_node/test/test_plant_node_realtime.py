@@ -21,8 +21,10 @@ except ImportError as exc:  # pragma: no cover - environment without ROS
 INSTALL_BASE = Path(os.environ.get('MSBS_INSTALL_BASE', '/work/main/install'))
 EXECUTABLE = INSTALL_BASE / 'msbs_plant_node' / 'lib' / 'msbs_plant_node' / 'plant_node'
 DOMAIN_ID = int(os.environ.get('MSBS_TEST_DOMAIN_ID', '11')) + 1
+# Deep enough for the 2 kHz truth stream while the test process is descheduled on a loaded
+# machine: the consecutive-step check must see every message the plant published.
 QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                 depth=100)
+                 depth=10000)
 
 
 @pytest.fixture

@@ -1,0 +1,114 @@
+"""
+The main job of msbs (``make demo``): the strategy comparison.
+
+It runs every scenario through the ROS graph, analyses the bags and writes
+``results/report.md``. Each scenario of ``scenarios/scenarios.yaml`` runs in lockstep (plant,
+sensor, controller and recorder as separate processes from their installed executables) and
+writes one MCAP bag under
+``results/bags/``; the analysis (msbs_analysis) reads only the bags and writes the report with
+tables, plots, the paper's claims (``scenarios/paper_claims.yaml``) beside the measured values,
+the degradation of feedback decoupling under model mismatch, the voltage bump of the live switch
+and the balance estimate of the wind-on scenario.
+
+    python -m msbs_bringup.demo [--out results] [--only NAME ...] [--skip-runs]
+"""
+
+import argparse
+from pathlib import Path
+import sys
+import time
+
+from msbs_analysis.claims import load_claims
+from msbs_analysis.comparisons import degradation, switch_bumps
+from msbs_analysis.report import balance_config_from_params, format_value, write_report
+from msbs_analysis.run import load_run
+from msbs_bringup.run_scenarios import run_scenario
+from msbs_bringup.scenario import default_scenarios_path, load_scenarios
+from msbs_core.environment import apply_ros_defaults
+from msbs_core.params import default_params_path, load_params
+
+__all__ = ['main']
+
+MISMATCH_SCENARIO = 's3_nonlinear_feedback_decoupling_mismatch'
+
+
+def _comparison_sections(runs, rows, v_max):
+    lines = []
+    names = {run.name for run in runs}
+    if MISMATCH_SCENARIO in names:
+        lines += ['', '## Feedback decoupling: exact vs mismatched controller model', '',
+                  'Scenario `%s`: segment 0 uses the plant\'s own parameters, segment 1 a '
+                  'deliberately wrong copy (the parameters of the segment in the scenario '
+                  'file). "worse" = larger magnitude in the mismatched segment.'
+                  % MISMATCH_SCENARIO, '',
+                  '| metric | exact | mismatched | ratio | worse |', '|---|---|---|---|---|']
+        for item in degradation(rows, scenario=MISMATCH_SCENARIO):
+            lines.append('| %s | %s | %s | %s | %s |' % (
+                item['metric'], format_value(item['reference'], item['metric']),
+                format_value(item['candidate'], item['metric']),
+                format_value(item['ratio']), item['worse']))
+    bump_lines = []
+    for run in runs:
+        for bump in switch_bumps(run, v_max=v_max):
+            bump_lines.append('| %s | %.4f | %s -> %s | %.4g | %.4g | %.4g | %.4g | %.3g |' % (
+                run.name, bump.t, bump.from_strategy, bump.to_strategy, bump.jump_front,
+                bump.jump_rear, bump.typical_front, bump.typical_rear,
+                bump.jump_percent_of_v_max))
+    if bump_lines:
+        lines += ['', '## Live strategy switches: voltage bump', '',
+                  'Step of the commanded voltage at the first command of the new strategy, '
+                  'next to the median step-to-step change over the 0.1 s before (the outgoing '
+                  'strategy\'s own activity). V_max = %g V.' % v_max, '',
+                  '| run | t [s] | switch | jump front [V] | jump rear [V] | typical front [V] '
+                  '| typical rear [V] | jump [% V_max] |', '|---|---|---|---|---|---|---|---|']
+        lines += bump_lines
+    return lines
+
+
+def main(argv=None) -> int:
+    """Run the scenarios, analyse the bags and write the report; print where it is."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--out', type=Path, default=Path('results'))
+    parser.add_argument('--only', nargs='*', default=None, help='scenario names (default all)')
+    parser.add_argument('--skip-runs', action='store_true',
+                        help='analyse the bags already in OUT/bags')
+    parser.add_argument('--no-plots', action='store_true')
+    args = parser.parse_args(argv)
+    env = apply_ros_defaults()
+    domain_id = int(env['ROS_DOMAIN_ID'])
+    scenarios_path = default_scenarios_path()
+    scenarios = load_scenarios(scenarios_path)
+    names = args.only or list(scenarios)
+    params_file = str(default_params_path())
+    bags_dir = args.out / 'bags'
+    started = time.monotonic()
+    bags = []
+    for i, name in enumerate(names, 1):
+        scenario = scenarios[name]
+        if args.skip_runs:
+            bags.append(bags_dir / name)
+            continue
+        print(f'[{i}/{len(names)}] {name}: {scenario.title} '
+              f'({scenario.duration:.1f} s simulated) ...', flush=True)
+        result = run_scenario(scenario, out_dir=bags_dir, domain_id=domain_id,
+                              params_file=params_file)
+        print(f'[{i}/{len(names)}] {name}: {result.steps} steps in {result.wall_seconds:.1f} s '
+              f'wall -> {result.bag}', flush=True)
+        bags.append(result.bag)
+    print('analysing %d bag(s) ...' % len(bags), flush=True)
+    runs = [load_run(bag) for bag in bags]
+    params = load_params(params_file)
+    claims = load_claims(scenarios_path.parent / 'paper_claims.yaml')
+    report = write_report(runs, args.out, claims=claims, plots_enabled=not args.no_plots,
+                          balance=balance_config_from_params(params),
+                          title='msbs: strategy comparison on the nonlinear MSBS model')
+    extra = _comparison_sections(runs, report.rows, params.coils.v_max)
+    if extra:
+        with open(report.path, 'a', encoding='utf-8') as handle:
+            handle.write('\n'.join(extra) + '\n')
+    print(f'report: {report.path} ({time.monotonic() - started:.0f} s)', flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,127 @@
+"""
+Issue 6 "Must show", from bags recorded by the real graph.
+
+Scenarios 1-4 of ``scenarios/scenarios.yaml`` run through the installed plant, sensor, controller
+and recorder executables in lockstep (as ``make demo`` runs them); every assertion reads the bag.
+"""
+
+import math
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+from msbs_analysis.comparisons import degradation, switch_bumps  # noqa: E402
+from msbs_analysis.evaluate import run_metrics  # noqa: E402
+from msbs_analysis.run import load_run  # noqa: E402
+from msbs_bringup.run_scenarios import run_scenario  # noqa: E402
+from msbs_bringup.scenario import load_scenarios  # noqa: E402
+from msbs_core.params import load_params  # noqa: E402
+
+SCENARIOS = ['s1_linear_pid_vs_feedback_decoupling', 's2_nonlinear_pid_vs_geometric',
+             's3_nonlinear_feedback_decoupling_mismatch', 's4_live_switch_pid_to_geometric']
+SENSOR_RESOLUTION = 14e-6  # one effective CCD pixel [m] (docs/sensor.md)
+
+
+@pytest.fixture(scope='module')
+def bags(tmp_path_factory):
+    out = tmp_path_factory.mktemp('bags')
+    scenarios = load_scenarios()
+    results = {}
+    for offset, name in enumerate(SCENARIOS):
+        results[name] = run_scenario(scenarios[name], out_dir=out, domain_id=150 + offset)
+    return results
+
+
+@pytest.fixture(scope='module')
+def rows(bags):
+    table = {}
+    for name, result in bags.items():
+        for row in run_metrics(load_run(result.bag)):
+            table[(name, row['segment'])] = row
+    return table
+
+
+@pytest.mark.graph
+def test_every_graph_topic_has_one_message_per_step_in_every_bag(bags):
+    for name, result in bags.items():
+        run = load_run(result.bag)
+        for topic, count in run.counts.items():
+            if topic.endswith('parameter_events'):
+                continue
+            expected = result.steps + 1 if topic == '/clock' else result.steps
+            assert count == expected, f'{name}: {topic} has {count}, expected {expected}'
+
+
+@pytest.mark.graph
+def test_scenario2_pid_shows_a_sustained_antiphase_oscillation(rows):
+    row = rows[('s2_nonlinear_pid_vs_geometric', 0)]
+    assert row['strategy'] == 'pid'
+    assert row['vibrating_front'] and row['vibrating_rear']
+    assert 160.0 <= row['phase_difference'] <= 180.0
+    assert row['sustain_ratio_front'] >= 0.5 and row['sustain_ratio_rear'] >= 0.5
+
+
+@pytest.mark.graph
+def test_scenario2_geometric_brings_pitch_to_zero_without_overshoot_or_oscillation(rows):
+    row = rows[('s2_nonlinear_pid_vs_geometric', 1)]
+    assert row['strategy'] == 'geometric'
+    assert row['pitch_initial_deg'] == pytest.approx(0.57, abs=0.01)
+    assert row['pitch_tail_max_abs_deg'] < 0.01
+    assert row['pitch_overshoot'] < 2.0
+    assert not row['pitch_vibrating']
+    assert not row['vibrating_front'] and not row['vibrating_rear']
+    # the ends move together: both settle, at the same time (no mode left behind)
+    t_f, t_r = row['settling_time_front'], row['settling_time_rear']
+    assert math.isfinite(t_f) and math.isfinite(t_r)
+    assert abs(t_f - t_r) <= 0.2 * max(t_f, t_r)
+
+
+@pytest.mark.graph
+def test_scenario1_feedback_decoupling_has_zero_error_and_no_antiphase_oscillation(rows):
+    row = rows[('s1_linear_pid_vs_feedback_decoupling', 1)]
+    assert row['strategy'] == 'feedback_decoupling'
+    assert abs(row['steady_state_error_front']) <= SENSOR_RESOLUTION
+    assert abs(row['steady_state_error_rear']) <= SENSOR_RESOLUTION
+    assert not row['vibrating_front'] and not row['vibrating_rear']
+    pid = rows[('s1_linear_pid_vs_feedback_decoupling', 0)]
+    assert pid['vibrating_front'] and 160.0 <= pid['phase_difference'] <= 180.0
+
+
+@pytest.mark.graph
+def test_scenario3_mismatched_feedback_decoupling_is_measurably_worse(rows):
+    table = list(rows.values())
+    items = {i['metric']: i for i in degradation(
+        table, scenario='s3_nonlinear_feedback_decoupling_mismatch')}
+    assert items['rms_error_front']['worse'] and items['rms_error_rear']['worse']
+    assert items['rms_error_front']['ratio'] > 1.2
+
+
+@pytest.mark.graph
+def test_scenario4_live_switch_is_made_through_the_service_at_its_step_and_logged(bags):
+    run = load_run(bags['s4_live_switch_pid_to_geometric'].bag)
+    assert [(s.previous, s.strategy) for s in run.switches] == [('pid', 'geometric')]
+    assert run.switches[0].t == pytest.approx(2.0, abs=1e-9)
+    assert [e['strategy'] for e in run.strategy_timeline] == ['pid', 'geometric']
+    changes = [c for c in run.parameter_changes if c.name == 'strategy']
+    assert [c.value for c in changes] == ['geometric']
+    (bump,) = switch_bumps(run, v_max=load_params().coils.v_max)
+    assert math.isfinite(bump.jump_front) and math.isfinite(bump.jump_rear)
+
+
+@pytest.mark.graph
+def test_a_demo_bag_opens_with_the_independent_mcap_reader_and_every_message_decodes(bags):
+    # mcap + mcap-ros2-support decode with the message definitions stored in the file itself,
+    # independently of rosbags (which wrote it).
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    bag = bags['s4_live_switch_pid_to_geometric'].bag
+    (path,) = bag.glob('*.mcap')
+    decoded = {}
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for _schema, channel, _message, msg in reader.iter_decoded_messages():
+            decoded[channel.topic] = decoded.get(channel.topic, 0) + 1
+            if channel.topic.endswith('plant/truth'):
+                assert math.isfinite(msg.z_front) and msg.variant == 'nonlinear'
+    assert decoded == dict(load_run(bag).counts)
