@@ -37,6 +37,8 @@ if [ -z "$PYTHON" ]; then
     done
 fi
 [ -n "$PYTHON" ] || fail "Python 3.11 not found (the ROS 2 Jazzy wheels are built for CPython 3.11); set MSBS_PYTHON"
+"$PYTHON" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null \
+    || fail "$PYTHON is not a working Python 3.11 (the ROS 2 Jazzy wheels are built for CPython 3.11)"
 for tool in cmake make gcc g++; do
     command -v "$tool" >/dev/null 2>&1 || fail "'$tool' not found on PATH (needed to build msbs_interfaces)"
 done
