@@ -242,7 +242,8 @@ class BagRecorder:
     """
 
     def __init__(self, path, typestore, topics: Mapping[str, TopicSpec], *,
-                 reorder_window_ns: int = 50_000_000, graph_depth: int = 100):
+                 reorder_window_ns: int = 50_000_000, graph_depth: int = 100,
+                 sync_interval_ns: int = 100_000_000):
         if reorder_window_ns < 0:
             raise BagIoError('reorder_window_ns must be >= 0')
         self.path = Path(path)
@@ -250,6 +251,8 @@ class BagRecorder:
                               storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         self._window = int(reorder_window_ns)
+        self._sync_interval = int(sync_interval_ns)
+        self._last_sync = 0
         self._specs = dict(topics)
         self._connections = {}
         for name, spec in self._specs.items():
@@ -300,6 +303,26 @@ class BagRecorder:
                 self.late_messages += 1
             self._last_written = max(self._last_written, stamp)
             self._writer.write(self._connections[topic], stamp, data)
+        if self._sync_interval and self._last_written - self._last_sync >= self._sync_interval:
+            self._sync()
+
+    def _sync(self) -> None:
+        """
+        Put what was written so far on disk as a complete MCAP chunk.
+
+        rosbags' MCAP writer keeps the open chunk in memory until it reaches 1 MiB or the bag is
+        closed, so a recorder killed with SIGKILL would leave nothing. Closing the chunk every
+        ``sync_interval_ns`` of simulated time and flushing the file bounds the loss to that
+        interval plus the reorder window: an MCAP stream reader recovers the rest of a killed
+        recording (``metadata.yaml`` is only written at close; docs/recording.md).
+        """
+        self._last_sync = self._last_written
+        storage = getattr(self._writer, 'storage', None)
+        chunk = getattr(storage, 'chunk', None)
+        if chunk is None or not hasattr(storage, 'close_chunk') or not chunk.bio.tell():
+            return
+        storage.close_chunk()
+        storage.bio.flush()
 
     def counts(self) -> Dict[str, int]:
         """Return the number of messages received per topic."""

@@ -16,6 +16,7 @@ controller's model), ``estimator.*``. See ``docs/control.md``.
 """
 
 import math
+import sys
 
 from msbs_core.control import STRATEGIES
 from msbs_core.control.controller import (
@@ -52,6 +53,12 @@ def _float_descriptor(description, lo, hi, *, read_only=False):
     return ParameterDescriptor(
         type=ParameterType.PARAMETER_DOUBLE, description=description, read_only=read_only,
         floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)])
+
+
+def _finite(value) -> float:
+    """Return ``value`` as a float, 0.0 when it is not finite (not applicable)."""
+    value = float(value)
+    return value if math.isfinite(value) else 0.0
 
 
 def _seconds(stamp) -> float:
@@ -238,6 +245,8 @@ class ControllerNode(Node):
 
     @staticmethod
     def _status(msg, out) -> ControllerStatus:
+        # no NaN leaves the node: a quantity that does not apply (current demand under
+        # feedback_decoupling, errors in the fail-safe) is published as 0.0
         status = ControllerStatus()
         status.header = msg.header
         status.step = msg.step
@@ -246,10 +255,10 @@ class ControllerNode(Node):
         _stamp_from_seconds(status.last_switch_stamp, out.last_switch_time)
         status.switch_count = out.switch_count
         status.error_names = list(out.error_names)
-        status.errors = [float(v) for v in out.errors]
+        status.errors = [_finite(v) for v in out.errors]
         status.error_units = list(out.error_units)
-        status.current_demand_front = float(out.current_demand[0])
-        status.current_demand_rear = float(out.current_demand[1])
+        status.current_demand_front = _finite(out.current_demand[0])
+        status.current_demand_rear = _finite(out.current_demand[1])
         status.voltage_front = float(out.voltage[0])
         status.voltage_rear = float(out.voltage[1])
         status.voltage_saturated_front = bool(out.voltage_saturated[0])
@@ -258,16 +267,16 @@ class ControllerNode(Node):
         status.measurement_valid = bool(out.measurement_valid)
         status.invalid_measurements = int(out.invalid_measurements)
         status.stale_measurements = int(out.stale_measurements)
-        status.state_estimate = [float(v) for v in out.state_estimate]
-        status.z_cm_estimate = float(out.z_cm_estimate)
-        status.pitch_estimate = float(out.pitch_estimate)
+        status.state_estimate = [_finite(v) for v in out.state_estimate]
+        status.z_cm_estimate = _finite(out.z_cm_estimate)
+        status.pitch_estimate = _finite(out.pitch_estimate)
         return status
 
 
 def main(args=None):
     """Run the controller node."""
-    return run_node(ControllerNode, args, name='controller_node')
+    return run_node(ControllerNode, args, name='controller_node', fatal=(ValueError,))
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

@@ -6,9 +6,13 @@ Thin ROS shell around :class:`msbs_core.plant.Plant`. Two modes (parameter ``mod
 * ``lockstep`` (default): publish step k; integrate to k+1 only when the command with
   ``step == k`` arrives, then publish k+1 from the command callback. Until the first command
   arrives, step 0 is re-published every ``republish_period`` (same stamp and step; time does
-  not advance). ``start_step`` (read-only) is the index of the first step, so a plant started
-  in the middle of a run continues its simulated time. ``max_steps`` (0 = unlimited, settable
-  live) pauses the plant at that absolute step: it integrates to step ``max_steps`` and
+  not advance). Later, while the command of the current step k is overdue by
+  ``republish_period`` (a sensor or controller restarted mid-run: a fresh node never saw
+  step k), the clean measurement of step k is re-published (truth and ``/clock`` are not:
+  simulated time stays paused and every step appears once in truth). ``start_step``
+  (read-only) is the index of the first step, so a plant started in the middle of a run
+  continues its simulated time. ``max_steps`` (0 = unlimited, settable live) pauses the plant
+  at that absolute step: it integrates to step ``max_steps`` and
   publishes its ``/clock`` (time has advanced; a watcher of ``/clock`` knows the plant is there
   and that the command of the step before was applied), but withholds that step's truth and
   measurement until ``max_steps`` is raised. A runner can therefore change parameters of any
@@ -148,6 +152,7 @@ class PlantNode(Node):
         self._latest_command = None
         self._latest_command_time = None
         self._waiting_first = True
+        self._last_advance = self._wall()
         if self.mode == 'lockstep':
             self._republish_timer = self.create_timer(self._cfg['republish_period'],
                                                       self._republish)
@@ -253,16 +258,19 @@ class PlantNode(Node):
         t.failsafe_active = self.failsafe_active
         self.truth_pub.publish(t)
 
+        self.meas_pub.publish(self._measurement(s, clock.clock))
+
+    def _measurement(self, s, stamp):
         m = Measurement()
-        m.header.stamp = clock.clock
-        m.step = step
+        m.header.stamp = stamp
+        m.step = s.step + self._step0
         m.z_front = float(s.z_front)
         m.z_rear = float(s.z_rear)
         m.current_front = float(s.current_front)
         m.current_rear = float(s.current_rear)
         m.z_front_valid = m.z_rear_valid = True
         m.current_front_valid = m.current_rear_valid = True
-        self.meas_pub.publish(m)
+        return m
 
     def _checked_voltages(self, msg):
         """Return the command's voltages, or None (counted, logged once per burst)."""
@@ -329,11 +337,21 @@ class PlantNode(Node):
         u = self._checked_voltages(msg)
         if u is None:
             u = self._held_voltages()
+        self._last_advance = self._wall()
         self._publish(self._plant.step(u), clock_only_if_paused=True)
 
     def _republish(self):
         if self._waiting_first:
             self._publish(self._plant.sample())
+            return
+        overdue = self._wall() - self._last_advance >= self._cfg['republish_period']
+        if overdue and self._withheld is None and not self._limit_reached():
+            # a loop node restarted mid-run waits for a step it never saw: offer it again
+            s = self._plant.sample()
+            sec, nsec = stamp_from_step(s.step + self._step0, self.period_ns)
+            stamp = Clock().clock
+            stamp.sec, stamp.nanosec = sec, nsec
+            self.meas_pub.publish(self._measurement(s, stamp))
 
     def _tick(self):
         if self._limit_reached():

@@ -12,12 +12,14 @@ Chains (``docs/control.md``):
 * ``feedback_decoupling``: Kalman estimate of X_v -> Eq. 27 with the nominal K_vn -> voltage.
 
 The estimator runs under every strategy (status, dropouts, bumpless transfer). A channel
-flagged invalid or non-finite is replaced by the estimator's prediction. If no valid pair of
-positions has arrived for longer than ``max_measurement_age`` (or the caller's clock says the
-measurement itself is older than that), the controller is in its fail-safe: it outputs the
-equilibrium bias voltage u_op = R I_bias of its model (zero current-deviation demand, no
-feedback on stale data) and flags it; when fresh measurements return, the active strategy
-restarts bumplessly from that voltage. A non-finite voltage is never output.
+flagged invalid or non-finite, or physically impossible (beyond twice the stop travel or twice
+the current limit), is replaced by the estimator's prediction; with the caller's clock, a
+measurement stamped more than ``max_measurement_age`` in the future is invalid as a whole. If
+no valid pair of positions has arrived for longer than ``max_measurement_age`` (or the caller's
+clock says the measurement itself is older than that), the controller is in its fail-safe: it
+outputs the equilibrium bias voltage u_op = R I_bias of its model (zero current-deviation
+demand, no feedback on stale data) and flags it; when fresh measurements return, the active
+strategy restarts bumplessly from that voltage. A non-finite voltage is never output.
 """
 
 import math
@@ -43,8 +45,20 @@ __all__ = [
     'EstimatorSettings',
     'SetpointError',
     'SwitchRecord',
+    'TRANSFER_FADE_TIME',
+    'TRANSFER_INTEGRAL_LIMIT',
     'UnknownStrategyError',
 ]
+
+#: Bumpless transfer into pid or geometric (docs/control.md, "Switching out of a limit cycle"):
+#: the incoming integrators take over at most TRANSFER_INTEGRAL_LIMIT per channel [A of
+#: current-deviation demand]; the rest of the difference between the outgoing command and the
+#: incoming strategy's own output is added to the demand and fades with TRANSFER_FADE_TIME [s].
+#: The switch is exact at its step either way; out of the pid limit cycle, where the
+#: instantaneous command is an extreme of the oscillation, the excess no longer sits in the slow
+#: geometric pitch integrator for seconds.
+TRANSFER_INTEGRAL_LIMIT = 0.1
+TRANSFER_FADE_TIME = 0.05
 
 
 class UnknownStrategyError(ValueError):
@@ -160,6 +174,10 @@ class Controller:
         self.gains = default_gains() if gains is None else gains
         self.estimator_settings = EstimatorSettings() if estimator is None else estimator
         self.set_max_measurement_age(max_measurement_age)
+        # a reading beyond twice the stop travel or twice the current limit is physically
+        # impossible (a corrupt message): flagged invalid like a NaN, never fed to the filter
+        travel = 2.0 * max(abs(params.stops.z_min), abs(params.stops.z_max))
+        self._plausible = np.array([travel, travel, 2.0 * self.i_max, 2.0 * self.i_max])
         self._strategy = strategy
         self._previous = ''
         self._switch_time = 0.0
@@ -174,6 +192,8 @@ class Controller:
         self._needs_init = False
         self._last_voltage = None
         self._last_demand_dev = np.zeros(2)
+        self._fade = None
+        self._fade_gain = math.exp(-self.dt / TRANSFER_FADE_TIME)
         self.current_loop = CurrentLoop(
             self.gains.current_loop, dt=self.dt,
             inductance=[params.coils.inductance_front, params.coils.inductance_rear],
@@ -368,6 +388,10 @@ class Controller:
         t = float(t)
         y = np.concatenate([np.asarray(z, dtype=float).reshape(2),
                             np.asarray(i, dtype=float).reshape(2)])
+        valid = np.asarray(valid, dtype=bool).reshape(4) & (np.abs(y) <= self._plausible)
+        if now is not None and math.isfinite(float(now)) \
+                and t - float(now) > self.max_measurement_age:
+            valid = np.zeros(4, dtype=bool)    # stamped in the future: not a measurement
         est = self.estimator.update(y, valid)
         used = est.used
         all_valid = bool(np.all(used))
@@ -450,6 +474,7 @@ class Controller:
         """Initialise ``strategy`` so that it continues from ``voltage`` (bumpless)."""
         voltage = np.asarray(voltage, dtype=float)
         if strategy == 'feedback_decoupling':
+            self._fade = None
             self.decoupling.initialise(voltage_deviation=voltage - self.u_op, x=x_dev,
                                        r=self.r_dev)
             return
@@ -459,10 +484,14 @@ class Controller:
                                      current=i)
         if strategy == 'pid':
             self.pid.initialise(output=demand_dev, error=self.setpoints - z, measurement=z,
-                                rate=rate)
+                                rate=rate, integral_limit=TRANSFER_INTEGRAL_LIMIT)
+            own = self.pid.preview(self.setpoints - z, z)
         else:
             self.geometric.initialise(current_deviation=demand_dev, z=z,
-                                      reference=self.setpoints, rate=rate)
+                                      reference=self.setpoints, rate=rate,
+                                      integral_limit=TRANSFER_INTEGRAL_LIMIT)
+            own = self.geometric.preview(z, self.setpoints)
+        self._fade = np.asarray(demand_dev, dtype=float) - own
 
     def _run(self, strategy, z, i, x_dev):
         """Advance ``strategy`` one step: (voltage, demand, saturated, errors)."""
@@ -481,6 +510,11 @@ class Controller:
             out = self.geometric.update(z, self.setpoints)               # Eq. 30-37
             demand_dev = out.current_deviation
             errors = out.error
+        if self._fade is not None:
+            demand_dev = demand_dev + self._fade
+            self._fade = self._fade * self._fade_gain
+            if np.all(np.abs(self._fade) < 1e-9):
+                self._fade = None
         demand = self.bias + demand_dev
         loop = self.current_loop.update(demand, i)
         return loop.voltage, demand, loop.saturated, errors

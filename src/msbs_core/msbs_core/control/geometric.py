@@ -130,7 +130,7 @@ class GeometricController:
         ref = geometric_features(reference[0], reference[1], self.magnet_length)
         return features, features - ref                               # Eq. 37
 
-    def initialise(self, *, current_deviation, z, reference, rate):
+    def initialise(self, *, current_deviation, z, reference, rate, integral_limit=None):
         """
         Bumpless start: make the allocated output equal ``current_deviation`` now.
 
@@ -142,6 +142,8 @@ class GeometricController:
             Measured and reference end heights [m].
         rate : array_like, shape (2,)
             Estimated end velocities [m/s].
+        integral_limit : float, optional
+            Bound on each channel's integrator taken over [A] (:meth:`Pid.initialise`).
 
         """
         z = np.asarray(z, dtype=float)
@@ -150,7 +152,8 @@ class GeometricController:
         feature_rate = np.array([0.5 * (rate[0] + rate[1]),
                                  (rate[0] - rate[1]) / self.magnet_length])
         self._pid.initialise(output=self.deallocate(current_deviation), error=-error,
-                             measurement=features, rate=feature_rate)
+                             measurement=features, rate=feature_rate,
+                             integral_limit=integral_limit)
 
     def preview(self, z, reference) -> np.ndarray:
         """Return the allocated demand update() would give, without changing the state."""

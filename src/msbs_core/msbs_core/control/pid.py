@@ -107,7 +107,7 @@ class Pid:
         self._d = np.zeros(n)
         self._y_prev = None
 
-    def initialise(self, *, output, error, measurement, rate):
+    def initialise(self, *, output, error, measurement, rate, integral_limit=None):
         """
         Set the state so that the output for (error, measurement) equals ``output``.
 
@@ -125,6 +125,10 @@ class Pid:
             Measurement y now (the derivative filter's previous input).
         rate : array_like, shape (n,)
             Estimated dy/dt now [unit/s].
+        integral_limit : float, optional
+            Bound on the magnitude of the integrator taken over [output unit]. An integrator
+            that must hold more than a steady state can need (a switch out of a limit cycle)
+            is clipped, and the transfer is then not exactly bumpless.
 
         """
         output = np.asarray(output, dtype=float)
@@ -134,6 +138,8 @@ class Pid:
         self._d = d_now * (1.0 + self._n * self.dt)
         self._y_prev = np.asarray(measurement, dtype=float).copy()
         self._i = output - self._kp * error - d_now
+        if integral_limit is not None:
+            self._i = np.clip(self._i, -float(integral_limit), float(integral_limit))
 
     def preview(self, error, measurement) -> np.ndarray:
         """Return the unclipped output update() would give, without changing the state."""

@@ -1,0 +1,730 @@
+"""
+Every performance figure of msbs in one command (issue 7, docs/performance.md).
+
+Run from the repository root in the workspace shell (``source scripts/env.sh``)::
+
+    python benchmarks/run_all.py --quick            # about 2 minutes
+    python benchmarks/run_all.py                    # full mode, about 30 minutes
+    python benchmarks/run_all.py --only offline analysis --json results/perf.json
+
+Sections (``--only``):
+
+``lockstep``
+    The graph in lockstep at 2 kHz: plant, sensor, controller and recorder as separate
+    processes started from their installed executables. Wall time per control step and
+    real-time factor from the progress of ``/clock`` between two instants after start-up, CPU
+    per node from ``/proc/<pid>/stat`` (utime + stime), and in the same run the DDS floor of
+    ``benchmarks/relay_floor.py`` and the ratio to it.
+``realtime``
+    The graph with the plant in ``mode: realtime`` (a 2 kHz wall-clock timer): the plant's
+    ``commands_missed`` (``command_timeout`` set to one period), and the command latency seen
+    by a probe subscriber in this process: arrival of the plant's measurement of step k to
+    arrival of the controller's command of step k.
+``offline``
+    The ROS-free core: real-time factor of one ``simulate`` run, cost of each module per
+    step, batch throughput of a robustness sweep through Dask (``msbs_core.sweep``), and
+    python-control ``nlsys`` + ``input_output_response`` on the same continuous closed loop
+    (``state_derivative`` under a continuous LQR state feedback) against the core's RK4.
+``analysis``
+    ``msbs_analysis`` ``load_run`` + ``run_metrics`` + ``write_report`` of a recorded bag, in
+    a subprocess: wall time of each and peak RSS.
+``memory``
+    RSS of each node (``/proc/<pid>/status`` VmRSS, VmHWM) over a long lockstep run with
+    recording: start, end, peak and slope.
+
+Every process is started in a process group of its own and stopped with SIGINT to the group,
+SIGKILL after a timeout. Domains 101-106 (``--domain-base``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+from pathlib import Path
+import shutil
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+SECTIONS = ('lockstep', 'realtime', 'offline', 'analysis', 'memory')
+CLK_TCK = os.sysconf('SC_CLK_TCK')
+
+#: Durations per mode: quick / full.
+MODES = {
+    'quick': dict(lockstep=3.0, floor_steps=3000, realtime=5.0, offline_run=0.5,
+                  batch_runs=4, batch_duration=0.25, pyctrl=0.2, analysis_bag=None,
+                  memory=10.0),
+    'full': dict(lockstep=10.0, floor_steps=10000, realtime=30.0, offline_run=2.0,
+                 batch_runs=20, batch_duration=1.0, pyctrl=1.0, analysis_bag=60.0,
+                 memory=600.0),
+}
+
+
+# ---------------------------------------------------------------------------- helpers
+def load_average() -> float:
+    """Return the 1-minute load average."""
+    return float(os.getloadavg()[0])
+
+
+def cpu_seconds(pid: int) -> float:
+    """Return utime + stime of a process [s] (/proc/<pid>/stat fields 14 and 15)."""
+    with open(f'/proc/{pid}/stat') as f:
+        fields = f.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+def rss_kib(pid: int):
+    """Return (VmRSS, VmHWM) of a process [KiB]."""
+    out = {}
+    with open(f'/proc/{pid}/status') as f:
+        for line in f:
+            if line.startswith(('VmRSS:', 'VmHWM:')):
+                key, value = line.split(':')
+                out[key] = int(value.split()[0])
+    return out.get('VmRSS', 0), out.get('VmHWM', 0)
+
+
+class Graph:
+    """The msbs node processes of one benchmark run, and the runner client watching /clock."""
+
+    ROLES = {
+        'plant': ('msbs_plant_node', 'plant_node'),
+        'sensor': ('msbs_sensor_node', 'sensor_node'),
+        'controller': ('msbs_controller_node', 'controller_node'),
+        'recorder': ('msbs_bringup', 'recorder_node'),
+    }
+
+    def __init__(self, *, domain_id: int, out_dir: Path, name: str):
+        """Start the /clock-watching runner client of domain ``domain_id``."""
+        from msbs_bringup.processes import ros_environment
+        from msbs_bringup.run_scenarios import ScenarioRunner
+        from msbs_core.params import default_params_path, load_params
+        self.params_file = str(default_params_path())
+        self.dt = float(load_params(self.params_file).timing.control_period)
+        self.out_dir = Path(out_dir)
+        self.name = name
+        self.bag = self.out_dir / name
+        if self.bag.exists():
+            shutil.rmtree(self.bag)
+        self.log_dir = self.out_dir / f'{name}.logs'
+        self.env = ros_environment(domain_id)
+        self.runner = ScenarioRunner(domain_id)
+        self.procs = {}
+
+    def start(self, role: str, parameters: dict):
+        """Start one node from its installed executable."""
+        from msbs_bringup.processes import start_node
+        package, exe = self.ROLES[role]
+        proc = start_node(package, exe, name=exe, parameters=parameters, env=self.env,
+                          log_dir=self.log_dir / role)
+        self.procs[role] = proc
+        return proc
+
+    def start_graph(self, *, mode: str, record: bool, max_steps: int, strategy='geometric',
+                    plant_extra=None):
+        """Start recorder (optional), sensor, controller, then the plant."""
+        if record:
+            plan = [{'label': strategy, 'strategy': strategy, 'reset': False, 'start': 0.0,
+                     'duration': max_steps * self.dt}]
+            self.start('recorder', {'scenario': self.name, 'seed': 1,
+                                    'params_file': self.params_file,
+                                    'output_dir': str(self.bag), 'segments': json.dumps(plan)})
+            self.runner.wait_for_service('recorder_node', 60.0)
+        self.start('sensor', {'seed': 1, 'control_period': self.dt})
+        self.start('controller', {'strategy': strategy, 'use_sim_time': True,
+                                  'params_file': self.params_file})
+        self.runner.wait_for_service('sensor_node', 60.0)
+        self.runner.wait_for_service('controller_node', 60.0)
+        plant = {'params_file': self.params_file, 'mode': mode, 'variant': 'nonlinear',
+                 'initial_pitch_deg': 0.57, 'max_steps': int(max_steps)}
+        plant.update(plant_extra or {})
+        self.start('plant', plant)
+
+    def pids(self):
+        """Return role -> pid of the running nodes."""
+        return {role: p.pid for role, p in self.procs.items() if p.alive()}
+
+    def check_alive(self):
+        """Raise if a node died, or KeyboardInterrupt once rclpy's SIGINT handler fired."""
+        if not self.runner._rclpy.ok(context=self.runner.context):
+            raise KeyboardInterrupt('interrupted')
+        for role, p in self.procs.items():
+            if not p.alive():
+                raise RuntimeError(f'{role} exited with {p.popen.returncode}:\n'
+                                   f'{p.log()[-2000:]}')
+
+    def snapshot(self):
+        """Return (wall [s], /clock [s], {role: cpu seconds}, {role: (rss, hwm) KiB})."""
+        wall = time.perf_counter()
+        clock = self.runner.clock_ns * 1e-9
+        cpu, mem = {}, {}
+        for role, pid in self.pids().items():
+            try:
+                cpu[role] = cpu_seconds(pid)
+                mem[role] = rss_kib(pid)
+            except (FileNotFoundError, ProcessLookupError):
+                pass
+        return wall, clock, cpu, mem
+
+    def close(self):
+        """Stop every node (recorder last, so it closes the bag) and the runner."""
+        try:
+            for role in ('plant', 'controller', 'sensor'):
+                if role in self.procs:
+                    self.procs.pop(role).stop()
+            if 'recorder' in self.procs:
+                time.sleep(0.3)
+                self.procs.pop('recorder').stop(timeout=60.0)
+        finally:
+            for p in self.procs.values():
+                p.stop()
+            self.procs.clear()
+            self.runner.close()
+
+
+def _lockstep_run(duration: float, *, domain_id: int, out_dir: Path, name: str,
+                  record: bool = True, warmup: float = 0.25, sample_period: float = 1.0):
+    """Run the lockstep graph for ``duration`` simulated s; return timing, CPU and RSS."""
+    graph = Graph(domain_id=domain_id, out_dir=out_dir, name=name)
+    total = int(round(duration / graph.dt))
+    try:
+        graph.start_graph(mode='lockstep', record=record, max_steps=total)
+        budget = 120.0 + 30.0 * duration
+        started = time.monotonic()
+        graph.runner.wait_clock(int(warmup * 1e9), 120.0, graph.procs.values())
+        first = graph.snapshot()
+        samples = [first]
+        end_ns = int(round(total * graph.dt * 1e9))
+        next_sample = time.perf_counter() + sample_period
+        while graph.runner.clock_ns < end_ns:
+            if time.monotonic() - started > budget:
+                raise RuntimeError(f'lockstep run stalled at {graph.runner.clock_ns * 1e-9} s')
+            graph.check_alive()
+            if time.perf_counter() >= next_sample:
+                samples.append(graph.snapshot())
+                next_sample += sample_period
+            time.sleep(0.002)
+        last = graph.snapshot()
+        samples.append(last)
+    finally:
+        graph.close()
+    wall = last[0] - first[0]
+    sim = last[1] - first[1]
+    steps = sim / graph.dt
+    cpu = {role: (last[2][role] - first[2][role]) / wall
+           for role in first[2] if role in last[2]}
+    return dict(duration=duration, steps=int(round(steps)), wall=wall,
+                wall_per_step_s=wall / steps, real_time_factor=sim / wall,
+                cpu_fraction=cpu, samples=samples, bag=str(graph.bag) if record else None)
+
+
+def _rss_summary(samples):
+    """Return role -> start/end/peak RSS [MiB] and slope [MiB per simulated minute]."""
+    out = {}
+    roles = samples[0][3].keys()
+    for role in roles:
+        rows = [(s[1], s[3][role][0]) for s in samples if role in s[3]]
+        sim = np.array([r[0] for r in rows])
+        rss = np.array([r[1] for r in rows]) / 1024.0
+        hwm = max(s[3][role][1] for s in samples if role in s[3]) / 1024.0
+        slope = float(np.polyfit(sim, rss, 1)[0] * 60.0) if np.ptp(sim) > 0 else math.nan
+        half = sim >= sim[0] + 0.5 * np.ptp(sim)
+        late = float(np.polyfit(sim[half], rss[half], 1)[0] * 60.0) \
+            if half.sum() >= 3 and np.ptp(sim[half]) > 0 else math.nan
+        out[role] = dict(start_mib=float(rss[0]), end_mib=float(rss[-1]), peak_mib=hwm,
+                         slope_mib_per_sim_min=slope, second_half_slope_mib_per_sim_min=late,
+                         samples=len(rows))
+    return out
+
+
+# ---------------------------------------------------------------------------- sections
+def bench_lockstep(cfg, *, domain_base: int, out_dir: Path):
+    """Section a: lockstep graph with recording, and the relay floor in the same run."""
+    from relay_floor import measure_floor
+    load = load_average()
+    run = _lockstep_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
+                        name='bench_lockstep')
+    shutil.rmtree(run['bag'], ignore_errors=True)
+    run.pop('samples')
+    bare = _lockstep_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
+                         name='bench_lockstep_norec', record=False)
+    bare.pop('samples')
+    floor_load = load_average()
+    floor = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1)
+    return dict(graph=run, graph_without_recorder=bare, floor=floor,
+                ratio_to_floor=run['wall_per_step_s'] / floor['wall_per_step_s'],
+                ratio_to_floor_without_recorder=bare['wall_per_step_s']
+                / floor['wall_per_step_s'],
+                load_average=load, floor_load_average=floor_load,
+                load_average_end=load_average())
+
+
+def bench_realtime(cfg, *, domain_base: int, out_dir: Path):
+    """Section b: realtime plant; commands_missed and probe latency."""
+    from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
+    from msbs_ros_common.qos import LOOP_QOS
+    load = load_average()
+    graph = Graph(domain_id=domain_base + 2, out_dir=out_dir, name='bench_realtime')
+    meas, cmd, truth = {}, {}, {}
+
+    def on_meas(msg):
+        meas.setdefault(msg.step, time.perf_counter())
+
+    def on_cmd(msg):
+        cmd.setdefault(msg.step, time.perf_counter())
+
+    def on_truth(msg):
+        truth['last'] = (msg.step, msg.commands_missed, msg.failsafe_active)
+
+    node = graph.runner.node
+    node.create_subscription(Measurement, 'msbs/plant/measurement', on_meas, LOOP_QOS)
+    node.create_subscription(VoltageCommand, 'msbs/controller/command', on_cmd, LOOP_QOS)
+    node.create_subscription(PlantTruth, 'msbs/plant/truth', on_truth, LOOP_QOS)
+    duration = cfg['realtime']
+    try:
+        graph.start_graph(mode='realtime', record=False, max_steps=0,
+                          plant_extra={'command_timeout': graph.dt})
+        deadline = time.monotonic() + 120.0
+        while not (cmd and truth) and time.monotonic() < deadline:
+            graph.check_alive()
+            time.sleep(0.01)
+        if not (cmd and truth):
+            raise RuntimeError('realtime graph: no command or truth at the probe within 120 s')
+        time.sleep(1.0)                       # let the loop settle
+        start = graph.snapshot()
+        t_start = time.perf_counter()
+        first_truth = truth.get('last')
+        while time.perf_counter() - t_start < duration:
+            graph.check_alive()
+            time.sleep(0.05)
+        end = graph.snapshot()
+        last_truth = truth.get('last')
+        t_end = time.perf_counter()
+    finally:
+        graph.close()
+    steps = sorted(k for k, t in meas.items() if t_start <= t <= t_end)
+    lat = np.array([cmd[k] - meas[k] for k in steps if k in cmd])
+    answered_late = int(np.sum(lat > graph.dt))
+    unanswered = sum(1 for k in steps if k not in cmd)
+    wall = end[0] - start[0]
+    missed = last_truth[1] - first_truth[1]
+    plant_steps = last_truth[0] - first_truth[0]
+    return dict(
+        duration=wall, plant_steps=int(plant_steps),
+        tick_rate_hz=plant_steps / wall, real_time_factor=plant_steps * graph.dt / wall,
+        commands_missed=int(missed), missed_fraction=missed / max(plant_steps, 1),
+        probe_steps=len(steps), latency_p50_s=float(np.percentile(lat, 50)),
+        latency_p99_s=float(np.percentile(lat, 99)), latency_max_s=float(lat.max()),
+        probe_late_or_missing_fraction=(answered_late + unanswered) / max(len(steps), 1),
+        cpu_fraction={r: (end[2][r] - start[2][r]) / wall for r in start[2] if r in end[2]},
+        failsafe_at_end=bool(last_truth[2]), load_average=load)
+
+
+def _continuous_loop(params):
+    """Return (x0, control(x), closed-loop f(x), outputs(x)) of the LQR closed loop."""
+    from msbs_core.linearization import analytic_linear_model
+    from msbs_core.physics import xv_from_state
+    from msbs_core.plant import Plant
+    from scipy.linalg import solve_continuous_are
+    lin = analytic_linear_model(params)
+    q = np.diag([1e6, 1.0, 0.0, 1e6, 1.0, 0.0])
+    gain = lin.B.T @ solve_continuous_are(lin.A, lin.B, q, np.eye(2))
+    v_max = params.coils.v_max
+    x0 = Plant(params, z_cm0=0.004, pitch0=math.radians(0.57)).state
+
+    def control(x):
+        return np.clip(lin.u_op - gain @ (xv_from_state(x, params) - lin.x_op), -v_max, v_max)
+    return x0, control
+
+
+def _core_rk4(params, x0, control, n_samples, dt, substeps):
+    """
+    Integrate the continuous closed loop with the core's vector field by fixed-step RK4.
+
+    ``substeps`` steps per ``dt``; the control law is evaluated at every RK4 stage (the same
+    continuous closed loop as the python-control system). Returns the states at the
+    ``n_samples`` sample times k dt, shape (n_samples, 6).
+    """
+    from msbs_core.physics import fast_model
+    fm = fast_model(params)
+    q = params.aero.dynamic_pressure
+    h = dt / substeps
+
+    def f(x):
+        u = control(x)
+        return np.array(fm.deriv(*x, float(u[0]), float(u[1]), q))
+    x = np.array(x0, dtype=float)
+    out = [x]
+    for _ in range(n_samples - 1):
+        for _ in range(substeps):
+            k1 = f(x)
+            k2 = f(x + 0.5 * h * k1)
+            k3 = f(x + 0.5 * h * k2)
+            k4 = f(x + h * k3)
+            x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out.append(x)
+    return np.array(out)
+
+
+def bench_offline(cfg, *, workers: int = 2):
+    """Section c: offline core RTF, per-module cost, Dask batch, python-control comparison."""
+    import control as ct
+    from msbs_core.control.controller import Controller
+    from msbs_core.params import load_params
+    from msbs_core.physics import end_positions, state_derivative
+    from msbs_core.plant import Plant
+    from msbs_core.sensor import SensorModel, SensorParams
+    from msbs_core.simulation import simulate
+    from msbs_core.sweep import run_sweep
+    params = load_params()
+    dt = params.timing.control_period
+    out = dict(load_average=load_average())
+    # one run per strategy
+    out['single_run'] = {}
+    for strategy in ('geometric', 'pid', 'feedback_decoupling'):
+        t0 = time.perf_counter()
+        simulate(params, strategy=strategy, duration=cfg['offline_run'], pitch0_deg=0.57,
+                 seed=1)
+        wall = time.perf_counter() - t0
+        out['single_run'][strategy] = dict(duration=cfg['offline_run'], wall=wall,
+                                           real_time_factor=cfg['offline_run'] / wall,
+                                           us_per_step=wall / (cfg['offline_run'] / dt) * 1e6)
+    # cost per module per step
+    n = 2000
+    plant = Plant(params, pitch0=math.radians(0.57))
+    s = plant.sample()
+    u = (s.voltage_front, s.voltage_rear)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        plant.step(u)
+    plant_us = (time.perf_counter() - t0) / n * 1e6
+    sensor = SensorModel(SensorParams().replace(seed=1), control_period=dt)
+    t0 = time.perf_counter()
+    for k in range(n):
+        sensor.sample(k, k * dt, 0.0, 0.0, s.current_front, s.current_rear)
+    sensor_us = (time.perf_counter() - t0) / n * 1e6
+    ctrl_us = {}
+    for strategy in ('geometric', 'pid', 'feedback_decoupling'):
+        ctl = Controller(params, strategy=strategy)
+        t0 = time.perf_counter()
+        for k in range(n):
+            ctl.update(k, k * dt, (1e-4, -1e-4), (s.current_front, s.current_rear),
+                       (True, True, True, True))
+        ctrl_us[strategy] = (time.perf_counter() - t0) / n * 1e6
+    out['us_per_step'] = dict(plant=plant_us, sensor=sensor_us, controller=ctrl_us)
+    # batch through Dask
+    n_runs = cfg['batch_runs']
+    t0 = time.perf_counter()
+    sweep = run_sweep(strategies=('geometric', 'pid', 'feedback_decoupling'), n_runs=n_runs,
+                      perturbation=0.1, duration=cfg['batch_duration'], seed=0,
+                      n_workers=workers)
+    wall = time.perf_counter() - t0
+    runs = len(sweep.runs)
+    compute = sum(r.wall_seconds for r in sweep.runs)
+    out['batch'] = dict(runs=runs, duration=cfg['batch_duration'], workers=sweep.workers,
+                        wall=wall, runs_per_s=runs / wall,
+                        simulated_s_per_wall_s=runs * cfg['batch_duration'] / wall,
+                        serial_compute_s=compute, parallel_speedup=compute / wall,
+                        fraction_stable={x.strategy: x.fraction_stable for x in sweep.summary})
+    # python-control against the core on the same continuous closed loop
+    x0, control = _continuous_loop(params)
+    duration = cfg['pyctrl']
+    h = dt / params.timing.substeps
+    pc_evals = [0]
+
+    def updfcn(t, x, u, p):
+        pc_evals[0] += 1
+        return state_derivative(x, control(x), params)
+
+    def outfcn(t, x, u, p):
+        return end_positions(x, params)
+
+    sys_cl = ct.nlsys(updfcn, outfcn, states=6, inputs=0, outputs=2, name='msbs_lqr')
+    t_eval = np.arange(int(round(duration / dt)) + 1) * dt
+    t0 = time.perf_counter()
+    resp = ct.input_output_response(sys_cl, t_eval, 0, x0, solve_ivp_method='RK45',
+                                    solve_ivp_kwargs=dict(rtol=1e-9, atol=1e-12))
+    pc_wall = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    x_core = _core_rk4(params, x0, control, len(t_eval), dt, params.timing.substeps)
+    core_wall = time.perf_counter() - t0
+    # the core's own sampled loop (Plant, ZOH at the control period) with the same law
+    t0 = time.perf_counter()
+    zoh = Plant(params, z_cm0=0.004, pitch0=math.radians(0.57))
+    zoh_traj = [zoh.state]
+    for _ in range(len(t_eval) - 1):
+        zoh_traj.append(zoh.step(control(zoh_traj[-1])).state)
+    zoh_wall = time.perf_counter() - t0
+    y_pc = np.asarray(resp.outputs).T
+    y_zoh = end_positions(np.array(zoh_traj), params)
+    out['python_control'] = dict(
+        duration=duration, method='RK45 rtol 1e-9 atol 1e-12',
+        python_control_wall=pc_wall, core_rk4_wall=core_wall, core_rk4_step_s=h,
+        speed_ratio=pc_wall / core_wall, python_control_evaluations=pc_evals[0],
+        core_rk4_evaluations=4 * params.timing.substeps * (len(t_eval) - 1),
+        max_end_difference_m=float(np.max(np.abs(end_positions(x_core, params) - y_pc))),
+        final_end_difference_m=float(np.max(np.abs(end_positions(x_core[-1], params)
+                                                   - y_pc[-1]))),
+        max_end_excursion_m=float(np.max(np.abs(y_pc))),
+        core_sampled_wall=zoh_wall, sampled_speed_ratio=pc_wall / zoh_wall,
+        max_end_difference_sampled_m=float(np.max(np.abs(y_zoh - y_pc))))
+    return out
+
+
+ANALYSIS_SCRIPT = textwrap.dedent('''
+    import json, resource, sys, time
+    t0 = time.perf_counter()
+    from msbs_analysis.evaluate import run_metrics
+    from msbs_analysis.report import write_report
+    from msbs_analysis.run import load_run
+    t_import = time.perf_counter() - t0
+    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    t0 = time.perf_counter(); run = load_run(sys.argv[1]); t_load = time.perf_counter() - t0
+    t0 = time.perf_counter(); rows = run_metrics(run); t_metrics = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    write_report([run], sys.argv[2], plots_enabled=sys.argv[3] == '1')
+    t_report = time.perf_counter() - t0
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    print(json.dumps(dict(import_s=t_import, load_run_s=t_load, run_metrics_s=t_metrics,
+                          write_report_s=t_report, total_s=t_load + t_metrics + t_report,
+                          rss_after_import_mib=base / 1024, peak_rss_mib=peak / 1024)))
+''')
+
+
+def bench_analysis(bag: Path, out_dir: Path):
+    """Section d: analysis of a bag in a fresh interpreter; with and without plots."""
+    out = dict(bag=str(bag), load_average=load_average(),
+               bag_mib=sum(f.stat().st_size for f in Path(bag).rglob('*') if f.is_file())
+               / 2 ** 20)
+    for plots in ('1', '0'):
+        proc = subprocess.run([sys.executable, '-c', ANALYSIS_SCRIPT, str(bag),
+                               str(out_dir / f'report_plots{plots}'), plots],
+                              capture_output=True, text=True, timeout=600)
+        if proc.returncode:
+            raise RuntimeError(f'analysis failed:\n{proc.stderr[-3000:]}')
+        out['with_plots' if plots == '1' else 'without_plots'] = json.loads(
+            proc.stdout.strip().splitlines()[-1])
+    return out
+
+
+def bench_memory(cfg, *, domain_base: int, out_dir: Path, keep_bag: bool):
+    """Section e: RSS of every node over a long lockstep run with recording."""
+    load = load_average()
+    duration = cfg['memory']
+    run = _lockstep_run(duration, domain_id=domain_base + 3, out_dir=out_dir,
+                        name='bench_memory', sample_period=max(1.0, duration / 120.0))
+    samples = run.pop('samples')
+    return dict(run=run, rss=_rss_summary(samples), load_average=load,
+                load_average_end=load_average()), run['bag']
+
+
+# ---------------------------------------------------------------------------- report
+def _fmt(value, unit):
+    if value is None:
+        return '-'
+    if unit == 'ms':
+        return f'{value * 1e3:.3f}'
+    if unit == '%':
+        return f'{value * 100:.2f}'
+    if isinstance(value, float):
+        return f'{value:.3g}' if abs(value) < 1e4 else f'{value:.0f}'
+    return str(value)
+
+
+def table_rows(results):
+    """Return (section, figure, value, unit, target, met) rows of the figures."""
+    rows = []
+
+    def add(section, figure, value, unit, target=None, met=None):
+        rows.append((section, figure, value, unit, target, met))
+    if 'lockstep' in results:
+        r = results['lockstep']
+        g, f = r['graph'], r['floor']
+        add('a lockstep', f'graph wall per step ({g["duration"]:.0f} s, recording)',
+            g['wall_per_step_s'], 'ms')
+        add('a lockstep', 'graph real-time factor', g['real_time_factor'], '-', '>= 1.0',
+            g['real_time_factor'] >= 1.0)
+        b = r['graph_without_recorder']
+        add('a lockstep', 'graph wall per step without recorder', b['wall_per_step_s'], 'ms')
+        add('a lockstep', 'graph real-time factor without recorder', b['real_time_factor'],
+            '-', '>= 1.0', b['real_time_factor'] >= 1.0)
+        add('a lockstep', 'relay floor wall per step', f['wall_per_step_s'], 'ms')
+        add('a lockstep', 'relay floor real-time factor', f['real_time_factor'], '-')
+        add('a lockstep', 'ratio graph / floor', r['ratio_to_floor'], '-', '<= 1.5',
+            r['ratio_to_floor'] <= 1.5)
+        add('a lockstep', 'ratio graph without recorder / floor',
+            r['ratio_to_floor_without_recorder'], '-', '<= 1.5',
+            r['ratio_to_floor_without_recorder'] <= 1.5)
+        for role, c in sorted(g['cpu_fraction'].items()):
+            add('a lockstep', f'CPU {role} (fraction of one core; CPU per step)',
+                f'{c:.2f} ({c * g["wall_per_step_s"] * 1e3:.3f} ms)', '-')
+    if 'realtime' in results:
+        r = results['realtime']
+        add('b realtime', f'plant tick rate ({r["duration"]:.0f} s wall)', r['tick_rate_hz'],
+            'Hz', '2000')
+        add('b realtime', 'commands_missed (timeout 1 period)', r['missed_fraction'], '%',
+            '< 1 %', r['missed_fraction'] < 0.01)
+        add('b realtime', 'latency p50 (probe)', r['latency_p50_s'], 'ms')
+        add('b realtime', 'latency p99 (probe)', r['latency_p99_s'], 'ms', '< 0.5 ms',
+            r['latency_p99_s'] < 5e-4)
+        add('b realtime', 'latency max (probe)', r['latency_max_s'], 'ms')
+        add('b realtime', 'probe: command later than 1 period or missing',
+            r['probe_late_or_missing_fraction'], '%')
+        for role, c in sorted(r['cpu_fraction'].items()):
+            add('b realtime', f'CPU {role} (fraction of one core)', c, '-')
+        add('b realtime', 'realtime RTF (plant steps x dt / wall)', r['real_time_factor'], '-')
+    if 'offline' in results:
+        r = results['offline']
+        for strategy, s in r['single_run'].items():
+            add('c offline', f'RTF one run, {strategy} ({s["duration"]} s)',
+                s['real_time_factor'], '-', '>= 50', s['real_time_factor'] >= 50)
+        u = r['us_per_step']
+        add('c offline', 'plant step (RK4, 4 substeps)', u['plant'], 'us')
+        add('c offline', 'sensor sample', u['sensor'], 'us')
+        for strategy, c in u['controller'].items():
+            add('c offline', f'controller update, {strategy}', c, 'us')
+        b = r['batch']
+        add('c offline', f'batch {b["runs"]} runs x {b["duration"]} s, {b["workers"]} Dask '
+            'workers: simulated s per wall s', b['simulated_s_per_wall_s'], '-')
+        add('c offline', 'batch runs per wall s', b['runs_per_s'], '1/s')
+        add('c offline', 'batch parallel speed-up (sum of run times / wall)',
+            b['parallel_speedup'], '-')
+        p = r['python_control']
+        add('c offline', f'python-control input_output_response ({p["duration"]} s, RK45)',
+            p['python_control_wall'], 's')
+        add('c offline', 'core RK4 same continuous loop', p['core_rk4_wall'], 's')
+        add('c offline', 'speed ratio python-control / core RK4', p['speed_ratio'], '-')
+        add('c offline', 'vector-field evaluations python-control / core RK4',
+            f'{p["python_control_evaluations"]} / {p["core_rk4_evaluations"]}', '-')
+        add('c offline', 'max end-position difference over the run, core RK4 vs '
+            'python-control',
+            p['max_end_difference_m'], 'm')
+        add('c offline', 'speed ratio python-control / core sampled loop (Plant, ZOH)',
+            p['sampled_speed_ratio'], '-')
+        add('c offline', 'max end difference, sampled loop vs continuous',
+            p['max_end_difference_sampled_m'], 'm')
+    if 'analysis' in results:
+        r = results['analysis']
+        w, n = r['with_plots'], r['without_plots']
+        add('d analysis', f'bag size ({r.get("bag_seconds", "?")} s)', r['bag_mib'], 'MiB')
+        add('d analysis', 'load_run', w['load_run_s'], 's')
+        add('d analysis', 'run_metrics', w['run_metrics_s'], 's')
+        add('d analysis', 'write_report with plots', w['write_report_s'], 's')
+        add('d analysis', 'total with plots', w['total_s'], 's', '< 2 s', w['total_s'] < 2.0)
+        add('d analysis', 'total without plots', n['total_s'], 's', '< 2 s',
+            n['total_s'] < 2.0)
+        add('d analysis', 'peak RSS (with plots)', w['peak_rss_mib'], 'MiB')
+        add('d analysis', 'RSS after imports', w['rss_after_import_mib'], 'MiB')
+    if 'memory' in results:
+        r = results['memory']
+        add('e memory', f'run: {r["run"]["duration"]:.0f} s simulated, RTF',
+            r['run']['real_time_factor'], '-')
+        for role, m in sorted(r['rss'].items()):
+            add('e memory', f'{role} RSS start / end / peak',
+                f'{m["start_mib"]:.1f} / {m["end_mib"]:.1f} / {m["peak_mib"]:.1f}', 'MiB')
+            add('e memory', f'{role} RSS slope, whole run / second half',
+                f'{m["slope_mib_per_sim_min"]:.2f} / '
+                f'{m["second_half_slope_mib_per_sim_min"]:.2f}', 'MiB/sim-min', 'flat')
+    return rows
+
+
+def format_rows(rows) -> str:
+    """Return the rows as a Markdown table."""
+    lines = ['| section | figure | value | unit | target | met |', '|---|---|---|---|---|---|']
+    for section, figure, value, unit, target, met in rows:
+        shown = _fmt(value, unit)
+        unit_shown = {'%': '%', 'ms': 'ms'}.get(unit, unit)
+        if unit == 'us':
+            shown = f'{value:.0f}'
+        lines.append(f'| {section} | {figure} | {shown} | {unit_shown} | {target or ""} | '
+                     f'{"" if met is None else ("yes" if met else "NO")} |')
+    return '\n'.join(lines)
+
+
+def main(argv=None) -> int:
+    """Run the sections, print the table and write the JSON."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--quick', action='store_true', help='short runs (CI)')
+    parser.add_argument('--only', nargs='+', choices=SECTIONS, default=list(SECTIONS))
+    parser.add_argument('--json', type=Path, default=Path('results/performance.json'))
+    parser.add_argument('--out', type=Path, default=None, help='bags and logs (default tmp)')
+    parser.add_argument('--domain-base', type=int, default=101)
+    parser.add_argument('--workers', type=int, default=2, help='Dask workers (offline)')
+    parser.add_argument('--keep-bags', action='store_true')
+    parser.add_argument('--memory-seconds', type=float, default=None,
+                        help='simulated length of the memory run (default: 10 quick, 600 full)')
+    args = parser.parse_args(argv)
+    mode = 'quick' if args.quick else 'full'
+    cfg = dict(MODES[mode])
+    if args.memory_seconds:
+        cfg['memory'] = float(args.memory_seconds)
+    out_dir = args.out or Path(tempfile.mkdtemp(prefix='msbs-bench-'))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results = dict(mode=mode, command=' '.join(['python', 'benchmarks/run_all.py']
+                                               + (argv if argv is not None else sys.argv[1:])),
+                   started=time.strftime('%Y-%m-%d %H:%M:%S'), load_average_start=load_average(),
+                   cpus=os.cpu_count())
+    t_all = time.perf_counter()
+    sections = [s for s in SECTIONS if s in args.only]
+    memory_bag = None
+    for section in sections:
+        t0 = time.perf_counter()
+        print(f'[{section}] running (load average {load_average():.2f}) ...', flush=True)
+        if section == 'lockstep':
+            results[section] = bench_lockstep(cfg, domain_base=args.domain_base,
+                                              out_dir=out_dir)
+        elif section == 'realtime':
+            results[section] = bench_realtime(cfg, domain_base=args.domain_base,
+                                              out_dir=out_dir)
+        elif section == 'offline':
+            results[section] = bench_offline(cfg, workers=args.workers)
+        elif section == 'memory':
+            results[section], memory_bag = bench_memory(
+                cfg, domain_base=args.domain_base, out_dir=out_dir, keep_bag=args.keep_bags)
+        elif section == 'analysis':
+            seconds = cfg['analysis_bag']
+            if seconds is None:       # quick: analyse the memory run's bag (made below first)
+                continue
+            run = _lockstep_run(seconds, domain_id=args.domain_base + 4, out_dir=out_dir,
+                                name='bench_analysis')
+            results[section] = bench_analysis(Path(run['bag']), out_dir)
+            results[section]['bag_seconds'] = seconds
+            results[section]['bag_run_real_time_factor'] = run['real_time_factor']
+            if not args.keep_bags:
+                shutil.rmtree(run['bag'], ignore_errors=True)
+        print(f'[{section}] done in {time.perf_counter() - t0:.1f} s', flush=True)
+    if 'analysis' in sections and 'analysis' not in results and memory_bag:
+        t0 = time.perf_counter()
+        results['analysis'] = bench_analysis(Path(memory_bag), out_dir)
+        results['analysis']['bag_seconds'] = cfg['memory']
+        print(f'[analysis] (bag of the memory run) done in {time.perf_counter() - t0:.1f} s',
+              flush=True)
+    if memory_bag and not args.keep_bags:
+        shutil.rmtree(memory_bag, ignore_errors=True)
+    results['wall_seconds'] = time.perf_counter() - t_all
+    results['load_average_end'] = load_average()
+    results['table'] = [list(r) for r in table_rows(results)]
+    print()
+    print(format_rows(table_rows(results)))
+    print(f'\nmode {mode}, {results["wall_seconds"]:.0f} s, load average '
+          f'{results["load_average_start"]:.2f} -> {results["load_average_end"]:.2f} '
+          f'on {results["cpus"]} CPUs')
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(results, indent=2, default=str))
+    print(f'JSON: {args.json}')
+    if args.out is None and not args.keep_bags:
+        shutil.rmtree(out_dir, ignore_errors=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

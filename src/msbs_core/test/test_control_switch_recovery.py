@@ -1,0 +1,21 @@
+"""A live switch out of the pid limit cycle into geometric recovers (scenario 4's case)."""
+
+import numpy as np
+from msbs_core.params import load_params
+from msbs_core.simulation import simulate
+import pytest
+
+PARAMS = load_params()
+
+
+@pytest.mark.parametrize('t_switch', [2.0, 2.007, 2.02])
+def test_geometric_switched_in_during_the_pid_limit_cycle_settles_the_pitch(t_switch):
+    run = simulate(PARAMS, strategy='pid', duration=t_switch + 1.5, variant='nonlinear',
+                   pitch0_deg=0.57, seed=1, switch_at=[(t_switch, 'geometric')])
+    k = int(np.searchsorted(run.t, t_switch))
+    before = np.degrees(np.abs(run.pitch[k - 200:k]))
+    assert before.max() > 0.1            # the pid limit cycle was running at the switch
+    assert run.strategy[k] == 'geometric'
+    late = np.degrees(np.abs(run.pitch[run.t >= t_switch + 1.4]))
+    assert late.max() < 0.1
+    assert np.all(np.isfinite(run.voltage))

@@ -1,0 +1,252 @@
+"""
+Helpers of the fault-injection suite (docs/reliability.md).
+
+Every ROS process is started from the install tree with :func:`msbs_bringup.processes.start_node`
+(own process group, discovery confined to this host, a domain id of this suite's range 121-149)
+and stopped by SIGINT to its group, escalating to SIGKILL. The test side talks to the graph
+through a :class:`Probe`: an rclpy context of its own with one node spun in a background thread.
+"""
+
+import itertools
+import math
+import os
+from pathlib import Path
+import threading
+import time
+
+import pytest
+
+try:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter, parameter_value_to_python
+    from rcl_interfaces.srv import GetParameters, SetParameters
+except ImportError as exc:  # pragma: no cover - environment without ROS
+    raise pytest.skip.Exception(f'rclpy cannot be imported: {exc}', allow_module_level=True)
+
+from msbs_bringup.processes import NodeProcess, start_node, wait_for  # noqa: E402
+from msbs_core.environment import apply_ros_defaults  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[2]
+
+#: This suite's ROS domain ids (helper range 121-149), one per graph.
+_DOMAIN_IDS = itertools.cycle(range(121, 150))
+
+#: Package and executable of every node, by node name.
+EXECUTABLES = {
+    'plant_node': ('msbs_plant_node', 'plant_node'),
+    'sensor_node': ('msbs_sensor_node', 'sensor_node'),
+    'controller_node': ('msbs_controller_node', 'controller_node'),
+    'recorder_node': ('msbs_bringup', 'recorder_node'),
+}
+
+#: Noise-free sensor (the loop is then deterministic up to scheduling).
+IDEAL_SENSOR = {'pixel_size': 0.0, 'position_noise_std': 0.0, 'current_noise_std': 0.0,
+                'current_adc_bits': 0}
+
+
+def next_domain_id() -> int:
+    """Return the next domain id of this suite and confine discovery to this host."""
+    apply_ros_defaults()
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    return next(_DOMAIN_IDS)
+
+
+def non_finite_fields(msg, prefix=''):
+    """
+    Return the dotted names of every non-finite float in a ROS message (nested, arrays).
+
+    Parameters
+    ----------
+    msg : ROS message instance
+    prefix : str
+        Name prefix of nested fields.
+
+    Returns
+    -------
+    list of str
+
+    """
+    bad = []
+    for name in msg.get_fields_and_field_types():
+        value = getattr(msg, name)
+        if hasattr(value, 'get_fields_and_field_types'):
+            bad += non_finite_fields(value, f'{prefix}{name}.')
+        elif isinstance(value, float):
+            if not math.isfinite(value):
+                bad.append(prefix + name)
+        elif hasattr(value, '__len__') and not isinstance(value, (str, bytes)):
+            for index, item in enumerate(value):
+                if hasattr(item, 'get_fields_and_field_types'):
+                    bad += non_finite_fields(item, f'{prefix}{name}[{index}].')
+                elif isinstance(item, float) and not math.isfinite(item):
+                    bad.append(f'{prefix}{name}[{index}]')
+    return bad
+
+
+def stamp_ns(stamp) -> int:
+    """Return a builtin_interfaces/Time as integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class Probe:
+    """
+    The test's own ROS node in a private context, spun in a background thread.
+
+    Parameters
+    ----------
+    domain_id : int
+        ROS domain of the graph under test.
+    name : str
+        Node name.
+
+    """
+
+    def __init__(self, domain_id: int, name: str = 'reliability_probe'):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(name, context=self.context)
+        self._executor = SingleThreadedExecutor(context=self.context)
+        self._executor.add_node(self.node)
+        self._clients = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while not self._stop.is_set() and self.context.ok():
+            try:
+                self._executor.spin_once(timeout_sec=0.05)
+            except Exception:  # noqa: B902 - shutdown races end the thread
+                if self._stop.is_set():
+                    return
+                raise
+
+    def collect(self, msg_type, topic, qos, *, keep=None):
+        """
+        Subscribe ``topic`` and return the list its messages are appended to.
+
+        ``keep`` (callable msg -> value) stores a reduced value instead of the message.
+        """
+        store = []
+        callback = store.append if keep is None else (lambda msg: store.append(keep(msg)))
+        self.node.create_subscription(msg_type, topic, callback, qos)
+        return store
+
+    def publisher(self, msg_type, topic, qos):
+        """Create a publisher on ``topic``."""
+        return self.node.create_publisher(msg_type, topic, qos)
+
+    def _client(self, srv_type, name):
+        key = (srv_type, name)
+        if key not in self._clients:
+            self._clients[key] = self.node.create_client(srv_type, name)
+        return self._clients[key]
+
+    def call(self, srv_type, name, request, timeout=10.0):
+        """Call a service and return its response (AssertionError on timeout)."""
+        client = self._client(srv_type, name)
+        assert client.wait_for_service(timeout_sec=timeout), f'service {name} not available'
+        future = client.call_async(request)
+        assert wait_for(future.done, timeout), f'no answer from {name} in {timeout} s'
+        return future.result()
+
+    def set_parameters(self, node_name, values, timeout=10.0):
+        """Set parameters of ``node_name`` ({name: value}); return the SetParametersResults."""
+        request = SetParameters.Request()
+        request.parameters = [Parameter(name, value=value).to_parameter_msg()
+                              for name, value in values.items()]
+        return self.call(SetParameters, f'/{node_name}/set_parameters', request,
+                         timeout).results
+
+    def set_raw_parameters(self, node_name, parameter_msgs, timeout=10.0):
+        """Set parameters given as rcl_interfaces/Parameter messages; return the results."""
+        request = SetParameters.Request()
+        request.parameters = list(parameter_msgs)
+        return self.call(SetParameters, f'/{node_name}/set_parameters', request,
+                         timeout).results
+
+    def get_parameters(self, node_name, names, timeout=10.0):
+        """Return {name: python value} of parameters of ``node_name``."""
+        request = GetParameters.Request()
+        request.names = list(names)
+        response = self.call(GetParameters, f'/{node_name}/get_parameters', request, timeout)
+        return {name: parameter_value_to_python(value)
+                for name, value in zip(names, response.values)}
+
+    def wait_for_subscribers(self, publisher, count=1, timeout=30.0):
+        """Wait until ``publisher`` is matched by ``count`` subscriptions."""
+        assert wait_for(lambda: publisher.get_subscription_count() >= count, timeout), \
+            f'{publisher.topic_name}: no subscriber within {timeout} s'
+
+    def close(self):
+        """Stop the spin thread, destroy the node, shut the context down."""
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+class Graph:
+    """
+    Node processes of one test (started from the install tree), all stopped at the end.
+
+    Parameters
+    ----------
+    domain_id : int
+        ROS domain id of every process.
+    log_dir : pathlib.Path
+        Where each process writes ``<name>.log`` (a restart appends ``.<n>``).
+
+    """
+
+    def __init__(self, domain_id: int, log_dir: Path):
+        self.domain_id = domain_id
+        self.log_dir = Path(log_dir)
+        self.processes = {}
+        self._history = []
+
+    def start(self, name: str, parameters=None, *, ros_args=()) -> NodeProcess:
+        """Start the node ``name`` (a key of :data:`EXECUTABLES`) with ``parameters``."""
+        package, executable = EXECUTABLES[name]
+        run = sum(1 for process in self._history if process.name == name)
+        log_dir = self.log_dir if run == 0 else self.log_dir / f'{name}.{run}'
+        process = start_node(package, executable, name=name, parameters=parameters,
+                             ros_args=ros_args, log_dir=log_dir, domain_id=self.domain_id)
+        self.processes[name] = process
+        self._history.append(process)
+        return process
+
+    def kill(self, name: str, sig) -> int:
+        """Send ``sig`` to the process group of ``name`` and wait for it (bounded)."""
+        process = self.processes.pop(name)
+        process.send_signal(sig)
+        process.popen.wait(timeout=15.0)
+        return process.popen.returncode
+
+    def assert_running(self):
+        """Fail with the logs if a process of the graph has exited."""
+        for name, process in self.processes.items():
+            assert process.alive(), f'{name} exited ({process.popen.returncode}):\n' \
+                f'{process.log()}'
+
+    def logs(self) -> str:
+        """Return the logs of every process started, concatenated."""
+        return '\n'.join(f'--- {p.name} (pid {p.pid})\n{p.log()}' for p in self._history)
+
+    def stop_all(self):
+        """Stop every process still running (SIGINT to its group, then SIGKILL)."""
+        for process in reversed(self._history):
+            process.stop(timeout=10.0)
+
+
+def wait_until(predicate, timeout: float, graph: Graph = None, what: str = '') -> None:
+    """Wait for ``predicate()``; on timeout fail with ``what`` and the graph's logs."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if graph is not None:
+            graph.assert_running()
+        if time.monotonic() > deadline:
+            logs = graph.logs() if graph is not None else ''
+            pytest.fail(f'timed out after {timeout} s waiting for {what}\n{logs}')
+        time.sleep(0.02)

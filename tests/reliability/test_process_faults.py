@@ -1,0 +1,143 @@
+"""
+Process faults: SIGKILL the controller (and the sensor) mid-run and start it again.
+
+Lockstep: simulated time pauses while a loop node is missing (``/clock`` stops), and the run
+resumes at the plant's current step with no step lost or repeated (truth, live and in the bag).
+Real time: the plant's fail-safe (0 V) drops the model onto its stops, contact is reported, and
+the restarted controller's commands clear the fail-safe within ``RECOVERY_TIMEOUT`` (lifting and
+holding the model in real time is beyond this machine, see docs/reliability.md). The recorder
+runs throughout.
+"""
+
+import math
+import signal
+import time
+
+from msbs_interfaces.msg import PlantTruth
+from msbs_ros_common.qos import PUBLISHER_QOS
+import pytest
+from rosbags.rosbag2 import Reader
+from rosgraph_msgs.msg import Clock
+
+from fault_tools import IDEAL_SENSOR, stamp_ns, wait_until  # noqa: I100
+
+pytestmark = pytest.mark.graph
+
+#: Steps run between faults in lockstep.
+SEGMENT = 400
+#: Wall time the graph is left without the killed node [s].
+OUTAGE = 1.5
+#: Real time: seconds the restarted controller gets to lift the model off its stops.
+RECOVERY_TIMEOUT = 20.0
+#: Below this end height the model rests on its lower stops (z_min = -15 mm) [m].
+Z_LOW = -0.0145
+
+
+def _truth_row(msg):
+    return (msg.step, msg.z_front, msg.z_rear, msg.contact_front or msg.contact_rear,
+            msg.failsafe_active, msg.commands_missed)
+
+
+def _start_loop(graph, tmp_path, *, mode, strategy='geometric', plant=None):
+    graph.start('recorder_node', {'output_dir': str(tmp_path / 'bag'), 'scenario': 'faults'})
+    graph.start('plant_node', {'mode': mode, 'republish_period': 0.05, **(plant or {})})
+    graph.start('sensor_node', IDEAL_SENSOR)
+    controller = {'strategy': strategy, 'use_sim_time': True}
+    graph.start('controller_node', controller)
+    return controller
+
+
+def _bag_steps(path, topic):
+    steps = []
+    with Reader(path) as reader:
+        from msbs_bringup.bag_io import project_typestore
+        store = project_typestore()
+        connections = [c for c in reader.connections if c.topic == '/' + topic.lstrip('/')]
+        assert connections, f'{topic} not in the bag'
+        for connection, _, raw in reader.messages(connections=connections):
+            steps.append(store.deserialize_cdr(raw, connection.msgtype).step)
+    return steps
+
+
+@pytest.mark.parametrize('victim', ['controller_node', 'sensor_node'])
+def test_lockstep_pauses_while_a_loop_node_is_dead_and_resumes_with_no_step_lost(
+        graph, probe, tmp_path, victim):
+    truth = probe.collect(PlantTruth, 'msbs/plant/truth', PUBLISHER_QOS, keep=_truth_row)
+    clock = probe.collect(Clock, '/clock', PUBLISHER_QOS, keep=lambda m: stamp_ns(m.clock))
+    parameters = _start_loop(graph, tmp_path, mode='lockstep')
+    victim_parameters = parameters if victim == 'controller_node' else IDEAL_SENSOR
+
+    def last_step():
+        return truth[-1][0] if truth else -1
+
+    wait_until(lambda: last_step() >= SEGMENT, 60.0, graph, f'{SEGMENT} steps')
+    graph.kill(victim, signal.SIGKILL)
+    time.sleep(0.3)  # messages in flight when the process died
+    assert clock, f"no /clock received ({len(truth)} truth)"
+    paused_clock, paused_step = clock[-1], last_step()
+    time.sleep(OUTAGE)
+    # simulated time pauses: no /clock, no truth while the loop is broken
+    assert clock[-1] == paused_clock and last_step() == paused_step
+    graph.start(victim, victim_parameters)
+    wait_until(lambda: last_step() >= paused_step + SEGMENT, 60.0, graph,
+               f'the run to resume after restarting {victim} (stalled at step {paused_step})')
+    # pause the plant, then close the bag
+    probe.set_parameters('plant_node', {'max_steps': last_step() + 20})
+    wait_until(lambda: probe.get_parameters('plant_node', ['max_steps'])['max_steps'] > 0,
+               10.0, graph, 'max_steps')
+    time.sleep(0.5)
+    final_step = last_step()
+    graph.assert_running()
+    assert graph.processes['recorder_node'].stop(timeout=30.0) == 0
+
+    # before the first command the plant re-publishes step 0 (by design); after it, every
+    # step exactly once
+    steps = [row[0] for row in truth]
+    first = steps.index(1)
+    assert set(steps[:first]) == {0}
+    assert steps[first - 1:] == list(range(final_step + 1)), 'a truth step is lost or repeated'
+    assert not any(row[3] for row in truth), 'contact in lockstep: the pause was not a pause'
+    assert all(math.isfinite(v) for row in truth for v in row[1:3])
+    bag_steps = _bag_steps(tmp_path / 'bag', 'msbs/plant/truth')
+    assert bag_steps == list(range(final_step + 1)), 'the bag lost or repeated truth steps'
+    command_steps = _bag_steps(tmp_path / 'bag', 'msbs/controller/command')
+    # commands of the restarted controller: all there. (Commands of the killed one that the
+    # recorder had not yet taken when it died can be lost under load: finding R3.)
+    assert set(range(paused_step, final_step + 1)) <= set(command_steps), \
+        'a command of the restarted controller is missing from the bag'
+
+
+def test_realtime_failsafe_drops_the_model_on_its_stops_and_clears_when_the_controller_returns(
+        graph, probe, tmp_path):
+    truth = probe.collect(PlantTruth, 'msbs/plant/truth', PUBLISHER_QOS, keep=_truth_row)
+    parameters = _start_loop(graph, tmp_path, mode='realtime',
+                             plant={'failsafe_timeout': 0.5, 'command_timeout': 0.005})
+
+    def closed_loop(rows):
+        return len(rows) >= 200 and not any(row[4] for row in rows)
+
+    wait_until(lambda: len(truth) > 1000 and closed_loop(truth[-200:]), 60.0, graph,
+               'commands flowing in real time')
+    graph.kill('controller_node', signal.SIGKILL)
+    killed_at = len(truth)
+    wait_until(lambda: any(row[4] for row in truth[killed_at:]), 15.0, graph, 'fail-safe')
+    wait_until(lambda: len(truth) > killed_at + 300 and all(
+        row[3] and row[1] < Z_LOW and row[2] < Z_LOW for row in truth[-100:]), 20.0, graph,
+        'the model to rest on its lower stops')
+    assert all(math.isfinite(v) for row in truth for v in row[1:3])
+    graph.start('controller_node', parameters)
+    restarted_at = len(truth)
+    wait_until(lambda: closed_loop(truth[restarted_at:][-200:]), RECOVERY_TIMEOUT, graph,
+               'the fail-safe to clear after the restart')
+    # holding (or even reliably lifting) the model in real time is beyond this machine: the
+    # Python loop runs the 2 kHz plant at about 0.4x real time with a round trip of several
+    # steps (docs/reliability.md, finding R1); the closed loop returning is what is asserted
+    assert all(math.isfinite(v) for row in truth for v in row[1:3])
+    graph.assert_running()
+    seen = {row[0] for row in truth[:len(truth)]}
+    time.sleep(3.0)  # the recorder lags under load (R3): let it take what the probe had
+    assert graph.processes['recorder_node'].stop(timeout=30.0) == 0
+    bag_steps = _bag_steps(tmp_path / 'bag', 'msbs/plant/truth')
+    assert bag_steps == list(range(bag_steps[0], bag_steps[-1] + 1)), \
+        'the recorder lost or repeated truth steps across the fault'
+    assert seen <= set(bag_steps), 'a step the probe saw is missing from the bag'

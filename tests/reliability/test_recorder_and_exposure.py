@@ -1,0 +1,166 @@
+"""
+Recorder signals (SIGINT, SIGTERM: complete bag; SIGKILL: what is recoverable) and exposure.
+
+Exposure: every way the project starts ROS confines discovery to this host by default and takes
+a configurable domain id (msbs_core.environment, processes.ros_environment, scripts/env.sh, every
+node main through run_node, every test/benchmark file that starts ROS).
+"""
+
+import ast
+import os
+from pathlib import Path
+import signal
+import subprocess
+import time
+
+from mcap.stream_reader import StreamReader
+from msbs_bringup.processes import ros_environment
+from msbs_core.environment import apply_ros_defaults
+from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
+from msbs_ros_common.qos import PUBLISHER_QOS
+import pytest
+from rosbags.rosbag2 import Reader
+from rosgraph_msgs.msg import Clock
+
+REPO = Path(__file__).resolve().parents[2]
+STEPS = 1500
+TOPICS = [(Clock, '/clock'), (PlantTruth, 'msbs/plant/truth'),
+          (Measurement, 'msbs/plant/measurement'), (VoltageCommand, 'msbs/controller/command')]
+
+
+def _publish_steps(probe, steps):
+    pubs = [probe.publisher(t, name, PUBLISHER_QOS) for t, name in TOPICS]
+    for pub in pubs:
+        probe.wait_for_subscribers(pub)
+    time.sleep(0.3)
+    for k in range(steps):
+        sec, nsec = divmod(k * 500_000, 10**9)
+        for pub, (msg_type, _) in zip(pubs, TOPICS):
+            msg = msg_type()
+            if msg_type is Clock:
+                msg.clock.sec, msg.clock.nanosec = sec, nsec
+            else:
+                msg.step = k
+                msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
+            pub.publish(msg)
+        if k % 50 == 0:
+            time.sleep(0.005)
+
+
+@pytest.mark.graph
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_recorder_stopped_by_a_signal_writes_a_complete_readable_bag(graph, probe, tmp_path,
+                                                                     sig):
+    bag = tmp_path / 'bag'
+    recorder = graph.start('recorder_node', {'output_dir': str(bag)})
+    _publish_steps(probe, STEPS)
+    time.sleep(1.5)
+    recorder.send_signal(sig)
+    recorder.popen.wait(timeout=60.0)
+    assert recorder.popen.returncode == 0, recorder.log()
+    with Reader(bag) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        read = sum(1 for _ in reader.messages())
+    for _, name in TOPICS:
+        assert counts['/' + name.lstrip('/')] == STEPS, counts
+    assert read == sum(counts.values())
+
+
+@pytest.mark.graph
+def test_recorder_killed_leaves_an_mcap_the_stream_reader_recovers(graph, probe, tmp_path):
+    bag = tmp_path / 'bag'
+    graph.start('recorder_node', {'output_dir': str(bag)})
+    _publish_steps(probe, STEPS)
+    time.sleep(1.5)
+    graph.kill('recorder_node', signal.SIGKILL)
+    files = list(bag.glob('*.mcap'))
+    assert files and not (bag / 'metadata.yaml').exists()
+    with pytest.raises(Exception):
+        with Reader(bag) as reader:
+            list(reader.messages())
+    recovered = 0
+    with open(files[0], 'rb') as stream:
+        try:
+            for record in StreamReader(stream, skip_magic=False).records:
+                recovered += type(record).__name__ == 'Message'
+        except Exception:  # noqa: B902 - the truncated tail ends the stream
+            pass
+    total = STEPS * len(TOPICS)
+    print(f'SIGKILL: {recovered} of {total} messages recoverable from {files[0].stat().st_size}'
+          f' bytes')
+    (tmp_path / 'recovered.txt').write_text(f'{recovered} {total}\n')
+    # The recorder syncs a chunk every 0.1 s of simulated time (bag_io.BagRecorder): at most the
+    # last 0.1 s + the 0.05 s reorder window (300 steps on each topic) is lost.
+    assert total - 300 * len(TOPICS) <= recovered <= total
+
+
+def test_environment_defaults_confine_discovery_and_take_a_domain_id():
+    assert apply_ros_defaults({}) == {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+                                      'ROS_DOMAIN_ID': '42'}
+    assert apply_ros_defaults({'MSBS_ROS_DOMAIN_ID': '7'})['ROS_DOMAIN_ID'] == '7'
+    kept = apply_ros_defaults({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'ROS_DOMAIN_ID': '3'})
+    assert kept['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET' and kept['ROS_DOMAIN_ID'] == '3'
+    assert apply_ros_defaults({'ROS_DOMAIN_ID': '3'}, domain_id=9)['ROS_DOMAIN_ID'] == '9'
+    env = ros_environment(base={})
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST' and env['ROS_DOMAIN_ID'] == '42'
+    assert ros_environment(5, base={})['ROS_DOMAIN_ID'] == '5'
+
+
+@pytest.mark.parametrize('given, expected', [
+    ({}, ('LOCALHOST', '42')),
+    ({'MSBS_ROS_DOMAIN_ID': '17'}, ('LOCALHOST', '17')),
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'ROS_DOMAIN_ID': '5'}, ('SUBNET', '5')),
+])
+def test_env_sh_in_a_clean_shell_sets_localhost_and_the_domain(given, expected):
+    command = ('source scripts/env.sh && echo "$ROS_AUTOMATIC_DISCOVERY_RANGE $ROS_DOMAIN_ID"')
+    out = subprocess.run(['env', '-i', f'HOME={os.environ.get("HOME", "/tmp")}',
+                          *[f'{k}={v}' for k, v in given.items()], 'bash', '--noprofile',
+                          '--norc', '-c', command], cwd=REPO, capture_output=True, text=True,
+                         timeout=60.0, check=True)
+    assert tuple(out.stdout.split()[-2:]) == expected
+
+
+def _node_mains():
+    return sorted(p for p in REPO.glob('src/*/*/*_node.py') if p.parent.name != 'test')
+
+
+def test_every_node_main_goes_through_run_node():
+    mains = _node_mains()
+    assert len(mains) >= 4
+    for path in mains:
+        tree = ast.parse(path.read_text())
+        main = [f for f in tree.body if isinstance(f, ast.FunctionDef) and f.name == 'main']
+        assert main, path
+        calls = {n.func.id for n in ast.walk(main[0])
+                 if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)}
+        assert 'run_node' in calls, f'{path}: main() does not use run_node'
+        assert 'rclpy.init' not in path.read_text(), f'{path} calls rclpy.init itself'
+    run_node = (REPO / 'src/msbs_ros_common/msbs_ros_common/node_main.py').read_text()
+    assert run_node.index('apply_ros_defaults()') < run_node.index('rclpy.init(')
+
+
+def test_every_test_and_benchmark_that_starts_ros_sets_localhost_and_a_domain_id():
+    starters = ('rclpy.init', 'start_node(', 'subprocess.Popen', 'create_node(')
+    confined = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'apply_ros_defaults', 'ros_environment',
+                'start_node(', 'sourced_env', 'next_domain_id')
+    domain = ('domain_id', 'ROS_DOMAIN_ID', 'TEST_DOMAIN_ID', 'apply_ros_defaults',
+              'ros_environment', 'next_domain_id', 'sourced_env')
+    files = [p for base in ('tests', 'benchmarks', 'src')
+             for p in sorted((REPO / base).rglob('*.py'))
+             if base != 'src' or '/test/' in str(p)]
+    offenders = []
+    for path in files:
+        text = path.read_text()
+        if not any(s in text for s in starters) or path.name.startswith('test_flake8'):
+            continue
+        if not (any(s in text for s in confined) and any(s in text for s in domain)):
+            offenders.append(str(path.relative_to(REPO)))
+    assert not offenders, f'start ROS without LOCALHOST / domain id: {offenders}'
+
+
+def test_readme_says_how_to_open_the_graph_to_other_machines():
+    readme = (REPO / 'README.md').read_text()
+    section = readme[readme.index('## Network exposure'):]
+    for needed in ('ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST', 'ROS_DOMAIN_ID=42',
+                   'MSBS_ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET'):
+        assert needed in section
