@@ -135,10 +135,7 @@ class ScenarioRunner:
         from rcl_interfaces.srv import SetParameters
         if not values:
             return
-        client = self._clients.get(node_name)
-        if client is None:
-            client = self.node.create_client(SetParameters, f'/{node_name}/set_parameters')
-            self._clients[node_name] = client
+        client = self._client(node_name)
         if not client.wait_for_service(timeout_sec=timeout):
             raise ScenarioRunError(f'/{node_name}/set_parameters not available')
         request = SetParameters.Request(
@@ -154,14 +151,18 @@ class ScenarioRunner:
                 raise ScenarioRunError(
                     f'{node_name} refused {name}={value!r}: {result.reason}')
 
-    def wait_for_service(self, node_name: str, timeout: float) -> None:
-        """Wait until ``/<node_name>/set_parameters`` is available."""
+    def _client(self, node_name: str):
+        """Return the (cached) SetParameters client of ``node_name``."""
         from rcl_interfaces.srv import SetParameters
         client = self._clients.get(node_name)
         if client is None:
             client = self.node.create_client(SetParameters, f'/{node_name}/set_parameters')
             self._clients[node_name] = client
-        if not client.wait_for_service(timeout_sec=timeout):
+        return client
+
+    def wait_for_service(self, node_name: str, timeout: float) -> None:
+        """Wait until ``/<node_name>/set_parameters`` is available."""
+        if not self._client(node_name).wait_for_service(timeout_sec=timeout):
             raise ScenarioRunError(f'{node_name} did not come up within {timeout} s')
 
     def close(self):

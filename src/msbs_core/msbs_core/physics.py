@@ -44,6 +44,7 @@ __all__ = [
     'loads',
     'pair_g',
     'pair_g_dz',
+    'rk4_hold',
     'state_derivative',
     'state_from_xv',
     'xv_from_state',
@@ -281,6 +282,35 @@ class FastModel:
             return (-f if f > 0.0 else 0.0), True
         return 0.0, False
 
+    def _pair_g(self, x_coil, hc, z_end):
+        """
+        Return G of Eq. 6 summed over the upper and lower coil of one pair [1/m^3].
+
+        ``x_coil`` is the pair's position along x [m], ``hc`` = (L_per/2) cos(theta) [m] the
+        horizontal half-span of the magnet's poles, ``z_end`` the end height [m]; the
+        distances to the core faces are floored at MIN_DISTANCE.
+        """
+        sqrt = math.sqrt
+        dxa = hc - x_coil
+        dxb = -hc - x_coil
+        dxa2 = dxa * dxa
+        dxb2 = dxb * dxb
+        du = self.gap_u - z_end
+        dl = self.gap_l + z_end
+        if du < MIN_DISTANCE:
+            du = MIN_DISTANCE
+        if dl < MIN_DISTANCE:
+            dl = MIN_DISTANCE
+        du2 = du * du
+        dl2 = dl * dl
+        r1 = dxa2 + du2
+        r2 = dxb2 + du2
+        r3 = dxa2 + dl2
+        r4 = dxb2 + dl2
+        return ((3.0 * du2 / r1 - 1.0) / (r1 * sqrt(r1)) - (3.0 * du2 / r2 - 1.0) / (r2 * sqrt(r2))
+                + (3.0 * dl2 / r3 - 1.0) / (r3 * sqrt(r3))
+                - (3.0 * dl2 / r4 - 1.0) / (r4 * sqrt(r4)))
+
     def deriv(self, z, th, zd, thd, i_f, i_b, u_f, u_b, q):
         """
         Return the state derivative as a 6-tuple of floats (Eq. 5, 6, 13, 15, 16).
@@ -294,47 +324,10 @@ class FastModel:
         hc = h * cs
         ze1 = z + h * sn
         ze5 = z - h * sn
-        sqrt = math.sqrt
-        # front pair, Eq. 6 at both coils (inlined _g for speed)
-        dxa = hc - self.x_f
-        dxb = -hc - self.x_f
-        dxa2 = dxa * dxa
-        dxb2 = dxb * dxb
-        du = self.gap_u - ze1
-        dl = self.gap_l + ze1
-        if du < MIN_DISTANCE:
-            du = MIN_DISTANCE
-        if dl < MIN_DISTANCE:
-            dl = MIN_DISTANCE
-        du2 = du * du
-        dl2 = dl * dl
-        r1 = dxa2 + du2
-        r2 = dxb2 + du2
-        r3 = dxa2 + dl2
-        r4 = dxb2 + dl2
-        g = ((3.0 * du2 / r1 - 1.0) / (r1 * sqrt(r1)) - (3.0 * du2 / r2 - 1.0) / (r2 * sqrt(r2))
-             + (3.0 * dl2 / r3 - 1.0) / (r3 * sqrt(r3)) - (3.0 * dl2 / r4 - 1.0) / (r4 * sqrt(r4)))
-        f_f = self.k_m * i_f * g
-        # rear pair (reversed polarity: positive I_vb lifts)
-        dxa = hc - self.x_r
-        dxb = -hc - self.x_r
-        dxa2 = dxa * dxa
-        dxb2 = dxb * dxb
-        du = self.gap_u - ze5
-        dl = self.gap_l + ze5
-        if du < MIN_DISTANCE:
-            du = MIN_DISTANCE
-        if dl < MIN_DISTANCE:
-            dl = MIN_DISTANCE
-        du2 = du * du
-        dl2 = dl * dl
-        r1 = dxa2 + du2
-        r2 = dxb2 + du2
-        r3 = dxa2 + dl2
-        r4 = dxb2 + dl2
-        g = ((3.0 * du2 / r1 - 1.0) / (r1 * sqrt(r1)) - (3.0 * du2 / r2 - 1.0) / (r2 * sqrt(r2))
-             + (3.0 * dl2 / r3 - 1.0) / (r3 * sqrt(r3)) - (3.0 * dl2 / r4 - 1.0) / (r4 * sqrt(r4)))
-        f_b = -self.k_m * i_b * g
+        # Eq. 6 at both coils of each pair; the rear pair's polarity is reversed so that a
+        # positive I_vb lifts
+        f_f = self.k_m * i_f * self._pair_g(self.x_f, hc, ze1)
+        f_b = -self.k_m * i_b * self._pair_g(self.x_r, hc, ze5)
         # mechanical stops (inlined for speed; same law as _contact)
         if ze1 < self.z_min or ze1 > self.z_max or ze5 < self.z_min or ze5 > self.z_max:
             f_f += self._contact(ze1, zd + hc * thd)[0]
@@ -374,35 +367,64 @@ class FastModel:
             Final state.
 
         """
-        z, th, zd, thd, i_f, i_b = (float(v) for v in x)
-        dt = duration / substeps
-        hdt = 0.5 * dt
-        sdt = dt / 6.0
-        f = self.deriv
-        i_max = self.i_max
-        for _ in range(substeps):
-            k1 = f(z, th, zd, thd, i_f, i_b, u_f, u_b, q)
-            k2 = f(z + hdt * k1[0], th + hdt * k1[1], zd + hdt * k1[2], thd + hdt * k1[3],
-                   i_f + hdt * k1[4], i_b + hdt * k1[5], u_f, u_b, q)
-            k3 = f(z + hdt * k2[0], th + hdt * k2[1], zd + hdt * k2[2], thd + hdt * k2[3],
-                   i_f + hdt * k2[4], i_b + hdt * k2[5], u_f, u_b, q)
-            k4 = f(z + dt * k3[0], th + dt * k3[1], zd + dt * k3[2], thd + dt * k3[3],
-                   i_f + dt * k3[4], i_b + dt * k3[5], u_f, u_b, q)
-            z += sdt * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-            th += sdt * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-            zd += sdt * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
-            thd += sdt * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
-            i_f += sdt * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
-            i_b += sdt * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
-            if i_f > i_max:
-                i_f = i_max
-            elif i_f < -i_max:
-                i_f = -i_max
-            if i_b > i_max:
-                i_b = i_max
-            elif i_b < -i_max:
-                i_b = -i_max
-        return z, th, zd, thd, i_f, i_b
+        return tuple(rk4_hold(
+            self.deriv, x, u_f, u_b, q, duration / substeps, substeps, currents=(4, 5),
+            current_bounds=(-self.i_max, self.i_max, -self.i_max, self.i_max)))
+
+
+def rk4_hold(f, x, u_f, u_b, q, dt, substeps, *, currents, current_bounds):
+    """
+    Integrate a 6-state vector field with fixed-step RK4, inputs held (zero-order hold).
+
+    Parameters
+    ----------
+    f : callable
+        ``f(x0, ..., x5, u_f, u_b, q) -> 6 floats``, the vector field.
+    x : sequence of 6 floats
+        Initial state.
+    u_f, u_b : float
+        Applied voltages [V].
+    q : float
+        Dynamic pressure [Pa].
+    dt : float
+        RK4 step [s].
+    substeps : int
+        Number of RK4 steps taken.
+    currents : tuple of 2 int
+        Indices of the front and rear coil-pair currents in ``x``.
+    current_bounds : tuple of 4 floats
+        (lo_f, hi_f, lo_b, hi_b): the currents are clipped to these after every step (the
+        amplifier's current limit, in the coordinates of ``x``: absolute or deviations).
+
+    Returns
+    -------
+    list of 6 floats
+
+    """
+    x0, x1, x2, x3, x4, x5 = (float(v) for v in x)
+    lo_f, hi_f, lo_b, hi_b = current_bounds
+    i_front, i_rear = currents
+    hdt = 0.5 * dt
+    sdt = dt / 6.0
+    for _ in range(substeps):
+        k1 = f(x0, x1, x2, x3, x4, x5, u_f, u_b, q)
+        k2 = f(x0 + hdt * k1[0], x1 + hdt * k1[1], x2 + hdt * k1[2], x3 + hdt * k1[3],
+               x4 + hdt * k1[4], x5 + hdt * k1[5], u_f, u_b, q)
+        k3 = f(x0 + hdt * k2[0], x1 + hdt * k2[1], x2 + hdt * k2[2], x3 + hdt * k2[3],
+               x4 + hdt * k2[4], x5 + hdt * k2[5], u_f, u_b, q)
+        k4 = f(x0 + dt * k3[0], x1 + dt * k3[1], x2 + dt * k3[2], x3 + dt * k3[3],
+               x4 + dt * k3[4], x5 + dt * k3[5], u_f, u_b, q)
+        x0 += sdt * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
+        x1 += sdt * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
+        x2 += sdt * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
+        x3 += sdt * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
+        x4 += sdt * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
+        x5 += sdt * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
+        state = [x0, x1, x2, x3, x4, x5]
+        state[i_front] = min(max(state[i_front], lo_f), hi_f)
+        state[i_rear] = min(max(state[i_rear], lo_b), hi_b)
+        x0, x1, x2, x3, x4, x5 = state
+    return [x0, x1, x2, x3, x4, x5]
 
 
 @lru_cache(maxsize=32)

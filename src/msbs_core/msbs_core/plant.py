@@ -22,7 +22,7 @@ import numpy as np
 from .equilibrium import NoEquilibriumError, solve_equilibrium
 from .linearization import analytic_linear_model, LinearModel
 from .params import MsbsParams
-from .physics import fast_model
+from .physics import fast_model, rk4_hold
 
 __all__ = ['Plant', 'PlantDivergedError', 'PlantSample', 'VARIANTS']
 
@@ -185,31 +185,12 @@ class _LinearFast:
 
     def integrate(self, d, u_f, u_b, q, duration, substeps):
         """Integrate the deviation with fixed-step RK4, input held; return a 6-list."""
-        x0, x1, x2, x3, x4, x5 = (float(v) for v in d)
-        dt = duration / substeps
-        hdt = 0.5 * dt
-        sdt = dt / 6.0
-        f = self.deriv
         i_max = self.fm.i_max
         i_f0 = self.x_op[2]
         i_b0 = self.x_op[5]
-        for _ in range(substeps):
-            k1 = f(x0, x1, x2, x3, x4, x5, u_f, u_b, q)
-            k2 = f(x0 + hdt * k1[0], x1 + hdt * k1[1], x2 + hdt * k1[2], x3 + hdt * k1[3],
-                   x4 + hdt * k1[4], x5 + hdt * k1[5], u_f, u_b, q)
-            k3 = f(x0 + hdt * k2[0], x1 + hdt * k2[1], x2 + hdt * k2[2], x3 + hdt * k2[3],
-                   x4 + hdt * k2[4], x5 + hdt * k2[5], u_f, u_b, q)
-            k4 = f(x0 + dt * k3[0], x1 + dt * k3[1], x2 + dt * k3[2], x3 + dt * k3[3],
-                   x4 + dt * k3[4], x5 + dt * k3[5], u_f, u_b, q)
-            x0 += sdt * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-            x1 += sdt * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-            x2 += sdt * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
-            x3 += sdt * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
-            x4 += sdt * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
-            x5 += sdt * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
-            x2 = min(max(x2, -i_max - i_f0), i_max - i_f0)
-            x5 = min(max(x5, -i_max - i_b0), i_max - i_b0)
-        return [x0, x1, x2, x3, x4, x5]
+        return rk4_hold(self.deriv, d, u_f, u_b, q, duration / substeps, substeps,
+                        currents=(2, 5),
+                        current_bounds=(-i_max - i_f0, i_max - i_f0, -i_max - i_b0, i_max - i_b0))
 
 
 class Plant:
