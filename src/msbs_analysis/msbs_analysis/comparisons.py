@@ -79,6 +79,10 @@ class SwitchBump:
         |u(k_s) - u(k_s - 1)| of the commanded voltage [V].
     typical_front, typical_rear : float
         Median |u(k) - u(k - 1)| over the 0.1 s before the switch [V].
+    largest_front, largest_rear : float
+        Largest |u(k) - u(k - 1)| over the 0.1 s before the switch [V]: how far the outgoing
+        strategy itself moved the voltage from one step to the next (a saturated limit cycle
+        jumps between the limits).
     v_max : float
         Amplifier limit [V] (NaN when unknown).
 
@@ -91,6 +95,8 @@ class SwitchBump:
     jump_rear: float
     typical_front: float
     typical_rear: float
+    largest_front: float
+    largest_rear: float
     v_max: float
 
     @property
@@ -118,13 +124,14 @@ def switch_bumps(run: Run, v_max: Optional[float] = None) -> List[SwitchBump]:
         if k < 2 or k >= t.size:
             continue
         before = (t >= t[k] - 0.1) & (np.arange(t.size) < k)
-        jumps, typical = {}, {}
+        jumps, typical, largest = {}, {}, {}
         for end, values in u.items():
             jumps[end] = float(abs(values[k] - values[k - 1]))
             diffs = np.abs(np.diff(values[before]))
             typical[end] = float(np.median(diffs)) if diffs.size else float('nan')
+            largest[end] = float(np.max(diffs)) if diffs.size else float('nan')
         bumps.append(SwitchBump(float(t[k]), str(status['strategy'][i - 1]),
                                 str(status['strategy'][i]), jumps['front'], jumps['rear'],
-                                typical['front'], typical['rear'],
-                                float('nan') if v_max is None else float(v_max)))
+                                typical['front'], typical['rear'], largest['front'],
+                                largest['rear'], float('nan') if v_max is None else float(v_max)))
     return bumps

@@ -52,6 +52,7 @@ def test_switch_bump_is_the_voltage_step_at_the_first_command_of_the_new_strateg
     assert bump.t == pytest.approx(300 * 0.5e-3)
     assert bump.jump_front == pytest.approx(3.0 - 1.01)
     assert bump.typical_front == pytest.approx(0.01)
+    assert bump.largest_front == pytest.approx(0.01)
     assert bump.jump_rear == 0.0
     assert bump.jump_percent_of_v_max == pytest.approx(100 * 1.99 / 20.0)
 

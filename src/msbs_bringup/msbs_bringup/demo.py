@@ -50,17 +50,22 @@ def _comparison_sections(runs, rows, v_max):
     bump_lines = []
     for run in runs:
         for bump in switch_bumps(run, v_max=v_max):
-            bump_lines.append('| %s | %.4f | %s -> %s | %.4g | %.4g | %.4g | %.4g | %.3g |' % (
-                run.name, bump.t, bump.from_strategy, bump.to_strategy, bump.jump_front,
-                bump.jump_rear, bump.typical_front, bump.typical_rear,
-                bump.jump_percent_of_v_max))
+            bump_lines.append('| %s | %.4f | %s -> %s | %.4g / %.4g | %.4g / %.4g | %.4g / %.4g '
+                              '| %.3g |' % (
+                                  run.name, bump.t, bump.from_strategy, bump.to_strategy,
+                                  bump.jump_front, bump.jump_rear, bump.typical_front,
+                                  bump.typical_rear, bump.largest_front, bump.largest_rear,
+                                  bump.jump_percent_of_v_max))
     if bump_lines:
         lines += ['', '## Live strategy switches: voltage bump', '',
                   'Step of the commanded voltage at the first command of the new strategy, '
-                  'next to the median step-to-step change over the 0.1 s before (the outgoing '
-                  'strategy\'s own activity). V_max = %g V.' % v_max, '',
-                  '| run | t [s] | switch | jump front [V] | jump rear [V] | typical front [V] '
-                  '| typical rear [V] | jump [% V_max] |', '|---|---|---|---|---|---|---|---|']
+                  'next to the median and the largest step-to-step change over the 0.1 s '
+                  'before (the outgoing strategy\'s own activity: a strategy switched out of '
+                  'a saturated limit cycle moves between the limits by itself). The transfer '
+                  'is exact at the switch step (docs/control.md); what the table shows is how '
+                  'much the outgoing command itself was moving. V_max = %g V.' % v_max, '',
+                  '| run | t [s] | switch | jump front / rear [V] | median step before [V] '
+                  '| largest step before [V] | jump [% V_max] |', '|---|---|---|---|---|---|---|']
         lines += bump_lines
     return lines
 
