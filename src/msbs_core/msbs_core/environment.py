@@ -23,7 +23,7 @@ DEFAULT_DOMAIN_ID = 42
 PUBLISHER_DEPTH = 10000
 #: History depth of the loop's subscriptions (reliable, volatile): lockstep has at most a few
 #: messages in flight.
-LOOP_DEPTH = 100
+LOOP_DEPTH = 1
 
 
 def apply_ros_defaults(env: Optional[MutableMapping[str, str]] = None,

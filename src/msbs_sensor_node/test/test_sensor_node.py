@@ -212,9 +212,11 @@ def test_node_output_equals_offline_model_message_for_message_and_adds_no_step(
     _start_lockstep(harness, inputs[0])
     harness.spin_until(lambda: False, timeout=0.5)  # late answers to earlier step-0 copies
     answered = len(harness.received)
-    for _ in range(2):  # deliberate repeats of step 0 after the node is up
+    for repeat in range(1, 3):  # deliberate repeats of step 0 after the node is up
+        # one at a time: the loop subscription keeps only the newest message (keep-last 1),
+        # so two repeats sent back to back may arrive as one
         harness.send(inputs[0])
-    assert harness.spin_until(lambda: len(harness.received) == answered + 2)
+        assert harness.spin_until(lambda: len(harness.received) == answered + repeat)
     for k in range(1, count):
         harness.send(inputs[k])
         assert harness.spin_until(lambda: harness.received[-1].step == k), \
