@@ -282,35 +282,6 @@ class FastModel:
             return (-f if f > 0.0 else 0.0), True
         return 0.0, False
 
-    def _pair_g(self, x_coil, hc, z_end):
-        """
-        Return G of Eq. 6 summed over the upper and lower coil of one pair [1/m^3].
-
-        ``x_coil`` is the pair's position along x [m], ``hc`` = (L_per/2) cos(theta) [m] the
-        horizontal half-span of the magnet's poles, ``z_end`` the end height [m]; the
-        distances to the core faces are floored at MIN_DISTANCE.
-        """
-        sqrt = math.sqrt
-        dxa = hc - x_coil
-        dxb = -hc - x_coil
-        dxa2 = dxa * dxa
-        dxb2 = dxb * dxb
-        du = self.gap_u - z_end
-        dl = self.gap_l + z_end
-        if du < MIN_DISTANCE:
-            du = MIN_DISTANCE
-        if dl < MIN_DISTANCE:
-            dl = MIN_DISTANCE
-        du2 = du * du
-        dl2 = dl * dl
-        r1 = dxa2 + du2
-        r2 = dxb2 + du2
-        r3 = dxa2 + dl2
-        r4 = dxb2 + dl2
-        return ((3.0 * du2 / r1 - 1.0) / (r1 * sqrt(r1)) - (3.0 * du2 / r2 - 1.0) / (r2 * sqrt(r2))
-                + (3.0 * dl2 / r3 - 1.0) / (r3 * sqrt(r3))
-                - (3.0 * dl2 / r4 - 1.0) / (r4 * sqrt(r4)))
-
     def deriv(self, z, th, zd, thd, i_f, i_b, u_f, u_b, q):
         """
         Return the state derivative as a 6-tuple of floats (Eq. 5, 6, 13, 15, 16).
@@ -326,8 +297,8 @@ class FastModel:
         ze5 = z - h * sn
         # Eq. 6 at both coils of each pair; the rear pair's polarity is reversed so that a
         # positive I_vb lifts
-        f_f = self.k_m * i_f * self._pair_g(self.x_f, hc, ze1)
-        f_b = -self.k_m * i_b * self._pair_g(self.x_r, hc, ze5)
+        f_f = self.k_m * i_f * self._g(hc, ze1, self.x_f)
+        f_b = -self.k_m * i_b * self._g(hc, ze5, self.x_r)
         # mechanical stops (inlined for speed; same law as _contact)
         if ze1 < self.z_min or ze1 > self.z_max or ze5 < self.z_min or ze5 > self.z_max:
             f_f += self._contact(ze1, zd + hc * thd)[0]
