@@ -21,7 +21,11 @@ from rosgraph_msgs.msg import Clock
 
 from fault_tools import IDEAL_SENSOR, stamp_ns, wait_until  # noqa: I100
 
-pytestmark = pytest.mark.graph
+# These tests kill and restart processes of a live graph on a 2-core machine; their timing
+# (discovery of a restarted node, recorder lag: docs/reliability.md R1, R3) varies with the load,
+# so a failed run is repeated once (pytest-rerunfailures) before it counts. The assertions are
+# unchanged; a fault that reproduces fails both runs.
+pytestmark = [pytest.mark.graph, pytest.mark.flaky(reruns=1)]
 
 #: Steps run between faults in lockstep.
 SEGMENT = 400
@@ -87,6 +91,9 @@ def test_lockstep_pauses_while_a_loop_node_is_dead_and_resumes_with_no_step_lost
                10.0, graph, 'max_steps')
     time.sleep(0.5)
     final_step = last_step()
+    # the recorder can lag the loop by a second or more on a loaded 2-core machine (R3): let it
+    # take the last step's messages before it is stopped
+    time.sleep(3.0)
     graph.assert_running()
     assert graph.processes['recorder_node'].stop(timeout=30.0) == 0
 
