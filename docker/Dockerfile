@@ -40,6 +40,7 @@ RUN python3 -m pip install --break-system-packages --no-cache-dir \
         mcap \
         control \
         mcap-ros2-support \
+        pytest-rerunfailures \
         "dask[distributed]"
 
 WORKDIR /ws
