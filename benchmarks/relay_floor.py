@@ -7,7 +7,12 @@ step k and, on the VoltageCommand of step k, publishes step k+1; the "sensor" re
 Measurement; the "controller" answers with a VoltageCommand and a ControllerStatus. The wall time
 per step of this loop is the floor the real graph is compared with (benchmarks/run_all.py).
 
+With ``--with-tap`` a fourth process subscribes to the six topics of a step with the recorder's
+QoS and takes them off its subscriptions every 10 ms as the recorder does, writing nothing: the
+floor of a recorded loop, i.e. what the extra reader of every topic costs the relays.
+
     python benchmarks/relay_floor.py --steps 5000          # prints the figures
+    python benchmarks/relay_floor.py --steps 5000 --with-tap
     python benchmarks/relay_floor.py --role sensor          # one relay process (internal)
 """
 
@@ -20,6 +25,12 @@ import sys
 import time
 
 ROLES = ('sensor', 'controller')
+TAP_TOPICS = (('/clock', 'rosgraph_msgs.msg', 'Clock'),
+              ('msbs/plant/truth', 'msbs_interfaces.msg', 'PlantTruth'),
+              ('msbs/plant/measurement', 'msbs_interfaces.msg', 'Measurement'),
+              ('msbs/sensor/measurement', 'msbs_interfaces.msg', 'Measurement'),
+              ('msbs/controller/command', 'msbs_interfaces.msg', 'VoltageCommand'),
+              ('msbs/controller/status', 'msbs_interfaces.msg', 'ControllerStatus'))
 
 
 def _qos(kind='pub'):
@@ -60,11 +71,46 @@ def run_relay(role):
         rclpy.try_shutdown()
 
 
-def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 0.5e-3):
+def run_tap():
+    """Take the six topics off executor-less subscriptions every 10 ms, as the recorder does."""
+    import importlib
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.node import Node
+    from msbs_ros_common.qos import RECORDER_QOS
+    rclpy.init()
+    node = rclpy.create_node('relay_tap')
+    tap = Node('relay_tap_queue', start_parameter_services=False, enable_rosout=False)
+    subs = [tap.create_subscription(getattr(importlib.import_module(module), name), topic,
+                                    lambda _msg: None, RECORDER_QOS, raw=True)
+            for topic, module, name in TAP_TOPICS]
+    taken = [0]
+
+    def drain():
+        for sub in subs:
+            while True:
+                with sub.handle:
+                    if sub.handle.take_message(sub.msg_type, True) is None:
+                        break
+                taken[0] += 1
+    node.create_timer(0.01, drain)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        tap.destroy_node()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 0.5e-3,
+                  with_tap: bool = False):
     """
     Run the relay loop for ``steps`` steps; return wall seconds per step and percentiles.
 
-    The plant end runs in this process; sensor and controller relays in their own processes.
+    The plant end runs in this process; sensor and controller relays in their own processes;
+    with ``with_tap``, a bare recording tap (:func:`run_tap`) in a fourth.
     """
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -73,8 +119,9 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
                ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
                                                             'LOCALHOST'))
+    roles = ROLES + (('tap',) if with_tap else ())
     procs = [subprocess.Popen([sys.executable, __file__, '--role', role], env=env,
-                              start_new_session=True) for role in ROLES]
+                              start_new_session=True) for role in roles]
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain_id)
     node = rclpy.create_node('relay_plant', context=context)
@@ -109,7 +156,7 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
                              _qos('sub'))
     try:
         deadline = time.monotonic() + 30.0
-        while (meas_pub.get_subscription_count() < 1 or
+        while (meas_pub.get_subscription_count() < (2 if with_tap else 1) or
                node.count_publishers('msbs/controller/command') < 1):
             executor.spin_once(timeout_sec=0.05)
             if time.monotonic() > deadline:
@@ -151,14 +198,20 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
 def main(argv=None):
     """Print the floor figures (JSON), or run one relay role."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--role', choices=ROLES)
+    parser.add_argument('--role', choices=ROLES + ('tap',))
+    parser.add_argument('--with-tap', action='store_true',
+                        help='add a bare recording tap on the six topics')
     parser.add_argument('--steps', type=int, default=4000)
     parser.add_argument('--domain-id', type=int, default=91)
     args = parser.parse_args(argv)
+    if args.role == 'tap':
+        run_tap()
+        return 0
     if args.role:
         run_relay(args.role)
         return 0
-    print(json.dumps(measure_floor(args.steps, domain_id=args.domain_id), indent=2))
+    print(json.dumps(measure_floor(args.steps, domain_id=args.domain_id,
+                                   with_tap=args.with_tap), indent=2))
     return 0
 
 

@@ -2,6 +2,9 @@
 PNG figures of one run (paper Fig. 6/7/12 style ends with zoom, Fig. 9 pitch, Fig. 10 centroid).
 
 Every figure has axes with units, a legend and the strategy switches as dashed vertical lines.
+Long time series are drawn through :func:`envelope` (the smallest and largest sample of each
+of 2000 buckets, in time order): the same picture at the figure's 1080 px width, and a 60 s
+run at 2 kHz draws in a fraction of the time of its 120000 points (docs/analysis.md).
 
 """
 
@@ -19,10 +22,51 @@ from .segments import segment_series, split_segments  # noqa: E402
 from .spectrum import amplitude_spectrum  # noqa: E402
 from .metrics import window_mask  # noqa: E402
 
-__all__ = ['plot_centroid', 'plot_ends', 'plot_loads', 'plot_pitch', 'plot_spectra',
-           'zoom_window']
+__all__ = ['envelope', 'plot_centroid', 'plot_ends', 'plot_loads', 'plot_pitch',
+           'plot_spectra', 'zoom_window']
 
 _DPI = 120
+_BUCKETS = 2000
+
+
+def envelope(t, y, buckets: int = _BUCKETS) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Return the samples that keep the look of a long line: each bucket's min and max.
+
+    Parameters
+    ----------
+    t, y : array_like, shape (n,)
+        Times [s] and values.
+    buckets : int
+        Number of equal-count buckets; series of at most ``4 * buckets`` samples are
+        returned unchanged.
+
+    Returns
+    -------
+    t, y : numpy.ndarray
+        At most ``2 * buckets + n % buckets`` samples, in time order, including the first,
+        the last, and every bucket's extremes (so the global min and max).
+
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.shape != y.shape or t.ndim != 1:
+        raise ValueError(f'envelope needs equal 1-D shapes, got {t.shape} and {y.shape}')
+    n = y.size
+    if n <= 4 * buckets:
+        return t, y
+    per = n // buckets
+    start = np.arange(buckets) * per
+    block = y[:per * buckets].reshape(buckets, per)
+    keep = np.concatenate((start + np.argmin(block, axis=1), start + np.argmax(block, axis=1),
+                           np.arange(per * buckets, n), [0, n - 1]))
+    keep = np.unique(keep)
+    return t[keep], y[keep]
+
+
+def _line(ax, t, y, **style):
+    """Plot one long time series through its :func:`envelope`."""
+    return ax.plot(*envelope(t, y), **style)
 
 
 def _positions(run: Run) -> Tuple[Series, str]:
@@ -66,8 +110,8 @@ def plot_ends(run: Run, path, *, zoom: Optional[Tuple[float, float]] = None) -> 
     zoom = zoom or zoom_window(run)
     fig, (ax, axz) = plt.subplots(2, 1, figsize=(9, 6.5), height_ratios=[3, 2])
     for name, colour in (('front', 'tab:blue'), ('rear', 'tab:red')):
-        ax.plot(data.t, 1e3 * data[f'z_{name}'], color=colour, linewidth=0.8,
-                label=f'{name} end z_e{"1" if name == "front" else "5"} ({kind})')
+        _line(ax, data.t, 1e3 * data[f'z_{name}'], color=colour, linewidth=0.8,
+              label=f'{name} end z_e{"1" if name == "front" else "5"} ({kind})')
     ax.axvspan(*zoom, color='tab:orange', alpha=0.2, label='zoom window')
     _mark_switches(ax, run)
     ax.set_xlabel('time t [s]')
@@ -105,8 +149,8 @@ def plot_pitch(run: Run, path, *, magnet_length: Optional[float] = None) -> Path
         kind = f'Eq. 13 from measured ends, L = {magnet_length} m'
     else:
         raise ValueError('no pitch in the run and no magnet_length given')
-    ax.plot(data.t, np.degrees(pitch), color='tab:purple', linewidth=0.8,
-            label=f'pitch \u03b8 ({kind})')
+    _line(ax, data.t, np.degrees(pitch), color='tab:purple', linewidth=0.8,
+          label=f'pitch \u03b8 ({kind})')
     ax.axhline(0.0, color='0.6', linewidth=0.8)
     _mark_switches(ax, run)
     ax.set_xlabel('time t [s]')
@@ -123,11 +167,11 @@ def plot_centroid(run: Run, path) -> Path:
     data, kind = _positions(run)
     z_cm = data['z_cm'] if 'z_cm' in data.fields else 0.5 * (data['z_front'] + data['z_rear'])
     fig, ax = plt.subplots(figsize=(9, 4))
-    ax.plot(data.t, 1e3 * data['z_front'], color='tab:blue', linewidth=0.8,
-            label='front end z_e1')
-    ax.plot(data.t, 1e3 * data['z_rear'], color='tab:red', linewidth=0.8,
-            label='rear end z_e5')
-    ax.plot(data.t, 1e3 * z_cm, color='k', linewidth=1.2, label='centre of mass z_o')
+    _line(ax, data.t, 1e3 * data['z_front'], color='tab:blue', linewidth=0.8,
+          label='front end z_e1')
+    _line(ax, data.t, 1e3 * data['z_rear'], color='tab:red', linewidth=0.8,
+          label='rear end z_e5')
+    _line(ax, data.t, 1e3 * z_cm, color='k', linewidth=1.2, label='centre of mass z_o')
     _mark_switches(ax, run)
     ax.set_xlabel('time t [s]')
     ax.set_ylabel(f'height ({kind}) [mm]')
@@ -170,11 +214,11 @@ def plot_loads(t, estimate_lift, estimate_moment, true_lift, true_moment, path, 
                title: str = '', switches: Sequence[float] = ()) -> Path:
     """Plot estimated against true aerodynamic lift [N] and pitching moment [N m]."""
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    ax1.plot(t, estimate_lift, color='tab:blue', linewidth=0.8, label='balance estimate')
-    ax2.plot(t, estimate_moment, color='tab:blue', linewidth=0.8, label='balance estimate')
+    _line(ax1, t, estimate_lift, color='tab:blue', linewidth=0.8, label='balance estimate')
+    _line(ax2, t, estimate_moment, color='tab:blue', linewidth=0.8, label='balance estimate')
     if true_lift is not None:
-        ax1.plot(t, true_lift, color='k', linewidth=1.2, label='plant truth')
-        ax2.plot(t, true_moment, color='k', linewidth=1.2, label='plant truth')
+        _line(ax1, t, true_lift, color='k', linewidth=1.2, label='plant truth')
+        _line(ax2, t, true_moment, color='k', linewidth=1.2, label='plant truth')
     for ax in (ax1, ax2):
         for i, ts in enumerate(switches):
             ax.axvline(ts, color='0.3', linestyle='--', linewidth=1.0,

@@ -3,18 +3,26 @@ Load one recorded msbs bag into numpy arrays (:func:`load_run`).
 
 The message definitions are taken from the bag itself (rosbags ``AnyReader`` registers them
 and checks their RIHS01 hashes), so no ROS install is needed. Topics are matched by the
-suffix of their name, so a bag recorded in a namespace loads the same way.
+suffix of their name, so a bag recorded in a namespace loads the same way. The messages of a
+topic are decoded together from their CDR bytes (:mod:`msbs_analysis.cdr_bulk`), not one by
+one, located in the MCAP file without rosbags' per-message iteration
+(:mod:`msbs_analysis.mcap_scan`); a bag that cannot be scanned that way (several files,
+compressed chunks, SQLite3 storage) is read through rosbags, and a type the bulk decoder does
+not handle is deserialized by rosbags message by message.
 
 """
 
 from dataclasses import dataclass, field
 import json
 from pathlib import Path
-from typing import Dict, List, Mapping, Optional, Tuple
+from typing import Dict, List, Mapping, NamedTuple, Optional, Tuple
 
 import numpy as np
 from rosbags.highlevel import AnyReader
 import yaml
+
+from .cdr_bulk import decode_rows, UnsupportedLayout
+from .mcap_scan import McapScanError, scan_mcap
 
 __all__ = [
     'BagReadError',
@@ -181,11 +189,13 @@ def _stamp(time_msg) -> float:
 
 
 def _series(messages: List[object]) -> Series:
-    t = np.array([_stamp(m.header.stamp) for m in messages], dtype=float)
+    t = np.array([_stamp(m.header.stamp) if hasattr(m, 'header') else np.nan
+                  for m in messages], dtype=float)
     order = np.argsort(t, kind='stable')
     fields: Dict[str, np.ndarray] = {}
     if messages:
-        names = [n for n in messages[0].__dataclass_fields__ if n != 'header']
+        names = [n for n in messages[0].__dataclass_fields__
+                 if n != 'header' and not n.startswith('__')]
         for name in names:
             values = [getattr(m, name) for m in messages]
             first = values[0]
@@ -208,6 +218,64 @@ def _series(messages: List[object]) -> Series:
                 arr[:] = [list(v) if isinstance(v, (list, tuple)) else v for v in values]
             fields[name] = arr[order]
     return Series(t[order], fields)
+
+
+class _Messages(NamedTuple):
+    """The serialized messages of one topic: ``buffer[offsets[i]:offsets[i] + lengths[i]]``."""
+
+    msgtype: str
+    buffer: bytes
+    offsets: np.ndarray
+    lengths: np.ndarray
+    log_times: np.ndarray
+
+    def raw(self, i: int) -> bytes:
+        start = int(self.offsets[i])
+        return bytes(self.buffer[start:start + int(self.lengths[i])])
+
+
+def _series_of(messages: _Messages, reader) -> Series:
+    """Decode one topic's messages together; rosbags one by one if the layout is unsupported."""
+    try:
+        columns = decode_rows(messages.buffer, messages.offsets, messages.lengths,
+                              messages.msgtype, reader.typestore.fielddefs)
+    except UnsupportedLayout:
+        return _series([reader.deserialize(messages.raw(i), messages.msgtype)
+                        for i in range(messages.offsets.size)])
+    order = np.argsort(columns.stamps, kind='stable')
+    return Series(columns.stamps[order], {k: v[order] for k, v in columns.items()})
+
+
+def _scanned(path: Path, wanted) -> Dict[str, _Messages]:
+    """Locate the wanted topics' messages in the bag's single MCAP file (McapScanError if not)."""
+    files = sorted(path.glob('*.mcap'))
+    if len(files) != 1:
+        raise McapScanError(f'{path}: {len(files)} MCAP files')
+    scan = scan_mcap(files[0])
+    out = {}
+    for channel in scan.channels.values():
+        if channel.topic in wanted:
+            out[channel.topic] = _Messages(wanted[channel.topic], scan.buffer, channel.offsets,
+                                           channel.lengths, channel.log_times)
+    return out
+
+
+def _iterated(reader, connections) -> Dict[str, _Messages]:
+    """Collect the wanted topics' messages through rosbags' reader."""
+    raws: Dict[str, List[bytes]] = {}
+    times: Dict[str, List[int]] = {}
+    types = {}
+    for conn, stamp, data in reader.messages(connections=connections):
+        raws.setdefault(conn.topic, []).append(bytes(data))
+        times.setdefault(conn.topic, []).append(stamp)
+        types[conn.topic] = conn.msgtype
+    out = {}
+    for topic, datas in raws.items():
+        lengths = np.fromiter(map(len, datas), dtype=np.int64, count=len(datas))
+        offsets = np.concatenate(([0], np.cumsum(lengths)[:-1])).astype(np.int64)
+        out[topic] = _Messages(types[topic], b''.join(datas), offsets, lengths,
+                               np.asarray(times[topic], dtype=np.int64))
+    return out
 
 
 def _switches(status: Optional[Series]) -> Tuple[SwitchEvent, ...]:
@@ -277,30 +345,37 @@ def load_run(bag_path) -> Run:
     if not path.is_dir() or not (path / 'metadata.yaml').is_file():
         raise BagReadError(f'{path}: not a rosbag2 bag directory (no metadata.yaml)')
     metadata = _custom_metadata(path)
-    per_topic: Dict[str, List[object]] = {attr: [] for attr in TOPIC_SUFFIXES}
-    clock: List[float] = []
-    events = []
     counts: Dict[str, int] = {}
+    series: Dict[str, Optional[Series]] = {attr: None for attr in TOPIC_SUFFIXES}
+    clock = np.empty(0)
+    events = []
     try:
         with AnyReader([path]) as reader:
-            for conn, stamp, raw in reader.messages():
-                counts[conn.topic] = counts.get(conn.topic, 0) + 1
-                attr = _topic_attribute(conn.topic)
-                if attr is None and conn.msgtype not in (
-                        'rosgraph_msgs/msg/Clock', 'rcl_interfaces/msg/ParameterEvent'):
-                    continue
-                msg = reader.deserialize(raw, conn.msgtype)
+            wanted = [c for c in reader.connections
+                      if _topic_attribute(c.topic) is not None or c.msgtype in (
+                          'rosgraph_msgs/msg/Clock', 'rcl_interfaces/msg/ParameterEvent')]
+            for conn in reader.connections:
+                counts[conn.topic] = counts.get(conn.topic, 0) + conn.msgcount
+            try:
+                topics = _scanned(path, {c.topic: c.msgtype for c in wanted})
+            except McapScanError:
+                topics = _iterated(reader, wanted)
+            for topic, messages in topics.items():
+                attr = _topic_attribute(topic)
                 if attr is not None:
-                    per_topic[attr].append(msg)
-                elif conn.msgtype == 'rosgraph_msgs/msg/Clock':
-                    clock.append(_stamp(msg.clock))
+                    series[attr] = _series_of(messages, reader) if messages.offsets.size \
+                        else None
+                elif messages.msgtype == 'rosgraph_msgs/msg/Clock':
+                    clock = _series_of(messages, reader)['clock'] if messages.offsets.size \
+                        else clock
                 else:
-                    events.append((stamp * 1e-9, msg))
+                    events.extend((int(messages.log_times[i]) * 1e-9,
+                                   reader.deserialize(messages.raw(i), messages.msgtype))
+                                  for i in range(messages.offsets.size))
     except BagReadError:
         raise
     except Exception as exc:  # rosbags raises several unrelated types for broken bags
         raise BagReadError(f'{path}: cannot read bag ({type(exc).__name__}: {exc})') from exc
-    series = {attr: (_series(msgs) if msgs else None) for attr, msgs in per_topic.items()}
-    return Run(path=path, metadata=metadata, clock=np.sort(np.array(clock, dtype=float)),
+    return Run(path=path, metadata=metadata, clock=np.sort(np.asarray(clock, dtype=float)),
                switches=_switches(series['status']),
                parameter_changes=_parameter_changes(events), counts=counts, **series)

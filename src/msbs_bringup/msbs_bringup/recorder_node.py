@@ -2,9 +2,14 @@
 Recorder node: write every topic of the msbs graph to a rosbag2 MCAP bag with provenance.
 
 Subscribes with serialized (raw) messages and hands the CDR bytes to
-:class:`msbs_bringup.bag_io.BagRecorder`. Bag timestamps are simulated time: ``header.stamp``
-for the project's messages, the ``clock`` field for ``/clock``, and the last ``/clock`` value
-received for ``/parameter_events`` (see docs/recording.md).
+:class:`msbs_bringup.bag_io.BagRecorder`. The subscriptions belong to a helper node that no
+executor waits on ("tap"); a steady-clock timer of the recorder node drains every message
+queued on them each ``drain_period``, so the cost of the executor is paid once per drain
+instead of once per message (six messages per control step; docs/performance.md).
+
+Bag timestamps are simulated time: ``header.stamp`` for the project's messages, the ``clock``
+field for ``/clock``, and for ``/parameter_events`` the last ``/clock`` value taken before
+the drain that took the event (see docs/recording.md).
 
 """
 
@@ -32,6 +37,7 @@ from rcl_interfaces.msg import (
 )
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.qos import RECORDER_QOS
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import qos_profile_parameter_events
 
@@ -51,6 +57,10 @@ class RecordingComplete(Exception):
 def _msg_class(msgtype: str):
     package, _, name = msgtype.split('/')
     return getattr(importlib.import_module(f'{package}.msg'), name)
+
+
+def _never_called(_msg):
+    """Stand in for the callback of a tap subscription (no executor waits on the tap)."""
 
 
 class RecorderNode(Node):
@@ -81,12 +91,19 @@ class RecorderNode(Node):
 
         self._last_raw = {}
         self.repeats_dropped = 0
-        self._subscriptions_by_topic = {}
-        for name, spec in topics.items():
+        # Not added to any executor: its subscriptions only queue, _drain takes from them.
+        self._tap = Node(f'{self.get_name()}_tap', namespace=self.get_namespace(),
+                         context=self.context, start_parameter_services=False,
+                         enable_rosout=False)
+        self._taps = []
+        # /parameter_events first: it is stamped with the last /clock before its drain.
+        for name, spec in sorted(topics.items(), key=lambda item: item[1].stamp != 'receive'):
             qos = qos_profile_parameter_events if spec.qos == 'parameter_events' else GRAPH_QOS
-            self._subscriptions_by_topic[name] = self.create_subscription(
-                _msg_class(spec.msgtype), name, self._make_callback(name, spec), qos,
-                raw=True)
+            subscription = self._tap.create_subscription(
+                _msg_class(spec.msgtype), name, _never_called, qos, raw=True)
+            self._taps.append((subscription, self._make_callback(name, spec)))
+        self.create_timer(self.get_parameter('drain_period').value, self._drain,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f'recording {len(topics)} topics to {self._output} (MCAP, metadata v9)')
 
@@ -124,6 +141,13 @@ class RecorderNode(Node):
                 description='messages are written once older than the newest stamp minus '
                             'this window, so the bag is in time order [s]', read_only=True,
                 floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0)]))
+
+        self.declare_parameter(
+            'drain_period', 0.01, ParameterDescriptor(
+                description='wall-clock period of taking the queued messages off the '
+                            'subscriptions; the subscriptions queue up to the graph depth '
+                            '(10000 per topic) between two drains [s]', read_only=True,
+                floating_point_range=[FloatingPointRange(from_value=0.001, to_value=1.0)]))
 
     def _validate_parameters(self, parameters):
         for param in parameters:
@@ -175,6 +199,16 @@ class RecorderNode(Node):
                 raise RecordingComplete(f'{self._stop_after} steps recorded')
         return callback
 
+    def _drain(self):
+        """Take every queued message off every subscription and record it."""
+        for subscription, record in self._taps:
+            while True:
+                with subscription.handle:
+                    taken = subscription.handle.take_message(subscription.msg_type, True)
+                if taken is None:
+                    break
+                record(taken[0])
+
     def _take_status(self, data):
         msg = self._typestore.deserialize_cdr(data, _STATUS_TYPE)
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
@@ -208,8 +242,14 @@ class RecorderNode(Node):
                   flush=True)
 
     def destroy_node(self):
-        """Close the bag, then destroy the node."""
+        """Take what is still queued (if the context is alive), close the bag, destroy."""
+        if self._bag is not None and self.context.ok():
+            try:
+                self._drain()
+            except RecordingComplete:
+                pass
         self.close_bag()
+        self._tap.destroy_node()
         return super().destroy_node()
 
 
