@@ -7,9 +7,12 @@ step k and, on the VoltageCommand of step k, publishes step k+1; the "sensor" re
 Measurement; the "controller" answers with a VoltageCommand and a ControllerStatus. The wall time
 per step of this loop is the floor the real graph is compared with (benchmarks/run_all.py).
 
-With ``--with-tap`` a fourth process subscribes to the six topics of a step with the recorder's
-QoS and takes them off its subscriptions every 10 ms as the recorder does, writing nothing: the
-floor of a recorded loop, i.e. what the extra reader of every topic costs the relays.
+With ``--lean`` the two relays take their input with ``msbs_ros_common.loop.spin_loop`` (the
+nodes' own lean wait loop) instead of ``rclpy.spin``: the floor of the transport the graph
+nodes use. With ``--with-tap`` a fourth process subscribes to the six topics of a step with
+the recorder's QoS and takes them off its subscriptions every 10 ms as the recorder does,
+writing nothing: the floor of a recorded loop, i.e. what the extra reader of every topic costs
+the relays. The plant end publishes the measurement of a step first, as the plant node does.
 
     python benchmarks/relay_floor.py --steps 5000          # prints the figures
     python benchmarks/relay_floor.py --steps 5000 --with-tap
@@ -39,17 +42,24 @@ def _qos(kind='pub'):
     return PUBLISHER_QOS if kind == 'pub' else LOOP_QOS
 
 
-def run_relay(role):
-    """Run one relay process (sensor or controller) until SIGINT."""
+def run_relay(role, lean=False):
+    """Run one relay process (sensor or controller) until SIGINT; ``lean``: spin_loop."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from msbs_interfaces.msg import ControllerStatus, Measurement, VoltageCommand
     rclpy.init()
     node = rclpy.create_node(f'relay_{role}')
+    inputs = []
+
+    def subscribe(msg_type, topic, callback, qos):
+        if lean:
+            from msbs_ros_common.loop import LoopInput
+            inputs.append(LoopInput(node, msg_type, topic, callback, qos))
+        else:
+            node.create_subscription(msg_type, topic, callback, qos)
     if role == 'sensor':
         pub = node.create_publisher(Measurement, 'msbs/sensor/measurement', _qos())
-        node.create_subscription(Measurement, 'msbs/plant/measurement', pub.publish,
-                                 _qos('sub'))
+        subscribe(Measurement, 'msbs/plant/measurement', pub.publish, _qos('sub'))
     else:
         cmd_pub = node.create_publisher(VoltageCommand, 'msbs/controller/command', _qos())
         status_pub = node.create_publisher(ControllerStatus, 'msbs/controller/status', _qos())
@@ -61,9 +71,13 @@ def run_relay(role):
             status.header = msg.header
             status.step = msg.step
             status_pub.publish(status)
-        node.create_subscription(Measurement, 'msbs/sensor/measurement', answer, _qos('sub'))
+        subscribe(Measurement, 'msbs/sensor/measurement', answer, _qos('sub'))
     try:
-        rclpy.spin(node)
+        if inputs:
+            from msbs_ros_common.loop import spin_loop
+            spin_loop(node, inputs)
+        else:
+            rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -104,13 +118,41 @@ def run_tap():
         rclpy.try_shutdown()
 
 
+class _FloorDone(Exception):
+    """Ends the lean plant end's spin_loop."""
+
+
+def _spin_lean(node, command_input, state, total, deadline, publish):
+    """Serve the plant end with spin_loop until ``total`` steps or the deadline."""
+    from msbs_ros_common.loop import LoopTick, spin_loop
+
+    answer = command_input.callback
+
+    def on_command(msg):
+        answer(msg)
+        if state['k'] > total:
+            raise _FloorDone
+
+    def every_half_second():
+        if time.monotonic() > deadline:
+            raise _FloorDone
+        if state['k'] == 0:
+            publish(0)
+    command_input.callback = on_command
+    try:
+        spin_loop(node, [command_input], tick=LoopTick(0.5, every_half_second))
+    except _FloorDone:
+        pass
+
+
 def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 0.5e-3,
-                  with_tap: bool = False):
+                  with_tap: bool = False, lean: bool = False):
     """
     Run the relay loop for ``steps`` steps; return wall seconds per step and percentiles.
 
     The plant end runs in this process; sensor and controller relays in their own processes;
-    with ``with_tap``, a bare recording tap (:func:`run_tap`) in a fourth.
+    with ``with_tap``, a bare recording tap (:func:`run_tap`) in a fourth; with ``lean`` the
+    relays and this plant end take their input through ``msbs_ros_common.loop``.
     """
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -120,7 +162,8 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
                ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
                                                             'LOCALHOST'))
     roles = ROLES + (('tap',) if with_tap else ())
-    procs = [subprocess.Popen([sys.executable, __file__, '--role', role], env=env,
+    procs = [subprocess.Popen([sys.executable, __file__, '--role', role]
+                              + (['--lean'] if lean and role != 'tap' else []), env=env,
                               start_new_session=True) for role in roles]
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain_id)
@@ -137,13 +180,13 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
         ns = int(round(k * dt * 1e9))
         clock = Clock()
         clock.clock.sec, clock.clock.nanosec = divmod(ns, 1_000_000_000)
+        meas = Measurement(step=k)
+        meas.header.stamp = clock.clock
+        meas_pub.publish(meas)
         clock_pub.publish(clock)
         truth = PlantTruth(step=k, variant='nonlinear')
         truth.header.stamp = clock.clock
         truth_pub.publish(truth)
-        meas = Measurement(step=k)
-        meas.header.stamp = clock.clock
-        meas_pub.publish(meas)
 
     def on_command(msg):
         if msg.step != state['k']:
@@ -152,12 +195,20 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
         state['k'] += 1
         if state['k'] <= total:
             publish(state['k'])
-    node.create_subscription(VoltageCommand, 'msbs/controller/command', on_command,
-                             _qos('sub'))
+    command_input = None
+    if lean:
+        from msbs_ros_common.loop import LoopInput
+        command_input = LoopInput(node, VoltageCommand, 'msbs/controller/command', on_command,
+                                  _qos('sub'))
+    else:
+        node.create_subscription(VoltageCommand, 'msbs/controller/command', on_command,
+                                 _qos('sub'))
     try:
         deadline = time.monotonic() + 30.0
         while (meas_pub.get_subscription_count() < (2 if with_tap else 1) or
-               node.count_publishers('msbs/controller/command') < 1):
+               node.count_publishers('msbs/controller/command') < 1 or
+               (command_input is not None and
+                command_input.subscription.get_publisher_count() < 1)):
             executor.spin_once(timeout_sec=0.05)
             if time.monotonic() > deadline:
                 raise RuntimeError('relay processes did not come up')
@@ -165,6 +216,8 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
         publish(0)
         deadline = time.monotonic() + 60.0 + steps * 0.01
         last_publish = time.monotonic()
+        if command_input is not None:
+            _spin_lean(node, command_input, state, total, deadline, publish)
         while state['k'] <= total and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
             if state['k'] == 0 and time.monotonic() - last_publish > 0.5:
@@ -178,6 +231,8 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
             except (ProcessLookupError, subprocess.TimeoutExpired):
                 os.killpg(proc.pid, signal.SIGKILL)
         executor.shutdown()
+        if command_input is not None:
+            command_input.destroy()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
     times = state['times'][warmup:]
@@ -199,6 +254,8 @@ def main(argv=None):
     """Print the floor figures (JSON), or run one relay role."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--role', choices=ROLES + ('tap',))
+    parser.add_argument('--lean', action='store_true',
+                        help='relays take their input with msbs_ros_common.loop.spin_loop')
     parser.add_argument('--with-tap', action='store_true',
                         help='add a bare recording tap on the six topics')
     parser.add_argument('--steps', type=int, default=4000)
@@ -208,10 +265,10 @@ def main(argv=None):
         run_tap()
         return 0
     if args.role:
-        run_relay(args.role)
+        run_relay(args.role, lean=args.lean)
         return 0
     print(json.dumps(measure_floor(args.steps, domain_id=args.domain_id,
-                                   with_tap=args.with_tap), indent=2))
+                                   with_tap=args.with_tap, lean=args.lean), indent=2))
     return 0
 
 

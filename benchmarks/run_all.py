@@ -260,7 +260,14 @@ def bench_lockstep(cfg, *, domain_base: int, out_dir: Path):
     bare.pop('samples')
     floor_load = load_average()
     floor = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1)
-    return dict(graph=run, graph_without_recorder=bare, floor=floor,
+    lean = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, lean=True)
+    lean_tap = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, lean=True,
+                             with_tap=True)
+    return dict(graph=run, graph_without_recorder=bare, floor=floor, lean_floor=lean,
+                lean_floor_with_tap=lean_tap,
+                ratio_to_lean_floor=bare['wall_per_step_s'] / lean['wall_per_step_s'],
+                ratio_to_lean_floor_with_tap=run['wall_per_step_s']
+                / lean_tap['wall_per_step_s'],
                 ratio_to_floor=run['wall_per_step_s'] / floor['wall_per_step_s'],
                 ratio_to_floor_without_recorder=bare['wall_per_step_s']
                 / floor['wall_per_step_s'],
@@ -564,6 +571,17 @@ def table_rows(results):
         add('a lockstep', 'ratio graph without recorder / floor',
             r['ratio_to_floor_without_recorder'], '-', '<= 1.5',
             r['ratio_to_floor_without_recorder'] <= 1.5)
+        if 'lean_floor' in r:
+            lean, tap = r['lean_floor'], r['lean_floor_with_tap']
+            add('a lockstep', 'lean relay floor wall per step (spin_loop relays)',
+                lean['wall_per_step_s'], 'ms')
+            add('a lockstep', 'lean relay floor real-time factor', lean['real_time_factor'], '-')
+            add('a lockstep', 'lean relay floor with recording tap, wall per step',
+                tap['wall_per_step_s'], 'ms')
+            add('a lockstep', 'ratio graph without recorder / lean floor',
+                r['ratio_to_lean_floor'], '-')
+            add('a lockstep', 'ratio graph with recorder / lean floor with tap',
+                r['ratio_to_lean_floor_with_tap'], '-')
         for role, c in sorted(g['cpu_fraction'].items()):
             add('a lockstep', f'CPU {role} (fraction of one core; CPU per step)',
                 f'{c:.2f} ({c * g["wall_per_step_s"] * 1e3:.3f} ms)', '-')

@@ -12,6 +12,7 @@
   <exec_depend>msbs_core</exec_depend>
   <exec_depend>msbs_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

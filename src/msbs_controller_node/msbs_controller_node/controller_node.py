@@ -24,11 +24,13 @@ from msbs_core.control.controller import (
 from msbs_core.control.gains import ANTI_WINDUP_STRATEGIES, default_gains, GainError
 from msbs_core.params import default_params_path, load_params
 from msbs_interfaces.msg import ControllerStatus, Measurement, VoltageCommand
+from msbs_ros_common.loop import LoopInput
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
 
 __all__ = ['ControllerNode', 'main']
 
@@ -124,8 +126,16 @@ class ControllerNode(Node):
                                                  PUBLISHER_QOS)
         self.status_pub = self.create_publisher(ControllerStatus, 'msbs/controller/status',
                                                 PUBLISHER_QOS)
-        self.create_subscription(Measurement, 'msbs/sensor/measurement', self._on_measurement,
-                                 LOOP_QOS)
+        # served by msbs_ros_common.loop.spin_loop, not by the executor (docs/performance.md)
+        measurement = LoopInput(self, Measurement, 'msbs/sensor/measurement',
+                                self._on_measurement, LOOP_QOS)
+        self.loop_inputs = [measurement]
+        self._sim_now = None
+        if self.get_parameter('use_sim_time').value:
+            # simulated time from /clock, taken before the measurement it stamps; the node's
+            # own clock follows /clock only when the executor is serviced (every 5 ms)
+            self.loop_inputs.insert(0, LoopInput(self, Clock, '/clock', self._on_clock,
+                                                 LOOP_QOS, host=measurement.host))
         self.get_logger().info(f'controller ready, strategy {self._controller.strategy}')
 
     # ------------------------------------------------------------------ build
@@ -210,13 +220,17 @@ class ControllerNode(Node):
                     f'strategy switch requested: {old} -> {new} (t = {self._last_stamp:.6f} s)')
 
     # ------------------------------------------------------------------ loop
+    def _on_clock(self, msg: Clock):
+        self._sim_now = msg.clock.sec + 1e-9 * msg.clock.nanosec
+
     def _on_measurement(self, msg: Measurement):
         """Answer one measurement with one command and one status (lockstep)."""
         t = _seconds(msg.header.stamp)
         self._last_stamp = t
         now = None
         if self.get_parameter('use_sim_time').value:
-            now = self.get_clock().now().nanoseconds * 1e-9
+            now = self._sim_now if self._sim_now is not None \
+                else self.get_clock().now().nanoseconds * 1e-9
         z = (msg.z_front, msg.z_rear)
         i = (msg.current_front, msg.current_rear)
         valid = (msg.z_front_valid, msg.z_rear_valid, msg.current_front_valid,

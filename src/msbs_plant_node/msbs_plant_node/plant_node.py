@@ -17,7 +17,9 @@ Thin ROS shell around :class:`msbs_core.plant.Plant`. Two modes (parameter ``mod
   and that the command of the step before was applied), but withholds that step's truth and
   measurement until ``max_steps`` is raised. A runner can therefore change parameters of any
   node at an exact step (msbs_bringup.run_scenarios), and a run reproduces exactly.
-* ``realtime``: a wall-clock timer at the control rate integrates with the latest command. A
+* ``realtime``: every period of the steady clock (``msbs_ros_common.loop.LoopTick``; a late
+  deadline is made up by stepping once per elapsed period, so simulated time keeps pace with
+  wall time) the plant integrates one period with the latest command. A
   command older than ``command_timeout`` at a tick is counted in ``commands_missed`` (the last
   command is held); after ``failsafe_timeout`` without a command the fail-safe output (0 V on
   both pairs: the coils de-energise and the model settles on its lower stops) applies and
@@ -32,6 +34,7 @@ import math
 from msbs_core.params import default_params_path, load_params
 from msbs_core.plant import Plant, VARIANTS
 from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
+from msbs_ros_common.loop import LoopInput, LoopTick
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
 from rcl_interfaces.msg import (
@@ -145,8 +148,10 @@ class PlantNode(Node):
         self.truth_pub = self.create_publisher(PlantTruth, 'msbs/plant/truth', PUBLISHER_QOS)
         self.meas_pub = self.create_publisher(Measurement, 'msbs/plant/measurement',
                                               PUBLISHER_QOS)
-        self.create_subscription(VoltageCommand, 'msbs/controller/command', self._on_command,
-                                 LOOP_QOS)
+        # served by msbs_ros_common.loop.spin_loop, not by the executor (docs/performance.md)
+        self.loop_inputs = [LoopInput(self, VoltageCommand, 'msbs/controller/command',
+                                      self._on_command, LOOP_QOS)]
+        self.loop_tick = None
         self.create_service(Trigger, 'msbs/plant/reset', self._on_reset)
 
         self._latest_command = None
@@ -158,7 +163,7 @@ class PlantNode(Node):
                                                       self._republish)
         else:
             self._start_time = self._wall()
-            self.create_timer(self.params.timing.control_period, self._tick)
+            self.loop_tick = LoopTick(self.params.timing.control_period, self._tick)
         self._publish(self._plant.sample())
         self.get_logger().info(
             f'plant_node: {self.mode}, variant {self._plant.variant}, dt '
@@ -230,15 +235,19 @@ class PlantNode(Node):
         clock.clock.nanosec = nsec
         if not clock_only_if_paused:
             self._withheld = None
-        self.clock_pub.publish(clock)
         if clock_only_if_paused and self._paused_at(step):
+            self.clock_pub.publish(clock)
             self._withheld = (s, clock)
             self._log_pause(step)
             return
-        self._publish_state(s, clock)
+        self._publish_state(s, clock, with_clock=True)
 
-    def _publish_state(self, s, clock):
+    def _publish_state(self, s, clock, *, with_clock=False):
+        # the measurement first: it is the only one of the three on the loop's critical path
         step = s.step + self._step0
+        self.meas_pub.publish(self._measurement(s, clock.clock))
+        if with_clock:
+            self.clock_pub.publish(clock)
 
         t = PlantTruth()
         t.header.stamp = clock.clock
@@ -257,8 +266,6 @@ class PlantNode(Node):
         t.commands_rejected = self.commands_rejected + s.commands_rejected
         t.failsafe_active = self.failsafe_active
         self.truth_pub.publish(t)
-
-        self.meas_pub.publish(self._measurement(s, clock.clock))
 
     def _measurement(self, s, stamp):
         m = Measurement()

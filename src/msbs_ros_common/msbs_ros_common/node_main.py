@@ -3,6 +3,7 @@
 from typing import Callable, Optional, Sequence, Tuple, Type
 
 from msbs_core.environment import apply_ros_defaults
+from msbs_ros_common.loop import spin_loop
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.logging import get_logger
@@ -18,7 +19,10 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
     Create the node, spin it until shutdown, then destroy it.
 
     Discovery is confined to this host and a domain id is chosen unless the environment says
-    otherwise (:func:`msbs_core.environment.apply_ros_defaults`), before ``rclpy.init``.
+    otherwise (:func:`msbs_core.environment.apply_ros_defaults`), before ``rclpy.init``. A node
+    with a ``loop_inputs`` attribute (list of :class:`msbs_ros_common.loop.LoopInput`, and
+    optionally a ``loop_tick``) is served by :func:`msbs_ros_common.loop.spin_loop`, any other by
+    ``rclpy.spin``.
 
     Parameters
     ----------
@@ -44,7 +48,11 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
     node = None
     try:
         node = factory()
-        rclpy.spin(node)
+        loop_inputs = getattr(node, 'loop_inputs', None)
+        if not loop_inputs:
+            rclpy.spin(node)
+        else:
+            spin_loop(node, loop_inputs, tick=getattr(node, 'loop_tick', None))
     except (KeyboardInterrupt, ExternalShutdownException) + tuple(stop_on):
         pass
     except tuple(fatal) as error:
@@ -53,5 +61,7 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
     finally:
         if node is not None:
             node.destroy_node()
+            for loop_input in getattr(node, 'loop_inputs', None) or ():
+                loop_input.destroy()
         rclpy.try_shutdown()
     return 0

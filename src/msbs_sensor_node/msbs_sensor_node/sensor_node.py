@@ -15,6 +15,7 @@ from msbs_core.sensor import (
     CHANNELS, SensorModel, SensorParameterError, SensorParams, STUCK_MODES,
     params_from_flat, params_to_flat, sample_ratio)
 from msbs_interfaces.msg import Measurement
+from msbs_ros_common.loop import LoopInput
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
 from rclpy.node import Node
@@ -117,8 +118,9 @@ class SensorNode(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._publisher = self.create_publisher(Measurement, OUTPUT_TOPIC, PUBLISHER_QOS)
-        self._subscription = self.create_subscription(
-            Measurement, INPUT_TOPIC, self._on_measurement, LOOP_QOS)
+        # served by msbs_ros_common.loop.spin_loop, not by the executor (docs/performance.md)
+        self.loop_inputs = [LoopInput(self, Measurement, INPUT_TOPIC, self._on_measurement,
+                                      LOOP_QOS)]
         self.get_logger().info(
             'sensor model: effective pitch %.3g m, %d control steps per sample, latency %d '
             'samples, seed %d' % (params.effective_pitch, sample_ratio(params, control_period),
