@@ -289,8 +289,14 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path):
     def on_cmd(msg):
         cmd.setdefault(msg.step, time.perf_counter())
 
+    held = dict(samples=0, contact=0, max_abs_z=0.0)
+
     def on_truth(msg):
         truth['last'] = (msg.step, msg.commands_missed, msg.failsafe_active)
+        if truth.get('measuring'):
+            held['samples'] += 1
+            held['contact'] += bool(msg.contact_front or msg.contact_rear)
+            held['max_abs_z'] = max(held['max_abs_z'], abs(msg.z_front), abs(msg.z_rear))
 
     node = graph.runner.node
     node.create_subscription(Measurement, 'msbs/plant/measurement', on_meas, LOOP_QOS)
@@ -310,6 +316,7 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path):
         start = graph.snapshot()
         t_start = time.perf_counter()
         first_truth = truth.get('last')
+        truth['measuring'] = True
         while time.perf_counter() - t_start < duration:
             graph.check_alive()
             time.sleep(0.05)
@@ -333,7 +340,10 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path):
         latency_p99_s=float(np.percentile(lat, 99)), latency_max_s=float(lat.max()),
         probe_late_or_missing_fraction=(answered_late + unanswered) / max(len(steps), 1),
         cpu_fraction={r: (end[2][r] - start[2][r]) / wall for r in start[2] if r in end[2]},
-        failsafe_at_end=bool(last_truth[2]), load_average=load)
+        failsafe_at_end=bool(last_truth[2]), load_average=load,
+        truth_samples=held['samples'],
+        contact_fraction=held['contact'] / max(held['samples'], 1),
+        max_abs_end_height=held['max_abs_z'])
 
 
 def _continuous_loop(params):
@@ -600,6 +610,11 @@ def table_rows(results):
         for role, c in sorted(r['cpu_fraction'].items()):
             add('b realtime', f'CPU {role} (fraction of one core)', c, '-')
         add('b realtime', 'realtime RTF (plant steps x dt / wall)', r['real_time_factor'], '-')
+        if 'contact_fraction' in r:
+            add('b realtime', 'truth samples in contact with a stop (model not held)',
+                r['contact_fraction'], '%')
+            add('b realtime', 'largest |end height| over the run (stops at 15 mm)',
+                r['max_abs_end_height'] * 1e3, 'mm')
     if 'offline' in results:
         r = results['offline']
         for strategy, s in r['single_run'].items():

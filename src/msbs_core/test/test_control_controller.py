@@ -118,6 +118,53 @@ def test_estimator_recovers_the_rates_of_the_linear_model_through_latency():
     assert np.sqrt(np.mean(errors[:, [0, 3]] ** 2)) < 5e-6          # positions [m]
 
 
+def _gap_run(kf, lin, *, every, use_steps):
+    """Truth of the linear model; the estimator sees every ``every``-th step, input held."""
+    x = np.array([2e-4, 0.0, 0.0, -1e-4, 0.0, 0.0])
+    u = np.zeros(2)
+    errors = []
+    prev = x.copy()
+    for k in range(600):
+        if k % every == 0:
+            y = lin.x_op[[0, 3, 2, 5]] + prev[[0, 3, 2, 5]]
+            est = kf.update(y, [True] * 4, steps=every if use_steps else 1)
+            errors.append(est.deviation - x)
+            u = np.array([0.5 * math.sin(k * 0.05), -0.5 * math.cos(k * 0.03)])
+            kf.push_input(lin.u_op + u)
+        prev = x.copy()
+        x = kf.ad @ x + kf.bd @ u              # the plant holds the last command
+    return np.array(errors[len(errors) // 3:])
+
+
+def test_estimator_propagates_over_skipped_steps_with_the_held_command():
+    lin = analytic_linear_model(PARAMS)
+    dt = PARAMS.timing.control_period
+
+    def kf():
+        return SteadyStateKalman(lin.A, lin.B, x_op=lin.x_op, u_op=lin.u_op, dt=dt,
+                                 latency_steps=1)
+    gap_aware = _gap_run(kf(), lin, every=3, use_steps=True)
+    one_step = _gap_run(kf(), lin, every=3, use_steps=False)
+    rms = np.sqrt(np.mean(gap_aware[:, [1, 4]] ** 2))
+    assert rms < 1e-6                                       # rates [m/s]: exact model
+    assert np.sqrt(np.mean(gap_aware[:, [0, 3]] ** 2)) < 1e-8
+    assert np.sqrt(np.mean(one_step[:, [1, 4]] ** 2)) > 100 * rms
+
+
+def test_controller_passes_the_step_gap_to_the_estimator():
+    ctrl = _controller(strategy='geometric')
+    seen = []
+    update = ctrl.estimator.update
+
+    def spy(y, valid, steps=1):
+        seen.append(steps)
+        return update(y, valid, steps)
+    ctrl.estimator.update = spy
+    for k in (0, 1, 4, 5, 9):
+        ctrl.update(k, k * ctrl.dt, (0.0, 0.0), ctrl.bias, ALL_VALID)
+    assert seen == [1, 1, 3, 1, 4]
+
+
 def test_gains_are_validated_and_applied_live():
     ctrl = _controller()
     with pytest.raises(GainError):

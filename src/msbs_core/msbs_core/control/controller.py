@@ -392,7 +392,8 @@ class Controller:
         if now is not None and math.isfinite(float(now)) \
                 and t - float(now) > self.max_measurement_age:
             valid = np.zeros(4, dtype=bool)    # stamped in the future: not a measurement
-        est = self.estimator.update(y, valid)
+        gap = 1 if self._last_step is None else step - self._last_step
+        est = self.estimator.update(y, valid, steps=gap)
         used = est.used
         all_valid = bool(np.all(used))
         if not all_valid:

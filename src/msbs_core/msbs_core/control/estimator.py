@@ -25,10 +25,15 @@ from typing import NamedTuple
 import numpy as np
 import scipy.linalg
 
-__all__ = ['EstimatorOutput', 'SteadyStateKalman', 'discretise', 'measurement_matrix']
+__all__ = ['EstimatorOutput', 'MAX_GAP_STEPS', 'SteadyStateKalman', 'discretise',
+           'measurement_matrix']
 
 #: X_v indices of the sensor channels [z_front, z_rear, current_front, current_rear].
 MEASURED_STATES = (0, 3, 2, 5)
+
+#: Largest gap [control periods] propagated by :meth:`SteadyStateKalman.update` (0.1 s at 2 kHz;
+#: a longer gap has made the measurement stale and the controller fail safe anyway).
+MAX_GAP_STEPS = 200
 
 
 def measurement_matrix() -> np.ndarray:
@@ -205,7 +210,7 @@ class SteadyStateKalman:
         u = np.where(np.isfinite(u), u, 0.0)
         self._inputs.append(u)
 
-    def update(self, measurement, valid) -> EstimatorOutput:
+    def update(self, measurement, valid, steps: int = 1) -> EstimatorOutput:
         """
         Correct with the measurement of this step and predict to this step.
 
@@ -215,12 +220,21 @@ class SteadyStateKalman:
             [z_front [m], z_rear [m], I_front [A], I_rear [A]] (absolute).
         valid : array_like of bool, shape (4,)
             Validity flags; a non-finite value is treated as invalid.
+        steps : int
+            Control periods since the previous update (>= 1). A real-time controller that
+            could not answer every period gets the measurement of step k + steps after that
+            of step k; the plant held the last command over the periods in between, so the
+            estimate is first propagated over them with that input (at most
+            ``MAX_GAP_STEPS``), then corrected as usual.
 
         Returns
         -------
         EstimatorOutput
 
         """
+        for _ in range(min(max(int(steps), 1), MAX_GAP_STEPS + 1) - 1):
+            self._xd = self.ad @ self._xd + self.bd @ self._inputs[0]
+            self._inputs.append(self._inputs[-1])          # the held command
         y = np.asarray(measurement, dtype=float).reshape(4)
         used = np.asarray(valid, dtype=bool).reshape(4) & np.isfinite(y)
         y_dev = y - self.cm @ self.x_op
