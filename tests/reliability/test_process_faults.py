@@ -4,8 +4,8 @@ Process faults: SIGKILL the controller (and the sensor) mid-run and start it aga
 Lockstep: simulated time pauses while a loop node is missing (``/clock`` stops), and the run
 resumes at the plant's current step with no step lost or repeated (truth, live and in the bag).
 Real time: the plant's fail-safe (0 V) drops the model onto its stops, contact is reported, and
-the restarted controller's commands clear the fail-safe within ``RECOVERY_TIMEOUT`` (lifting and
-holding the model in real time is beyond this machine, see docs/reliability.md). The recorder
+the restarted controller's commands clear the fail-safe within ``RECOVERY_TIMEOUT`` (holding the
+model in real time at 2 kHz is beyond this machine, see docs/reliability.md, R1). The recorder
 runs throughout.
 """
 
@@ -136,9 +136,11 @@ def test_realtime_failsafe_drops_the_model_on_its_stops_and_clears_when_the_cont
     restarted_at = len(truth)
     wait_until(lambda: closed_loop(truth[restarted_at:][-200:]), RECOVERY_TIMEOUT, graph,
                'the fail-safe to clear after the restart')
-    # holding (or even reliably lifting) the model in real time is beyond this machine: the
-    # Python loop runs the 2 kHz plant at about 0.4x real time with a round trip of several
-    # steps (docs/reliability.md, finding R1); the closed loop returning is what is asserted
+    # holding the model in real time at 2 kHz is beyond this machine: the three loop processes
+    # need about 1.5 ms of CPU per step on 2 cores, so sensor and controller answer only every
+    # second or third period (docs/reliability.md, finding R1; at 1 kHz the graph alone holds
+    # it, benchmarks/realtime_hold.py, but not reliably beside this test's recorder and probe);
+    # the closed loop returning is what is asserted
     assert all(math.isfinite(v) for row in truth for v in row[1:3])
     graph.assert_running()
     seen = {row[0] for row in truth[:len(truth)]}
