@@ -4,6 +4,7 @@ import os
 import threading
 import time
 
+from msbs_core.environment import apply_ros_defaults
 import pytest
 import rclpy
 from rclpy.node import Node
@@ -22,6 +23,7 @@ class _Stop(Exception):
 
 @pytest.fixture
 def context():
+    apply_ros_defaults()                   # discovery confined to this host
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=DOMAIN_ID)
     yield ctx
