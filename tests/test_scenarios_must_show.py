@@ -104,7 +104,10 @@ def test_scenario4_live_switch_is_made_through_the_service_at_its_step_and_logge
     assert run.switches[0].t == pytest.approx(2.0, abs=1e-9)
     assert [e['strategy'] for e in run.strategy_timeline] == ['pid', 'geometric']
     changes = [c for c in run.parameter_changes if c.name == 'strategy']
-    assert [c.value for c in changes] == ['geometric']
+    # the controller's declaration of its initial strategy (a new parameter, 'pid') is in the
+    # bag when the recorder matched /parameter_events before the controller started; the one
+    # value set during the run, through the service, is 'geometric'
+    assert [c.value for c in changes] in (['geometric'], ['pid', 'geometric'])
     (bump,) = switch_bumps(run, v_max=load_params().coils.v_max)
     assert math.isfinite(bump.jump_front) and math.isfinite(bump.jump_rear)
 
