@@ -90,30 +90,27 @@ def run_tap():
     import importlib
     import rclpy
     from rclpy.executors import ExternalShutdownException
-    from rclpy.node import Node
+    from msbs_ros_common.loop import LoopInput
     from msbs_ros_common.qos import RECORDER_QOS
     rclpy.init()
     node = rclpy.create_node('relay_tap')
-    tap = Node('relay_tap_queue', start_parameter_services=False, enable_rosout=False)
-    subs = [tap.create_subscription(getattr(importlib.import_module(module), name), topic,
-                                    lambda _msg: None, RECORDER_QOS, raw=True)
-            for topic, module, name in TAP_TOPICS]
-    taken = [0]
+    taps = []
+    for topic, module, name in TAP_TOPICS:
+        taps.append(LoopInput(node, getattr(importlib.import_module(module), name), topic,
+                              lambda _data: None, RECORDER_QOS, raw=True,
+                              host=taps[0].host if taps else None))
 
     def drain():
-        for sub in subs:
-            while True:
-                with sub.handle:
-                    if sub.handle.take_message(sub.msg_type, True) is None:
-                        break
-                taken[0] += 1
+        for tap in taps:
+            tap.drain()
     node.create_timer(0.01, drain)
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        tap.destroy_node()
+        for tap in taps:
+            tap.destroy()
         node.destroy_node()
         rclpy.try_shutdown()
 

@@ -2,8 +2,9 @@
 Recorder node: write every topic of the msbs graph to a rosbag2 MCAP bag with provenance.
 
 Subscribes with serialized (raw) messages and hands the CDR bytes to
-:class:`msbs_bringup.bag_io.BagRecorder`. The subscriptions belong to a helper node that no
-executor waits on ("tap"); a steady-clock timer of the recorder node drains every message
+:class:`msbs_bringup.bag_io.BagRecorder`. The subscriptions are
+``msbs_ros_common.loop.LoopInput`` on a helper node no executor waits on
+(``recorder_node_loop``); a steady-clock timer of the recorder node drains every message
 queued on them each ``drain_period``, so the cost of the executor is paid once per drain
 instead of once per message (six messages per control step; docs/performance.md).
 
@@ -35,6 +36,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from msbs_ros_common.loop import LoopInput
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.qos import RECORDER_QOS
 from rclpy.clock import Clock, ClockType
@@ -57,10 +59,6 @@ class RecordingComplete(Exception):
 def _msg_class(msgtype: str):
     package, _, name = msgtype.split('/')
     return getattr(importlib.import_module(f'{package}.msg'), name)
-
-
-def _never_called(_msg):
-    """Stand in for the callback of a tap subscription (no executor waits on the tap)."""
 
 
 class RecorderNode(Node):
@@ -91,17 +89,14 @@ class RecorderNode(Node):
 
         self._last_raw = {}
         self.repeats_dropped = 0
-        # Not added to any executor: its subscriptions only queue, _drain takes from them.
-        self._tap = Node(f'{self.get_name()}_tap', namespace=self.get_namespace(),
-                         context=self.context, start_parameter_services=False,
-                         enable_rosout=False)
+        # On a helper node no executor waits on: the subscriptions only queue, _drain takes
+        # from them. /parameter_events first: it is stamped with the last /clock before.
         self._taps = []
-        # /parameter_events first: it is stamped with the last /clock before its drain.
         for name, spec in sorted(topics.items(), key=lambda item: item[1].stamp != 'receive'):
             qos = qos_profile_parameter_events if spec.qos == 'parameter_events' else GRAPH_QOS
-            subscription = self._tap.create_subscription(
-                _msg_class(spec.msgtype), name, _never_called, qos, raw=True)
-            self._taps.append((subscription, self._make_callback(name, spec)))
+            self._taps.append(LoopInput(
+                self, _msg_class(spec.msgtype), name, self._make_callback(name, spec), qos,
+                host=self._taps[0].host if self._taps else None, raw=True))
         self.create_timer(self.get_parameter('drain_period').value, self._drain,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
@@ -201,13 +196,8 @@ class RecorderNode(Node):
 
     def _drain(self):
         """Take every queued message off every subscription and record it."""
-        for subscription, record in self._taps:
-            while True:
-                with subscription.handle:
-                    taken = subscription.handle.take_message(subscription.msg_type, True)
-                if taken is None:
-                    break
-                record(taken[0])
+        for tap in self._taps:
+            tap.drain()
 
     def _take_status(self, data):
         msg = self._typestore.deserialize_cdr(data, _STATUS_TYPE)
@@ -249,7 +239,8 @@ class RecorderNode(Node):
             except RecordingComplete:
                 pass
         self.close_bag()
-        self._tap.destroy_node()
+        for tap in self._taps:
+            tap.destroy()
         return super().destroy_node()
 
 

@@ -55,16 +55,19 @@ class LoopInput:
         Subscription QoS.
     host : rclpy.node.Node, optional
         The helper node of another input of the same node (default: a new one).
+    raw : bool
+        Take serialized (CDR) bytes instead of messages.
 
     """
 
     def __init__(self, node: Node, msg_type, topic: str, callback: Callable, qos, *,
-                 host: Optional[Node] = None):
+                 host: Optional[Node] = None, raw: bool = False):
         self.owns_host = host is None
         self.host = host if host is not None else Node(
             f'{node.get_name()}_loop', namespace=node.get_namespace(), context=node.context,
             start_parameter_services=False, enable_rosout=False)
-        self.subscription = self.host.create_subscription(msg_type, topic, _unused, qos)
+        self.subscription = self.host.create_subscription(msg_type, topic, _unused, qos,
+                                                          raw=raw)
         self.callback = callback
         self.taken = 0
 
@@ -77,6 +80,14 @@ class LoopInput:
             return None
         self.taken += 1
         return got[0]
+
+    def drain(self) -> None:
+        """Pass every queued message to the callback."""
+        while True:
+            message = self.take()
+            if message is None:
+                return
+            self.callback(message)
 
     def destroy(self) -> None:
         """Destroy the subscription, and the helper node if this input created it."""
