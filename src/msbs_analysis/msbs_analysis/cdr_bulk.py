@@ -125,7 +125,7 @@ class _Walker:
                     raise UnsupportedLayout(f'{typename}.{name}: array of messages')
                 if node == _SEQUENCE:
                     count = self.length()
-                leaves.append(self._array(name, inner[0], count, node == _SEQUENCE))
+                leaves.append(self._array(name, inner[0], count))
             else:
                 raise UnsupportedLayout(f'{typename}.{name}: nested message {detail}')
         if self.pos > len(self.data):
@@ -142,7 +142,7 @@ class _Walker:
         return _Leaf(name, 'bool' if kind == 'b1' else 'num', (offset,), size,
                      self.endian + kind)
 
-    def _array(self, name: str, primitive: str, count: int, sequence: bool) -> _Leaf:
+    def _array(self, name: str, primitive: str, count: int) -> _Leaf:
         if primitive in ('string', 'wstring'):
             if primitive == 'wstring':
                 raise UnsupportedLayout(f'{name}: wstring')
@@ -151,7 +151,7 @@ class _Walker:
                          widths=tuple(s[1] for s in spans))
         offset, kind, size = self.primitive(primitive, count)
         return _Leaf(name, 'numarray', (offset,), size, self.endian + kind,
-                     widths=(count, int(sequence)))
+                     widths=(count,))
 
 
 def _field(block: np.ndarray, offset: int, size: int, count: int = 1) -> np.ndarray:
