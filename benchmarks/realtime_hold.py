@@ -6,9 +6,12 @@ stops, and within 1 mm of the set point, and prints one row per second.
     python benchmarks/realtime_hold.py                          # 2 kHz, geometric, 15 s
     python benchmarks/realtime_hold.py --control-period 0.001 --latency-steps 2
     python benchmarks/realtime_hold.py --strategy pid --seconds 30
+    python benchmarks/realtime_hold.py --control-period 0.001 --latency-steps 2 --priority 20
 
 ``--control-period`` writes a copy of the default parameter file with that period (plant and
-controller read it; the sensor gets the same ``control_period`` and ``sample_period``). Every
+controller read it; the sensor gets the same ``control_period`` and ``sample_period``).
+``--priority`` sets ``realtime_priority`` (SCHED_FIFO, msbs_ros_common.priority) of the three
+loop nodes; the probe stays under normal scheduling and may then miss samples. Every
 process gets its own process group and is stopped with SIGINT; ROS domain ``--domain-id``.
 """
 
@@ -19,19 +22,14 @@ import sys
 import tempfile
 import time
 
-import yaml
-
 
 def _params_file(control_period, directory):
-    from msbs_core.params import default_params_path
-    data = yaml.safe_load(Path(default_params_path()).read_text())
-    data['timing']['control_period'] = float(control_period)
-    path = Path(directory) / 'params.yaml'
-    path.write_text(yaml.safe_dump(data))
-    return path
+    from msbs_core.params import load_params, override_params, save_params
+    params = override_params(load_params(), {'timing.control_period': float(control_period)})
+    return save_params(params, Path(directory) / 'params.yaml')
 
 
-def run(*, seconds, strategy, control_period, latency_steps, domain_id, log_dir):
+def run(*, seconds, strategy, control_period, latency_steps, domain_id, log_dir, priority=0):
     """Run the real-time graph; return the per-second rows and the summary (dicts)."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -48,6 +46,8 @@ def run(*, seconds, strategy, control_period, latency_steps, domain_id, log_dir)
         sensor = {'control_period': control_period, 'sample_period': control_period}
     if latency_steps is not None:
         controller['estimator.latency_steps'] = int(latency_steps)
+    for parameters in (plant, sensor, controller):
+        parameters['realtime_priority'] = int(priority)
     procs = [start_node('msbs_plant_node', 'plant_node', parameters=plant,
                         domain_id=domain_id, log_dir=log_dir),
              start_node('msbs_sensor_node', 'sensor_node', parameters=sensor,
@@ -89,7 +89,7 @@ def run(*, seconds, strategy, control_period, latency_steps, domain_id, log_dir)
     measured = [s for s in samples if s[0] >= start]
     summary = _row(seconds, measured)
     summary.update(strategy=strategy, control_period=control_period or 0.0005,
-                   latency_steps=latency_steps)
+                   latency_steps=latency_steps, realtime_priority=int(priority))
     return rows, summary
 
 
@@ -115,13 +115,15 @@ def main(argv=None):
                         help='control period [s] (default: the parameter file, 0.5 ms)')
     parser.add_argument('--latency-steps', type=int, default=None,
                         help='controller estimator.latency_steps (default: its default)')
+    parser.add_argument('--priority', type=int, default=0,
+                        help='realtime_priority (SCHED_FIFO 1-99) of the loop nodes; 0 = off')
     parser.add_argument('--domain-id', type=int, default=97)
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix='realtime_hold_') as tmp:
         rows, summary = run(seconds=args.seconds, strategy=args.strategy,
                             control_period=args.control_period,
                             latency_steps=args.latency_steps, domain_id=args.domain_id,
-                            log_dir=Path(tmp))
+                            log_dir=Path(tmp), priority=args.priority)
     print('| t [s] | contact | within 1 mm | periods without fresh command | z_front, z_rear '
           '[mm] |')
     print('|---|---|---|---|---|')

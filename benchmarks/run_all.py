@@ -17,9 +17,13 @@ Sections (``--only``):
     ``benchmarks/relay_floor.py`` and the ratio to it.
 ``realtime``
     The graph with the plant in ``mode: realtime`` (a 2 kHz wall-clock timer): the plant's
-    ``commands_missed`` (``command_timeout`` set to one period), and the command latency seen
-    by a probe subscriber in this process: arrival of the plant's measurement of step k to
-    arrival of the controller's command of step k.
+    ``commands_missed`` (``command_timeout`` set to one period), its late ticks, and the command
+    latency the plant measures (PlantTruth.command_latency: publishing the measurement of step k
+    to receiving the controller's command of step k), one sample per command step seen in the
+    truth samples a probe in this process receives. Run twice: under normal scheduling, and with
+    the loop nodes under SCHED_FIFO (``realtime_priority``, ``--realtime-priority``, default 20;
+    the probe at 10 less), and at 1 kHz under SCHED_FIFO with ``estimator.latency_steps`` 2 (the
+    rate at which this machine holds the model, docs/reliability.md R1).
 ``offline``
     The ROS-free core: real-time factor of one ``simulate`` run, cost of each module per
     step, batch throughput of a robustness sweep through Dask (``msbs_core.sweep``), and
@@ -103,14 +107,21 @@ class Graph:
         'recorder': ('msbs_bringup', 'recorder_node'),
     }
 
-    def __init__(self, *, domain_id: int, out_dir: Path, name: str):
+    def __init__(self, *, domain_id: int, out_dir: Path, name: str,
+                 control_period: float | None = None):
         """Start the /clock-watching runner client of domain ``domain_id``."""
         from msbs_bringup.processes import ros_environment
         from msbs_bringup.run_scenarios import ScenarioRunner
-        from msbs_core.params import default_params_path, load_params
-        self.params_file = str(default_params_path())
-        self.dt = float(load_params(self.params_file).timing.control_period)
+        from msbs_core.params import default_params_path, load_params, override_params, \
+            save_params
         self.out_dir = Path(out_dir)
+        self.params_file = str(default_params_path())
+        if control_period is not None:           # a copy of the parameter file, another period
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            self.params_file = str(save_params(override_params(
+                load_params(), {'timing.control_period': float(control_period)}),
+                self.out_dir / f'{name}.params.yaml'))
+        self.dt = float(load_params(self.params_file).timing.control_period)
         self.name = name
         self.bag = self.out_dir / name
         if self.bag.exists():
@@ -130,8 +141,9 @@ class Graph:
         return proc
 
     def start_graph(self, *, mode: str, record: bool, max_steps: int, strategy='geometric',
-                    plant_extra=None):
-        """Start recorder (optional), sensor, controller, then the plant."""
+                    plant_extra=None, loop_extra=None, controller_extra=None):
+        """Start recorder (optional), sensor, controller, then the plant (+ loop_extra each)."""
+        loop_extra = dict(loop_extra or {})
         if record:
             plan = [{'label': strategy, 'strategy': strategy, 'reset': False, 'start': 0.0,
                      'duration': max_steps * self.dt}]
@@ -139,14 +151,17 @@ class Graph:
                                     'params_file': self.params_file,
                                     'output_dir': str(self.bag), 'segments': json.dumps(plan)})
             self.runner.wait_for_service('recorder_node', 60.0)
-        self.start('sensor', {'seed': 1, 'control_period': self.dt})
+        self.start('sensor', {'seed': 1, 'control_period': self.dt, 'sample_period': self.dt,
+                              **loop_extra})
         self.start('controller', {'strategy': strategy, 'use_sim_time': True,
-                                  'params_file': self.params_file})
+                                  'params_file': self.params_file, **loop_extra,
+                                  **(controller_extra or {})})
         self.runner.wait_for_service('sensor_node', 60.0)
         self.runner.wait_for_service('controller_node', 60.0)
         plant = {'params_file': self.params_file, 'mode': mode, 'variant': 'nonlinear',
                  'initial_pitch_deg': 0.57, 'max_steps': int(max_steps)}
         plant.update(plant_extra or {})
+        plant.update(loop_extra)
         self.start('plant', plant)
 
     def pids(self):
@@ -275,60 +290,77 @@ def bench_lockstep(cfg, *, domain_base: int, out_dir: Path):
                 load_average_end=load_average())
 
 
-def bench_realtime(cfg, *, domain_base: int, out_dir: Path):
-    """Section b: realtime plant; commands_missed and probe latency."""
-    from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
-    from msbs_ros_common.qos import LOOP_QOS
+def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
+                   control_period: float | None = None, latency_steps: int | None = None):
+    """
+    Section b: realtime plant; commands_missed, late ticks and the plant's command latency.
+
+    With ``priority`` > 0 the loop nodes run under SCHED_FIFO at ``priority`` (if this machine
+    refuses it, the nodes log it and the figures are those of normal scheduling: the result
+    says so). The probe stays under normal scheduling and takes PlantTruth best effort: it may
+    see only part of the samples, but every figure but the CPU comes from the plant itself.
+    """
+    from msbs_interfaces.msg import PlantTruth
+    from msbs_ros_common.priority import RealtimePriorityError, set_realtime_priority
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     load = load_average()
-    graph = Graph(domain_id=domain_base + 2, out_dir=out_dir, name='bench_realtime')
-    meas, cmd, truth = {}, {}, {}
-
-    def on_meas(msg):
-        meas.setdefault(msg.step, time.perf_counter())
-
-    def on_cmd(msg):
-        cmd.setdefault(msg.step, time.perf_counter())
-
+    if priority:
+        try:                                  # the nodes would refuse it alike
+            set_realtime_priority(1)
+            set_realtime_priority(0)
+        except RealtimePriorityError as error:
+            print(f'[bench] realtime: {error.strerror}; measuring without priority',
+                  file=sys.stderr)
+            priority = 0
+    name = 'bench_realtime' + (f'_fifo{priority}' if priority else '') + (
+        f'_{control_period * 1e3:g}ms' if control_period else '')
+    graph = Graph(domain_id=domain_base + 2, out_dir=out_dir, name=name,
+                  control_period=control_period)
+    truth = {}
+    latency = {}
     held = dict(samples=0, contact=0, max_abs_z=0.0)
 
     def on_truth(msg):
-        truth['last'] = (msg.step, msg.commands_missed, msg.failsafe_active)
+        truth['last'] = (msg.step, msg.commands_missed, msg.failsafe_active, msg.late_ticks)
         if truth.get('measuring'):
             held['samples'] += 1
             held['contact'] += bool(msg.contact_front or msg.contact_rear)
             held['max_abs_z'] = max(held['max_abs_z'], abs(msg.z_front), abs(msg.z_rear))
+            if msg.command_latency >= 0.0:
+                latency.setdefault(msg.command_step, msg.command_latency)
 
     node = graph.runner.node
-    node.create_subscription(Measurement, 'msbs/plant/measurement', on_meas, LOOP_QOS)
-    node.create_subscription(VoltageCommand, 'msbs/controller/command', on_cmd, LOOP_QOS)
-    node.create_subscription(PlantTruth, 'msbs/plant/truth', on_truth, LOOP_QOS)
+    node.create_subscription(PlantTruth, 'msbs/plant/truth', on_truth, QoSProfile(
+        reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=100))
     duration = cfg['realtime']
     try:
         graph.start_graph(mode='realtime', record=False, max_steps=0,
-                          plant_extra={'command_timeout': graph.dt})
+                          plant_extra={'command_timeout': graph.dt},
+                          loop_extra={'realtime_priority': int(priority)},
+                          controller_extra=None if latency_steps is None else {
+                              'estimator.latency_steps': int(latency_steps)})
         deadline = time.monotonic() + 120.0
-        while not (cmd and truth) and time.monotonic() < deadline:
+        while not truth and time.monotonic() < deadline:
             graph.check_alive()
             time.sleep(0.01)
-        if not (cmd and truth):
-            raise RuntimeError('realtime graph: no command or truth at the probe within 120 s')
+        if not truth:
+            raise RuntimeError('realtime graph: no truth at the probe within 120 s')
         time.sleep(1.0)                       # let the loop settle
         start = graph.snapshot()
-        t_start = time.perf_counter()
         first_truth = truth.get('last')
         truth['measuring'] = True
+        t_start = time.perf_counter()
         while time.perf_counter() - t_start < duration:
             graph.check_alive()
             time.sleep(0.05)
+        truth['measuring'] = False
         end = graph.snapshot()
         last_truth = truth.get('last')
-        t_end = time.perf_counter()
     finally:
         graph.close()
-    steps = sorted(k for k, t in meas.items() if t_start <= t <= t_end)
-    lat = np.array([cmd[k] - meas[k] for k in steps if k in cmd])
-    answered_late = int(np.sum(lat > graph.dt))
-    unanswered = sum(1 for k in steps if k not in cmd)
+    lat = np.array(list(latency.values()))
+    if not lat.size:
+        raise RuntimeError('realtime graph: no command latency in the truth samples')
     wall = end[0] - start[0]
     missed = last_truth[1] - first_truth[1]
     plant_steps = last_truth[0] - first_truth[0]
@@ -336,11 +368,13 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path):
         duration=wall, plant_steps=int(plant_steps),
         tick_rate_hz=plant_steps / wall, real_time_factor=plant_steps * graph.dt / wall,
         commands_missed=int(missed), missed_fraction=missed / max(plant_steps, 1),
-        probe_steps=len(steps), latency_p50_s=float(np.percentile(lat, 50)),
+        late_ticks=int(last_truth[3] - first_truth[3]),
+        latency_samples=int(lat.size), latency_p50_s=float(np.percentile(lat, 50)),
         latency_p99_s=float(np.percentile(lat, 99)), latency_max_s=float(lat.max()),
-        probe_late_or_missing_fraction=(answered_late + unanswered) / max(len(steps), 1),
+        latency_over_one_period_fraction=float(np.mean(lat > graph.dt)),
         cpu_fraction={r: (end[2][r] - start[2][r]) / wall for r in start[2] if r in end[2]},
-        failsafe_at_end=bool(last_truth[2]), load_average=load,
+        failsafe_at_end=bool(last_truth[2]), load_average=load, realtime_priority=int(priority),
+        control_period=graph.dt, latency_steps=latency_steps,
         truth_samples=held['samples'],
         contact_fraction=held['contact'] / max(held['samples'], 1),
         max_abs_end_height=held['max_abs_z'])
@@ -595,26 +629,11 @@ def table_rows(results):
         for role, c in sorted(g['cpu_fraction'].items()):
             add('a lockstep', f'CPU {role} (fraction of one core; CPU per step)',
                 f'{c:.2f} ({c * g["wall_per_step_s"] * 1e3:.3f} ms)', '-')
-    if 'realtime' in results:
-        r = results['realtime']
-        add('b realtime', f'plant tick rate ({r["duration"]:.0f} s wall)', r['tick_rate_hz'],
-            'Hz', '2000')
-        add('b realtime', 'commands_missed (timeout 1 period)', r['missed_fraction'], '%',
-            '< 1 %', r['missed_fraction'] < 0.01)
-        add('b realtime', 'latency p50 (probe)', r['latency_p50_s'], 'ms')
-        add('b realtime', 'latency p99 (probe)', r['latency_p99_s'], 'ms', '< 0.5 ms',
-            r['latency_p99_s'] < 5e-4)
-        add('b realtime', 'latency max (probe)', r['latency_max_s'], 'ms')
-        add('b realtime', 'probe: command later than 1 period or missing',
-            r['probe_late_or_missing_fraction'], '%')
-        for role, c in sorted(r['cpu_fraction'].items()):
-            add('b realtime', f'CPU {role} (fraction of one core)', c, '-')
-        add('b realtime', 'realtime RTF (plant steps x dt / wall)', r['real_time_factor'], '-')
-        if 'contact_fraction' in r:
-            add('b realtime', 'truth samples in contact with a stop (model not held)',
-                r['contact_fraction'], '%')
-            add('b realtime', 'largest |end height| over the run (stops at 15 mm)',
-                r['max_abs_end_height'] * 1e3, 'mm')
+    for key, label in (('realtime', 'b realtime'),
+                       ('realtime_fifo', 'b realtime, SCHED_FIFO'),
+                       ('realtime_fifo_1khz', 'b realtime 1 kHz, SCHED_FIFO')):
+        if key in results:
+            _realtime_rows(add, results[key], label)
     if 'offline' in results:
         r = results['offline']
         for strategy, s in r['single_run'].items():
@@ -683,6 +702,34 @@ def format_rows(rows) -> str:
     return '\n'.join(lines)
 
 
+def _realtime_rows(add, r, label):
+    """Add the table rows of one realtime run."""
+    if r.get('realtime_priority'):
+        add(label, 'realtime_priority of the loop nodes',
+            r['realtime_priority'], '-')
+    rate = 1.0 / r.get('control_period', 5e-4)
+    add(label, f'plant tick rate ({r["duration"]:.0f} s wall)', r['tick_rate_hz'], 'Hz',
+        f'{rate:.0f}')
+    add(label, 'commands_missed (timeout 1 period)', r['missed_fraction'], '%', '< 1 %',
+        r['missed_fraction'] < 0.01)
+    add(label, 'late tick deadlines (made up)', r['late_ticks'] / max(r['plant_steps'], 1), '%')
+    add(label, f'command latency p50 (plant, {r["latency_samples"]} commands)',
+        r['latency_p50_s'], 'ms')
+    period = r.get('control_period', 5e-4)
+    add(label, 'command latency p99 (plant)', r['latency_p99_s'], 'ms',
+        f'< {period * 1e3:g} ms', r['latency_p99_s'] < period)
+    add(label, 'command latency max (plant)', r['latency_max_s'], 'ms')
+    add(label, 'commands later than 1 period', r['latency_over_one_period_fraction'], '%')
+    for role, c in sorted(r['cpu_fraction'].items()):
+        add(label, f'CPU {role} (fraction of one core)', c, '-')
+    add(label, 'realtime RTF (plant steps x dt / wall)', r['real_time_factor'], '-')
+    if 'contact_fraction' in r:
+        add(label, 'truth samples in contact with a stop (model not held)',
+            r['contact_fraction'], '%')
+        add(label, 'largest |end height| over the run (stops at 15 mm)',
+            r['max_abs_end_height'] * 1e3, 'mm')
+
+
 def main(argv=None) -> int:
     """Run the sections, print the table and write the JSON."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
@@ -692,6 +739,8 @@ def main(argv=None) -> int:
     parser.add_argument('--out', type=Path, default=None, help='bags and logs (default tmp)')
     parser.add_argument('--domain-base', type=int, default=101)
     parser.add_argument('--workers', type=int, default=2, help='Dask workers (offline)')
+    parser.add_argument('--realtime-priority', type=int, default=20,
+                        help='SCHED_FIFO priority of the loop nodes in the second realtime run')
     parser.add_argument('--keep-bags', action='store_true')
     parser.add_argument('--memory-seconds', type=float, default=None,
                         help='simulated length of the memory run (default: 10 quick, 600 full)')
@@ -718,6 +767,12 @@ def main(argv=None) -> int:
         elif section == 'realtime':
             results[section] = bench_realtime(cfg, domain_base=args.domain_base,
                                               out_dir=out_dir)
+            results['realtime_fifo'] = bench_realtime(
+                cfg, domain_base=args.domain_base, out_dir=out_dir,
+                priority=args.realtime_priority)
+            results['realtime_fifo_1khz'] = bench_realtime(
+                cfg, domain_base=args.domain_base, out_dir=out_dir,
+                priority=args.realtime_priority, control_period=0.001, latency_steps=2)
         elif section == 'offline':
             results[section] = bench_offline(cfg, workers=args.workers)
         elif section == 'memory':

@@ -13,9 +13,10 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('msbs_core/config/*.yaml')),
+        ('share/' + package_name + '/config',
+         glob('msbs_core/config/*.yaml') + glob('msbs_core/config/*.xml')),
     ],
-    package_data={package_name: ['config/*.yaml']},
+    package_data={package_name: ['config/*.yaml', 'config/*.xml']},
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='msbs maintainers',

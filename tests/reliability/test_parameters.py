@@ -53,6 +53,7 @@ INVALID = [
     ('plant_node', 'max_steps', -1, 'negative'),
     ('plant_node', 'max_steps', 1.5, 'wrong type'),
     ('plant_node', 'republish_period', 'fast', 'wrong type'),
+    ('plant_node', 'realtime_priority', 20, 'read-only'),
     # sensor_node
     ('sensor_node', 'position_noise_std', -1e-6, 'negative noise'),
     ('sensor_node', 'current_noise_std', -0.1, 'negative noise'),
@@ -69,6 +70,7 @@ INVALID = [
     ('sensor_node', 'stuck_at.z_front.mode', 'melted', 'unknown fault mode'),
     ('sensor_node', 'control_period', 0.001, 'read-only'),
     ('sensor_node', 'seed', -3, 'negative'),
+    ('sensor_node', 'realtime_priority', 150, 'read-only, out of range'),
     # controller_node
     ('controller_node', 'strategy', 'bogus', 'unknown strategy'),
     ('controller_node', 'strategy', 1, 'wrong type'),
@@ -88,12 +90,14 @@ INVALID = [
     ('controller_node', 'estimator.latency_steps', 3, 'read-only'),
     ('controller_node', 'params_file', '/tmp/x.yaml', 'read-only'),
     ('controller_node', 'pid.anti_windup', 'sometimes', 'unknown anti-windup'),
+    ('controller_node', 'realtime_priority', 'high', 'read-only, wrong type'),
     # recorder_node (every parameter is read-only)
     ('recorder_node', 'scenario', 'other', 'read-only'),
     ('recorder_node', 'stop_after_steps', 10, 'read-only'),
     ('recorder_node', 'reorder_window', NAN, 'read-only, NaN'),
     ('recorder_node', 'output_dir', '/tmp', 'read-only'),
     ('recorder_node', 'seed', 'x', 'read-only, wrong type'),
+    ('recorder_node', 'realtime_priority', 10, 'read-only'),
 ]
 
 

@@ -4,19 +4,25 @@ Process faults: SIGKILL the controller (and the sensor) mid-run and start it aga
 Lockstep: simulated time pauses while a loop node is missing (``/clock`` stops), and the run
 resumes at the plant's current step with no step lost or repeated (truth, live and in the bag).
 Real time: the plant's fail-safe (0 V) drops the model onto its stops, contact is reported, and
-the restarted controller's commands clear the fail-safe within ``RECOVERY_TIMEOUT`` (holding the
-model in real time at 2 kHz is beyond this machine, see docs/reliability.md, R1). The recorder
-runs throughout.
+the restarted controller's commands clear the fail-safe within ``RECOVERY_TIMEOUT``. At 1 kHz with
+the loop nodes under SCHED_FIFO (``realtime_priority``) the restarted controller also lifts the
+model off its stops and holds it within 1 mm for a second; at 2 kHz, or under normal scheduling,
+the graph does not hold the model on this machine (docs/reliability.md, R1). The recorder runs
+throughout.
 """
 
 import math
 import signal
+import subprocess
+import sys
 import time
 
-from msbs_interfaces.msg import PlantTruth
+from msbs_core.params import load_params, override_params, save_params
+from msbs_interfaces.msg import Measurement, PlantTruth
 from msbs_ros_common.qos import PUBLISHER_QOS
 import pytest
 from rosbags.rosbag2 import Reader
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from fault_tools import IDEAL_SENSOR, stamp_ns, wait_until  # noqa: I100
@@ -35,6 +41,27 @@ OUTAGE = 1.5
 RECOVERY_TIMEOUT = 20.0
 #: Below this end height the model rests on its lower stops (z_min = -15 mm) [m].
 Z_LOW = -0.0145
+#: Held: both ends within this of the set point (0) and no contact [m] ...
+HOLD_BAND = 1e-3
+#: ... over this many consecutive plant steps (1 s at 1 kHz).
+HOLD_STEPS = 1000
+#: SCHED_FIFO priorities of the loop nodes and of the recorder (below the loop).
+LOOP_PRIORITY = 20
+RECORDER_PRIORITY = 10
+#: The test's probe of the 1 kHz graph: best effort. Under normal scheduling beside the
+#: SCHED_FIFO loop it gets the leftover CPU; a reliable probe falls ever further behind (and its
+#: writer keeps resending to it), a best-effort one just sees fewer samples.
+SAMPLING_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
+                          history=HistoryPolicy.KEEP_LAST, depth=100)
+
+
+def _realtime_priority_refusal():
+    """Return why this machine refuses SCHED_FIFO at LOOP_PRIORITY, or '' if it grants it."""
+    code = ('from msbs_ros_common.priority import set_realtime_priority; '
+            f'set_realtime_priority({LOOP_PRIORITY})')
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=60)
+    return '' if result.returncode == 0 else (result.stderr.strip().splitlines() or ['?'])[-1]
 
 
 def _truth_row(msg):
@@ -42,13 +69,55 @@ def _truth_row(msg):
             msg.failsafe_active, msg.commands_missed)
 
 
-def _start_loop(graph, tmp_path, *, mode, strategy='geometric', plant=None):
-    graph.start('recorder_node', {'output_dir': str(tmp_path / 'bag'), 'scenario': 'faults'})
-    graph.start('plant_node', {'mode': mode, 'republish_period': 0.05, **(plant or {})})
-    graph.start('sensor_node', IDEAL_SENSOR)
-    controller = {'strategy': strategy, 'use_sim_time': True}
-    graph.start('controller_node', controller)
-    return controller
+def _start_loop(graph, tmp_path, *, mode, strategy='geometric', plant=None, sensor=None,
+                controller=None, recorder=None):
+    """Start recorder, plant, sensor and controller; return {node name: its parameters}."""
+    parameters = {
+        'recorder_node': {'output_dir': str(tmp_path / 'bag'), 'scenario': 'faults',
+                          **(recorder or {})},
+        'plant_node': {'mode': mode, 'republish_period': 0.05, **(plant or {})},
+        'sensor_node': {**IDEAL_SENSOR, **(sensor or {})},
+        'controller_node': {'strategy': strategy, 'use_sim_time': True, **(controller or {})},
+    }
+    for name, values in parameters.items():
+        graph.start(name, values)
+    return parameters
+
+
+def _held(rows):
+    """True when the rows' last HOLD_STEPS steps are all off the stops and within HOLD_BAND."""
+    if not rows or rows[-1][0] - rows[0][0] < HOLD_STEPS:
+        return False
+    last = rows[-1][0]
+    window = [row for row in rows if row[0] > last - HOLD_STEPS]
+    # the probe may miss samples of a busy real-time graph: ask for a tenth of the steps
+    return len(window) >= HOLD_STEPS // 10 and all(
+        not row[3] and not row[4] and abs(row[1]) < HOLD_BAND and abs(row[2]) < HOLD_BAND
+        for row in window)
+
+
+def _fail_and_rest(graph, truth, victim='controller_node'):
+    """Kill ``victim``; wait for the plant's fail-safe and the model on its lower stops."""
+    graph.kill(victim, signal.SIGKILL)
+    killed_at = len(truth)
+    wait_until(lambda: any(row[4] for row in truth[killed_at:]), 15.0, graph, 'fail-safe')
+    wait_until(lambda: len(truth) > killed_at + 300 and all(
+        row[3] and row[1] < Z_LOW and row[2] < Z_LOW for row in truth[-100:]), 20.0, graph,
+        'the model to rest on its lower stops')
+    assert all(math.isfinite(v) for row in truth for v in row[1:3])
+
+
+def _assert_recorded_throughout(graph, truth, tmp_path):
+    """Every truth step the probe saw is in the bag, and the bag's truth steps are contiguous."""
+    assert all(math.isfinite(v) for row in truth for v in row[1:3])
+    graph.assert_running()
+    seen = {row[0] for row in truth[:len(truth)]}
+    time.sleep(3.0)  # the recorder lags under load (R3): let it take what the probe had
+    assert graph.processes['recorder_node'].stop(timeout=30.0) == 0
+    bag_steps = _bag_steps(tmp_path / 'bag', 'msbs/plant/truth')
+    assert bag_steps == list(range(bag_steps[0], bag_steps[-1] + 1)), \
+        'the recorder lost or repeated truth steps across the fault'
+    assert seen <= set(bag_steps), 'a step the probe saw is missing from the bag'
 
 
 def _bag_steps(path, topic):
@@ -63,13 +132,26 @@ def _bag_steps(path, topic):
     return steps
 
 
+def test_a_killed_nodes_subscription_is_dropped_within_the_participant_lease(graph, probe):
+    # Fast DDS keeps a SIGKILLed reader matched until its participant lease expires, and the
+    # reliable writers hold unacknowledged messages for it meanwhile (R4): the project's profile
+    # (msbs_core/config/fastdds_profile.xml) sets 5 s instead of Fast DDS's 20 s
+    publisher = probe.publisher(Measurement, 'msbs/plant/measurement', PUBLISHER_QOS)
+    graph.start('sensor_node', IDEAL_SENSOR)
+    probe.wait_for_subscribers(publisher, 1, timeout=30.0)
+    graph.kill('sensor_node', signal.SIGKILL)
+    killed = time.monotonic()
+    wait_until(lambda: publisher.get_subscription_count() == 0, 12.0, graph,
+               'the dead sensor to be dropped (lease 5 s)')
+    assert time.monotonic() - killed < 12.0
+
+
 @pytest.mark.parametrize('victim', ['controller_node', 'sensor_node'])
 def test_lockstep_pauses_while_a_loop_node_is_dead_and_resumes_with_no_step_lost(
         graph, probe, tmp_path, victim):
     truth = probe.collect(PlantTruth, 'msbs/plant/truth', PUBLISHER_QOS, keep=_truth_row)
     clock = probe.collect(Clock, '/clock', PUBLISHER_QOS, keep=lambda m: stamp_ns(m.clock))
-    parameters = _start_loop(graph, tmp_path, mode='lockstep')
-    victim_parameters = parameters if victim == 'controller_node' else IDEAL_SENSOR
+    victim_parameters = _start_loop(graph, tmp_path, mode='lockstep')[victim]
 
     def last_step():
         return truth[-1][0] if truth else -1
@@ -119,34 +201,51 @@ def test_realtime_failsafe_drops_the_model_on_its_stops_and_clears_when_the_cont
     truth = probe.collect(PlantTruth, 'msbs/plant/truth', PUBLISHER_QOS, keep=_truth_row)
     parameters = _start_loop(graph, tmp_path, mode='realtime',
                              plant={'failsafe_timeout': 0.5, 'command_timeout': 0.005})
+    controller = parameters['controller_node']
 
     def closed_loop(rows):
         return len(rows) >= 200 and not any(row[4] for row in rows)
 
     wait_until(lambda: len(truth) > 1000 and closed_loop(truth[-200:]), 60.0, graph,
                'commands flowing in real time')
-    graph.kill('controller_node', signal.SIGKILL)
-    killed_at = len(truth)
-    wait_until(lambda: any(row[4] for row in truth[killed_at:]), 15.0, graph, 'fail-safe')
-    wait_until(lambda: len(truth) > killed_at + 300 and all(
-        row[3] and row[1] < Z_LOW and row[2] < Z_LOW for row in truth[-100:]), 20.0, graph,
-        'the model to rest on its lower stops')
-    assert all(math.isfinite(v) for row in truth for v in row[1:3])
-    graph.start('controller_node', parameters)
+    _fail_and_rest(graph, truth)
+    graph.start('controller_node', controller)
     restarted_at = len(truth)
     wait_until(lambda: closed_loop(truth[restarted_at:][-200:]), RECOVERY_TIMEOUT, graph,
                'the fail-safe to clear after the restart')
-    # holding the model in real time at 2 kHz is beyond this machine: the three loop processes
-    # need about 1.5 ms of CPU per step on 2 cores, so sensor and controller answer only every
-    # second or third period (docs/reliability.md, finding R1; at 1 kHz the graph alone holds
-    # it, benchmarks/realtime_hold.py, but not reliably beside this test's recorder and probe);
-    # the closed loop returning is what is asserted
-    assert all(math.isfinite(v) for row in truth for v in row[1:3])
-    graph.assert_running()
-    seen = {row[0] for row in truth[:len(truth)]}
-    time.sleep(3.0)  # the recorder lags under load (R3): let it take what the probe had
-    assert graph.processes['recorder_node'].stop(timeout=30.0) == 0
-    bag_steps = _bag_steps(tmp_path / 'bag', 'msbs/plant/truth')
-    assert bag_steps == list(range(bag_steps[0], bag_steps[-1] + 1)), \
-        'the recorder lost or repeated truth steps across the fault'
-    assert seen <= set(bag_steps), 'a step the probe saw is missing from the bag'
+    # under normal scheduling at 2 kHz the graph does not hold the model on this machine: the
+    # three loop processes need about 1.5 ms of CPU per step on 2 cores, so sensor and
+    # controller answer only every second or third period (docs/reliability.md, finding R1);
+    # the closed loop returning is what is asserted here, the hold in the test below
+    _assert_recorded_throughout(graph, truth, tmp_path)
+
+
+@pytest.mark.parametrize('victim', ['controller_node', 'sensor_node'])
+def test_realtime_1khz_with_priority_lifts_and_holds_the_model_again_after_a_restart(
+        graph, probe, tmp_path, victim):
+    refusal = _realtime_priority_refusal()
+    if refusal:
+        pytest.skip(f'SCHED_FIFO refused on this machine ({refusal}); the real-time hold needs '
+                    'it (docs/reliability.md R1)')
+    period = 0.001
+    params_file = str(save_params(
+        override_params(load_params(), {'timing.control_period': period}),
+        tmp_path / 'params_1khz.yaml'))
+    truth = probe.collect(PlantTruth, 'msbs/plant/truth', SAMPLING_QOS, keep=_truth_row)
+    parameters = _start_loop(
+        graph, tmp_path, mode='realtime',
+        plant={'params_file': params_file, 'failsafe_timeout': 0.5, 'command_timeout': 0.005,
+               'realtime_priority': LOOP_PRIORITY},
+        sensor={'control_period': period, 'sample_period': period,
+                'realtime_priority': LOOP_PRIORITY},
+        controller={'params_file': params_file, 'estimator.latency_steps': 2,
+                    'realtime_priority': LOOP_PRIORITY},
+        recorder={'realtime_priority': RECORDER_PRIORITY})
+    wait_until(lambda: _held(truth), 60.0, graph, 'the model held in real time at 1 kHz')
+    # without measurements the controller sends no commands either: the plant's fail-safe
+    _fail_and_rest(graph, truth, victim)
+    graph.start(victim, parameters[victim])
+    restarted_at = len(truth)
+    wait_until(lambda: _held(truth[restarted_at:]), RECOVERY_TIMEOUT, graph,
+               f'the model lifted and held for 1 s after restarting {victim}')
+    _assert_recorded_throughout(graph, truth, tmp_path)

@@ -12,10 +12,11 @@ from pathlib import Path
 import signal
 import subprocess
 import time
+import xml.etree.ElementTree as ElementTree
 
 from mcap.stream_reader import StreamReader
 from msbs_bringup.processes import ros_environment
-from msbs_core.environment import apply_ros_defaults
+from msbs_core.environment import apply_ros_defaults, fastdds_profile_path
 from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
 from msbs_ros_common.qos import PUBLISHER_QOS
 import pytest
@@ -95,8 +96,9 @@ def test_recorder_killed_leaves_an_mcap_the_stream_reader_recovers(graph, probe,
 
 
 def test_environment_defaults_confine_discovery_and_take_a_domain_id():
-    assert apply_ros_defaults({}) == {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-                                      'ROS_DOMAIN_ID': '42'}
+    assert apply_ros_defaults({}) == {
+        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '42',
+        'FASTRTPS_DEFAULT_PROFILES_FILE': str(fastdds_profile_path())}
     assert apply_ros_defaults({'MSBS_ROS_DOMAIN_ID': '7'})['ROS_DOMAIN_ID'] == '7'
     kept = apply_ros_defaults({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'ROS_DOMAIN_ID': '3'})
     assert kept['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET' and kept['ROS_DOMAIN_ID'] == '3'
@@ -104,6 +106,21 @@ def test_environment_defaults_confine_discovery_and_take_a_domain_id():
     env = ros_environment(base={})
     assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST' and env['ROS_DOMAIN_ID'] == '42'
     assert ros_environment(5, base={})['ROS_DOMAIN_ID'] == '5'
+
+
+def test_fastdds_profile_shortens_the_participant_lease_and_yields_to_the_callers_profile():
+    root = ElementTree.parse(fastdds_profile_path()).getroot()
+    ns = {'f': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    participant = root.find('f:participant', ns)
+    assert participant.get('is_default_profile') == 'true'
+    lease = participant.find('f:rtps/f:builtin/f:discovery_config/f:leaseDuration', ns)
+    announce = participant.find('f:rtps/f:builtin/f:discovery_config/f:leaseAnnouncement', ns)
+    assert (lease.findtext('f:sec', namespaces=ns), announce.findtext('f:sec', namespaces=ns)) \
+        == ('5', '1')
+    for name in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE'):
+        env = apply_ros_defaults({name: '/etc/site_profile.xml'})
+        assert env[name] == '/etc/site_profile.xml'
+        assert set(env) == {name, 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID'}
 
 
 @pytest.mark.parametrize('given, expected', [

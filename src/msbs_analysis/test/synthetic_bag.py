@@ -93,7 +93,8 @@ def write_synthetic_bag(path, *, scenario='synthetic', drop_status=False):
                 dynamic_pressure=100.0, contact_front=False, contact_rear=False,
                 voltage_saturated_front=False, voltage_saturated_rear=False,
                 current_limited_front=False, current_limited_rear=False, commands_missed=0,
-                commands_rejected=0, failsafe_active=False)
+                commands_rejected=0, failsafe_active=False, command_step=max(k - 1, 0),
+                command_latency=2.0e-4, late_ticks=0)
             meas = types['msbs_interfaces/msg/Measurement'](
                 header=header, step=k, z_front=z_front[k], z_rear=z_rear[k],
                 current_front=current_f, current_rear=current_r, z_front_valid=True,

@@ -38,6 +38,7 @@ from rcl_interfaces.msg import (
 )
 from msbs_ros_common.loop import LoopInput
 from msbs_ros_common.node_main import run_node
+from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import RECORDER_QOS
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -143,6 +144,7 @@ class RecorderNode(Node):
                             'subscriptions; the subscriptions queue up to the graph depth '
                             '(10000 per topic) between two drains [s]', read_only=True,
                 floating_point_range=[FloatingPointRange(from_value=0.001, to_value=1.0)]))
+        declare_realtime_priority(self)
 
     def _validate_parameters(self, parameters):
         for param in parameters:

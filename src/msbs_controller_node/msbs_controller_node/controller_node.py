@@ -26,6 +26,7 @@ from msbs_core.params import default_params_path, load_params
 from msbs_interfaces.msg import ControllerStatus, Measurement, VoltageCommand
 from msbs_ros_common.loop import LoopInput
 from msbs_ros_common.node_main import run_node
+from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
@@ -107,6 +108,7 @@ class ControllerNode(Node):
             'target height of the rear end z_e5 [m]', -0.015, 0.015))
         self.declare_parameter('max_measurement_age', 0.005, _float_descriptor(
             'fail-safe when no valid positions for longer than this [s]', 1e-4, 10.0))
+        declare_realtime_priority(self)
         for key, value in default_gains().to_flat().items():
             group, name = key.split('.', 1)
             text = f'{_GAIN_TEXT[group]}: {_UNITS.get(name.split("_")[0], name)}'

@@ -57,3 +57,12 @@ uint32 commands_missed
 uint32 commands_rejected
 # the plant applies its fail-safe output (no command for longer than the fail-safe timeout) [-]
 bool failsafe_active
+# step of the latest command received (the one applied from the next step on in real-time mode;
+# in lockstep the one that advanced the plant to this step) [-]; 0 before the first command
+uint64 command_step
+# wall time from publishing the measurement of step command_step to receiving that command
+# (the loop's round trip: sensor + controller + transport) [s]; -1 before the first command
+float64 command_latency
+# real-time mode: deadlines of the steady-clock tick served more than one period late (each
+# made up by an extra step) since start [-]; 0 in lockstep
+uint32 late_ticks

@@ -25,17 +25,23 @@ Thin ROS shell around :class:`msbs_core.plant.Plant`. Two modes (parameter ``mod
   both pairs: the coils de-energise and the model settles on its lower stops) applies and
   ``failsafe_active`` is set, until a command arrives again.
 
+In both modes PlantTruth carries the step of the latest command and its round trip
+(``command_latency``: wall time from publishing the measurement of that step to receiving the
+command) and, in real time, the tick deadlines served late (``late_ticks``).
+
 Non-finite commands, or commands beyond +-``command_reject_voltage``, are rejected (the
 previous command is held, ``commands_rejected`` counts them, one log line per burst).
 """
 
 import math
+import time
 
 from msbs_core.params import default_params_path, load_params
 from msbs_core.plant import Plant, VARIANTS
 from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
 from msbs_ros_common.loop import LoopInput, LoopTick
 from msbs_ros_common.node_main import run_node
+from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
@@ -46,6 +52,8 @@ from std_srvs.srv import Trigger
 __all__ = ['PlantNode', 'main', 'stamp_from_step']
 
 MODES = ('lockstep', 'realtime')
+#: Publication times of this many recent measurements are kept for PlantTruth.command_latency.
+LATENCY_SLOTS = 4096
 
 
 def stamp_from_step(step: int, period_ns: int):
@@ -116,6 +124,7 @@ class PlantNode(Node):
             type=ParameterType.PARAMETER_INTEGER, read_only=True,
             description='index of the first step; simulated time starts at start_step * dt',
             integer_range=[IntegerRange(from_value=0, to_value=2 ** 31 - 1, step=1)]))
+        declare_realtime_priority(self)
 
         path = self.get_parameter('params_file').value or str(default_params_path())
         self.params = load_params(path)
@@ -156,6 +165,10 @@ class PlantNode(Node):
 
         self._latest_command = None
         self._latest_command_time = None
+        # (step, monotonic time) of each measurement published, by step % LATENCY_SLOTS
+        self._sent = [(-1, 0.0)] * LATENCY_SLOTS
+        self._command_step = 0
+        self._command_latency = -1.0            # PlantTruth: no command yet
         self._waiting_first = True
         self._last_advance = self._wall()
         if self.mode == 'lockstep':
@@ -245,7 +258,9 @@ class PlantNode(Node):
     def _publish_state(self, s, clock, *, with_clock=False):
         # the measurement first: it is the only one of the three on the loop's critical path
         step = s.step + self._step0
-        self.meas_pub.publish(self._measurement(s, clock.clock))
+        measurement = self._measurement(s, clock.clock)
+        self._sent[step % LATENCY_SLOTS] = (step, time.monotonic())
+        self.meas_pub.publish(measurement)
         if with_clock:
             self.clock_pub.publish(clock)
 
@@ -265,6 +280,9 @@ class PlantNode(Node):
         t.commands_missed = self.commands_missed
         t.commands_rejected = self.commands_rejected + s.commands_rejected
         t.failsafe_active = self.failsafe_active
+        t.command_step = self._command_step
+        t.command_latency = self._command_latency
+        t.late_ticks = self.loop_tick.late_ticks if self.loop_tick is not None else 0
         self.truth_pub.publish(t)
 
     def _measurement(self, s, stamp):
@@ -327,8 +345,16 @@ class PlantNode(Node):
         return s.voltage_front, s.voltage_rear
 
     # ------------------------------------------------------------------ callbacks
+    def _note_latency(self, msg):
+        """Record the round trip of the command answering the measurement of msg.step."""
+        sent_step, sent_at = self._sent[msg.step % LATENCY_SLOTS]
+        if sent_step == msg.step:
+            self._command_step = msg.step
+            self._command_latency = time.monotonic() - sent_at
+
     def _on_command(self, msg):
         if self.mode == 'realtime':
+            self._note_latency(msg)
             u = self._checked_voltages(msg)
             if u is not None:
                 self._latest_command = u
@@ -340,6 +366,7 @@ class PlantNode(Node):
             return
         if self._limit_reached():
             return
+        self._note_latency(msg)
         self._waiting_first = False
         u = self._checked_voltages(msg)
         if u is None:

@@ -138,6 +138,12 @@ def test_lockstep_advances_one_step_per_command_and_clock_by_the_period(plant_pr
             assert m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec \
                 == m.step * PERIOD_NS
         by_step = {t.step: t for t in truths}
+        # the round trip of each command: measurement of step k published -> command k taken
+        assert by_step[0].command_latency == -1.0 and by_step[0].late_ticks == 0
+        for k in range(1, n_steps + 1):
+            t = by_step[k]
+            assert t.command_step == k - 1 and t.late_ticks == 0
+            assert 0.0 < t.command_latency < 10.0, (k, t.command_latency)
         assert by_step[nan_step].commands_rejected == 0
         assert by_step[nan_step + 1].commands_rejected == 1
         assert by_step[nan_step + 1].voltage_front == pytest.approx(bias[0])

@@ -4,6 +4,7 @@ from typing import Callable, Optional, Sequence, Tuple, Type
 
 from msbs_core.environment import apply_ros_defaults
 from msbs_ros_common.loop import spin_loop
+from msbs_ros_common.priority import apply_realtime_priority
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.logging import get_logger
@@ -22,7 +23,8 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
     otherwise (:func:`msbs_core.environment.apply_ros_defaults`), before ``rclpy.init``. A node
     with a ``loop_inputs`` attribute (list of :class:`msbs_ros_common.loop.LoopInput`, and
     optionally a ``loop_tick``) is served by :func:`msbs_ros_common.loop.spin_loop`, any other by
-    ``rclpy.spin``.
+    ``rclpy.spin``. A node that declares ``realtime_priority``
+    (:mod:`msbs_ros_common.priority`) gets it applied to its process before it spins.
 
     Parameters
     ----------
@@ -48,6 +50,7 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
     node = None
     try:
         node = factory()
+        apply_realtime_priority(node)
         loop_inputs = getattr(node, 'loop_inputs', None)
         if not loop_inputs:
             rclpy.spin(node)

@@ -17,6 +17,7 @@ from msbs_core.sensor import (
 from msbs_interfaces.msg import Measurement
 from msbs_ros_common.loop import LoopInput
 from msbs_ros_common.node_main import run_node
+from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
 from rclpy.node import Node
 from rcl_interfaces.msg import (
@@ -108,6 +109,7 @@ class SensorNode(Node):
             'control_period', DEFAULT_CONTROL_PERIOD, ParameterDescriptor(
                 description='control period of the loop [s] (the plant step)', read_only=True,
                 floating_point_range=_float_range(1e-6, 1.0)))
+        declare_realtime_priority(self)
         control_period = self.get_parameter('control_period').value
         defaults = params_to_flat(SensorParams())
         self._names = tuple(defaults)
