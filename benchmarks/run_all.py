@@ -14,7 +14,8 @@ Sections (``--only``):
     processes started from their installed executables. Wall time per control step and
     real-time factor from the progress of ``/clock`` between two instants after start-up, CPU
     per node from ``/proc/<pid>/stat`` (utime + stime), and in the same run the DDS floor of
-    ``benchmarks/relay_floor.py`` and the ratio to it.
+    ``benchmarks/relay_floor.py`` and the ratio to it. The recorded run is repeated with the loop
+    nodes under SCHED_FIFO (``--realtime-priority``, recorder 10 below).
 ``realtime``
     The graph with the plant in ``mode: realtime`` (a 2 kHz wall-clock timer): the plant's
     ``commands_missed`` (``command_timeout`` set to one period), its late ticks, and the command
@@ -141,7 +142,8 @@ class Graph:
         return proc
 
     def start_graph(self, *, mode: str, record: bool, max_steps: int, strategy='geometric',
-                    plant_extra=None, loop_extra=None, controller_extra=None):
+                    plant_extra=None, loop_extra=None, controller_extra=None,
+                    recorder_extra=None):
         """Start recorder (optional), sensor, controller, then the plant (+ loop_extra each)."""
         loop_extra = dict(loop_extra or {})
         if record:
@@ -149,7 +151,8 @@ class Graph:
                      'duration': max_steps * self.dt}]
             self.start('recorder', {'scenario': self.name, 'seed': 1,
                                     'params_file': self.params_file,
-                                    'output_dir': str(self.bag), 'segments': json.dumps(plan)})
+                                    'output_dir': str(self.bag), 'segments': json.dumps(plan),
+                                    **(recorder_extra or {})})
             self.runner.wait_for_service('recorder_node', 60.0)
         self.start('sensor', {'seed': 1, 'control_period': self.dt, 'sample_period': self.dt,
                               **loop_extra})
@@ -206,13 +209,31 @@ class Graph:
             self.runner.close()
 
 
+def _granted(priority: int) -> int:
+    """Return ``priority`` if this machine grants SCHED_FIFO at it, else 0 (and say why)."""
+    from msbs_ros_common.priority import realtime_priority_refusal
+    refusal = realtime_priority_refusal(priority) if priority else ''
+    if refusal:
+        print(f'[bench] SCHED_FIFO refused ({refusal}); measuring without priority',
+              file=sys.stderr)
+        return 0
+    return int(priority)
+
+
 def _lockstep_run(duration: float, *, domain_id: int, out_dir: Path, name: str,
-                  record: bool = True, warmup: float = 0.25, sample_period: float = 1.0):
-    """Run the lockstep graph for ``duration`` simulated s; return timing, CPU and RSS."""
+                  record: bool = True, warmup: float = 0.25, sample_period: float = 1.0,
+                  priority: int = 0):
+    """
+    Run the lockstep graph for ``duration`` simulated s; return timing, CPU and RSS.
+
+    ``priority`` > 0: the loop nodes under SCHED_FIFO at ``priority``, the recorder 10 below.
+    """
     graph = Graph(domain_id=domain_id, out_dir=out_dir, name=name)
     total = int(round(duration / graph.dt))
     try:
-        graph.start_graph(mode='lockstep', record=record, max_steps=total)
+        graph.start_graph(mode='lockstep', record=record, max_steps=total,
+                          loop_extra={'realtime_priority': int(priority)},
+                          recorder_extra={'realtime_priority': max(int(priority) - 10, 0)})
         budget = 120.0 + 30.0 * duration
         started = time.monotonic()
         graph.runner.wait_clock(int(warmup * 1e9), 120.0, graph.procs.values())
@@ -262,14 +283,27 @@ def _rss_summary(samples):
 
 
 # ---------------------------------------------------------------------------- sections
-def bench_lockstep(cfg, *, domain_base: int, out_dir: Path):
-    """Section a: lockstep graph with recording, and the relay floor in the same run."""
+def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 20):
+    """
+    Section a: lockstep graph with recording, and the relay floor in the same run.
+
+    Also the graph with recording with the loop nodes under SCHED_FIFO at ``priority`` and the
+    recorder 10 below (if the machine grants it).
+    """
     from relay_floor import measure_floor
     load = load_average()
     run = _lockstep_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
                         name='bench_lockstep')
     shutil.rmtree(run['bag'], ignore_errors=True)
     run.pop('samples')
+    priority = _granted(priority)
+    fifo = None
+    if priority:
+        fifo = _lockstep_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
+                             name='bench_lockstep_fifo', priority=priority)
+        shutil.rmtree(fifo['bag'], ignore_errors=True)
+        fifo.pop('samples')
+        fifo['realtime_priority'] = priority
     bare = _lockstep_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
                          name='bench_lockstep_norec', record=False)
     bare.pop('samples')
@@ -278,8 +312,10 @@ def bench_lockstep(cfg, *, domain_base: int, out_dir: Path):
     lean = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, lean=True)
     lean_tap = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, lean=True,
                              with_tap=True)
-    return dict(graph=run, graph_without_recorder=bare, floor=floor, lean_floor=lean,
-                lean_floor_with_tap=lean_tap,
+    return dict(graph=run, graph_without_recorder=bare, graph_fifo=fifo, floor=floor,
+                lean_floor=lean, lean_floor_with_tap=lean_tap,
+                ratio_to_floor_fifo=None if fifo is None else
+                fifo['wall_per_step_s'] / floor['wall_per_step_s'],
                 ratio_to_lean_floor=bare['wall_per_step_s'] / lean['wall_per_step_s'],
                 ratio_to_lean_floor_with_tap=run['wall_per_step_s']
                 / lean_tap['wall_per_step_s'],
@@ -301,17 +337,9 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
     see only part of the samples, but every figure but the CPU comes from the plant itself.
     """
     from msbs_interfaces.msg import PlantTruth
-    from msbs_ros_common.priority import RealtimePriorityError, set_realtime_priority
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     load = load_average()
-    if priority:
-        try:                                  # the nodes would refuse it alike
-            set_realtime_priority(1)
-            set_realtime_priority(0)
-        except RealtimePriorityError as error:
-            print(f'[bench] realtime: {error.strerror}; measuring without priority',
-                  file=sys.stderr)
-            priority = 0
+    priority = _granted(priority)
     name = 'bench_realtime' + (f'_fifo{priority}' if priority else '') + (
         f'_{control_period * 1e3:g}ms' if control_period else '')
     graph = Graph(domain_id=domain_base + 2, out_dir=out_dir, name=name,
@@ -608,6 +636,15 @@ def table_rows(results):
         add('a lockstep', 'graph wall per step without recorder', b['wall_per_step_s'], 'ms')
         add('a lockstep', 'graph real-time factor without recorder', b['real_time_factor'],
             '-', '>= 1.0', b['real_time_factor'] >= 1.0)
+        if r.get('graph_fifo'):
+            q = r['graph_fifo']
+            add('a lockstep', f'graph wall per step, recording, loop under SCHED_FIFO '
+                f'{q["realtime_priority"]} (recorder {q["realtime_priority"] - 10})',
+                q['wall_per_step_s'], 'ms')
+            add('a lockstep', 'graph real-time factor, recording, SCHED_FIFO',
+                q['real_time_factor'], '-', '>= 1.0', q['real_time_factor'] >= 1.0)
+            add('a lockstep', 'ratio graph (recording, SCHED_FIFO) / floor',
+                r['ratio_to_floor_fifo'], '-', '<= 1.5', r['ratio_to_floor_fifo'] <= 1.5)
         add('a lockstep', 'relay floor wall per step', f['wall_per_step_s'], 'ms')
         add('a lockstep', 'relay floor real-time factor', f['real_time_factor'], '-')
         add('a lockstep', 'ratio graph / floor', r['ratio_to_floor'], '-', '<= 1.5',
@@ -740,7 +777,8 @@ def main(argv=None) -> int:
     parser.add_argument('--domain-base', type=int, default=101)
     parser.add_argument('--workers', type=int, default=2, help='Dask workers (offline)')
     parser.add_argument('--realtime-priority', type=int, default=20,
-                        help='SCHED_FIFO priority of the loop nodes in the second realtime run')
+                        help='SCHED_FIFO priority of the loop nodes in the lockstep run with '
+                             'priority and the realtime runs with priority (0: skip them)')
     parser.add_argument('--keep-bags', action='store_true')
     parser.add_argument('--memory-seconds', type=float, default=None,
                         help='simulated length of the memory run (default: 10 quick, 600 full)')
@@ -763,16 +801,18 @@ def main(argv=None) -> int:
         print(f'[{section}] running (load average {load_average():.2f}) ...', flush=True)
         if section == 'lockstep':
             results[section] = bench_lockstep(cfg, domain_base=args.domain_base,
-                                              out_dir=out_dir)
+                                              out_dir=out_dir,
+                                              priority=args.realtime_priority)
         elif section == 'realtime':
             results[section] = bench_realtime(cfg, domain_base=args.domain_base,
                                               out_dir=out_dir)
-            results['realtime_fifo'] = bench_realtime(
-                cfg, domain_base=args.domain_base, out_dir=out_dir,
-                priority=args.realtime_priority)
-            results['realtime_fifo_1khz'] = bench_realtime(
-                cfg, domain_base=args.domain_base, out_dir=out_dir,
-                priority=args.realtime_priority, control_period=0.001, latency_steps=2)
+            if _granted(args.realtime_priority):
+                results['realtime_fifo'] = bench_realtime(
+                    cfg, domain_base=args.domain_base, out_dir=out_dir,
+                    priority=args.realtime_priority)
+                results['realtime_fifo_1khz'] = bench_realtime(
+                    cfg, domain_base=args.domain_base, out_dir=out_dir,
+                    priority=args.realtime_priority, control_period=0.001, latency_steps=2)
         elif section == 'offline':
             results[section] = bench_offline(cfg, workers=args.workers)
         elif section == 'memory':

@@ -13,12 +13,11 @@ throughout.
 
 import math
 import signal
-import subprocess
-import sys
 import time
 
 from msbs_core.params import load_params, override_params, save_params
 from msbs_interfaces.msg import Measurement, PlantTruth
+from msbs_ros_common.priority import realtime_priority_refusal
 from msbs_ros_common.qos import PUBLISHER_QOS
 import pytest
 from rosbags.rosbag2 import Reader
@@ -53,15 +52,6 @@ RECORDER_PRIORITY = 10
 #: writer keeps resending to it), a best-effort one just sees fewer samples.
 SAMPLING_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
                           history=HistoryPolicy.KEEP_LAST, depth=100)
-
-
-def _realtime_priority_refusal():
-    """Return why this machine refuses SCHED_FIFO at LOOP_PRIORITY, or '' if it grants it."""
-    code = ('from msbs_ros_common.priority import set_realtime_priority; '
-            f'set_realtime_priority({LOOP_PRIORITY})')
-    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                            timeout=60)
-    return '' if result.returncode == 0 else (result.stderr.strip().splitlines() or ['?'])[-1]
 
 
 def _truth_row(msg):
@@ -223,7 +213,7 @@ def test_realtime_failsafe_drops_the_model_on_its_stops_and_clears_when_the_cont
 @pytest.mark.parametrize('victim', ['controller_node', 'sensor_node'])
 def test_realtime_1khz_with_priority_lifts_and_holds_the_model_again_after_a_restart(
         graph, probe, tmp_path, victim):
-    refusal = _realtime_priority_refusal()
+    refusal = realtime_priority_refusal(LOOP_PRIORITY)
     if refusal:
         pytest.skip(f'SCHED_FIFO refused on this machine ({refusal}); the real-time hold needs '
                     'it (docs/reliability.md R1)')

@@ -6,9 +6,8 @@ on under normal scheduling: msbs_ros_common/test/test_priority.py).
 """
 
 import os
-import subprocess
-import sys
 
+from msbs_ros_common.priority import realtime_priority_refusal
 import pytest
 
 from fault_tools import IDEAL_SENSOR, wait_until  # noqa: I100
@@ -16,14 +15,6 @@ from fault_tools import IDEAL_SENSOR, wait_until  # noqa: I100
 pytestmark = pytest.mark.graph
 
 PRIORITY = 7
-
-
-def _refusal():
-    code = f'from msbs_ros_common.priority import set_realtime_priority; ' \
-           f'set_realtime_priority({PRIORITY})'
-    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                            timeout=60)
-    return '' if result.returncode == 0 else (result.stderr.strip().splitlines() or ['?'])[-1]
 
 
 def _policies(pid):
@@ -40,7 +31,7 @@ def _policies(pid):
 ])
 def test_a_node_started_with_realtime_priority_runs_every_thread_under_sched_fifo(
         graph, tmp_path, name, parameters):
-    refusal = _refusal()
+    refusal = realtime_priority_refusal(PRIORITY)
     if refusal:
         pytest.skip(f'SCHED_FIFO refused on this machine: {refusal}')
     if name == 'recorder_node':

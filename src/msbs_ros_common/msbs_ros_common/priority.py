@@ -19,6 +19,8 @@ real-time process from locking the machine.
 
 import errno
 import os
+import subprocess
+import sys
 from typing import List
 
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
@@ -30,6 +32,7 @@ __all__ = [
     'apply_realtime_priority',
     'declare_realtime_priority',
     'process_threads',
+    'realtime_priority_refusal',
     'set_realtime_priority',
 ]
 
@@ -94,6 +97,21 @@ def set_realtime_priority(priority: int) -> int:
             ) from None
         changed += 1
     return changed
+
+
+def realtime_priority_refusal(priority: int = 20) -> str:
+    """
+    Return why this machine refuses SCHED_FIFO at ``priority``, or '' if it grants it.
+
+    Asked of a short-lived child process, so that the caller's own scheduling is unchanged.
+    """
+    code = ('from msbs_ros_common.priority import set_realtime_priority; '
+            f'set_realtime_priority({int(priority)})')
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=60)
+    if result.returncode == 0:
+        return ''
+    return (result.stderr.strip().splitlines() or [f'exit code {result.returncode}'])[-1]
 
 
 def declare_realtime_priority(node) -> None:

@@ -96,3 +96,15 @@ def test_a_node_without_the_parameter_or_at_0_is_left_alone(monkeypatch):
     assert apply_realtime_priority(_FakeNode(None)) == 0
     assert apply_realtime_priority(_FakeNode(0)) == 0
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
+
+
+def test_the_refusal_probe_reports_the_childs_reason_and_leaves_this_process_alone():
+    from msbs_ros_common.priority import realtime_priority_refusal
+    assert realtime_priority_refusal(0) == ''
+    assert 'realtime_priority must be in 0-99' in realtime_priority_refusal(150)
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
+    granted = realtime_priority_refusal(5) == ''
+    assert granted == (_run('''
+        from msbs_ros_common.priority import set_realtime_priority
+        set_realtime_priority(5)''').returncode == 0)
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
