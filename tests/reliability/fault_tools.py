@@ -240,13 +240,18 @@ class Graph:
             process.stop(timeout=10.0)
 
 
-def wait_until(predicate, timeout: float, graph: Graph = None, what: str = '') -> None:
-    """Wait for ``predicate()``; on timeout fail with ``what`` and the graph's logs."""
+def wait_until(predicate, timeout: float, graph: Graph = None, what='', state=None) -> None:
+    """
+    Wait for ``predicate()``; on timeout fail with ``what``, ``state()`` and the graph's logs.
+
+    ``state`` (callable returning a str, optional) describes what was seen instead.
+    """
     deadline = time.monotonic() + timeout
     while not predicate():
         if graph is not None:
             graph.assert_running()
         if time.monotonic() > deadline:
             logs = graph.logs() if graph is not None else ''
-            pytest.fail(f'timed out after {timeout} s waiting for {what}\n{logs}')
+            seen = f' (seen: {state()})' if state is not None else ''
+            pytest.fail(f'timed out after {timeout} s waiting for {what}{seen}\n{logs}')
         time.sleep(0.02)

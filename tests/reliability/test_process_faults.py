@@ -86,14 +86,25 @@ def _held(rows):
         for row in window)
 
 
+def _summary(rows, last=HOLD_STEPS):
+    """Describe the last ``last`` steps of truth rows (for a timeout message)."""
+    if not rows:
+        return 'no truth'
+    window = [row for row in rows if row[0] > rows[-1][0] - last]
+    return (f'{len(rows)} rows to step {rows[-1][0]}; last {last} steps: {len(window)} rows, '
+            f'contact {sum(r[3] for r in window)}, fail-safe {sum(r[4] for r in window)}, '
+            f'max |z| {max(max(abs(r[1]), abs(r[2])) for r in window) * 1e3:.2f} mm')
+
+
 def _fail_and_rest(graph, truth, victim='controller_node'):
     """Kill ``victim``; wait for the plant's fail-safe and the model on its lower stops."""
     graph.kill(victim, signal.SIGKILL)
     killed_at = len(truth)
-    wait_until(lambda: any(row[4] for row in truth[killed_at:]), 15.0, graph, 'fail-safe')
+    wait_until(lambda: any(row[4] for row in truth[killed_at:]), 15.0, graph, 'fail-safe',
+               lambda: _summary(truth[killed_at:]))
     wait_until(lambda: len(truth) > killed_at + 300 and all(
         row[3] and row[1] < Z_LOW and row[2] < Z_LOW for row in truth[-100:]), 20.0, graph,
-        'the model to rest on its lower stops')
+        'the model to rest on its lower stops', lambda: _summary(truth[killed_at:]))
     assert all(math.isfinite(v) for row in truth for v in row[1:3])
 
 
@@ -231,11 +242,13 @@ def test_realtime_1khz_with_priority_lifts_and_holds_the_model_again_after_a_res
         controller={'params_file': params_file, 'estimator.latency_steps': 2,
                     'realtime_priority': LOOP_PRIORITY},
         recorder={'realtime_priority': RECORDER_PRIORITY})
-    wait_until(lambda: _held(truth), 60.0, graph, 'the model held in real time at 1 kHz')
+    wait_until(lambda: _held(truth), 60.0, graph, 'the model held in real time at 1 kHz',
+               lambda: _summary(truth))
     # without measurements the controller sends no commands either: the plant's fail-safe
     _fail_and_rest(graph, truth, victim)
     graph.start(victim, parameters[victim])
     restarted_at = len(truth)
     wait_until(lambda: _held(truth[restarted_at:]), RECOVERY_TIMEOUT, graph,
-               f'the model lifted and held for 1 s after restarting {victim}')
+               f'the model lifted and held for 1 s after restarting {victim}',
+               lambda: _summary(truth[restarted_at:]))
     _assert_recorded_throughout(graph, truth, tmp_path)
