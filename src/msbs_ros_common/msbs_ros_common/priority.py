@@ -6,7 +6,8 @@ period while other processes (recorder, probes, the desktop) share the cores. Un
 time-sharing policy a loop process that is woken by its message may wait for a time slice of
 any other runnable process; under ``SCHED_FIFO`` it runs at once and keeps the core until it
 blocks again. docs/reliability.md (finding R1) has the figures: at 1 kHz on two cores the graph
-held the model within 1 mm 100 % of the time with priority 20, and 72 % without.
+held the model within 1 mm in every second after the lift-off with priority 20; without it,
+72 % of the samples were within 1 mm.
 
 Every node of the project declares ``realtime_priority`` (read-only integer, 0-99, default 0 =
 the normal policy, nothing changed); :func:`msbs_ros_common.node_main.run_node` applies it to
