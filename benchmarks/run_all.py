@@ -21,10 +21,11 @@ Sections (``--only``):
     ``commands_missed`` (``command_timeout`` set to one period), its late ticks, and the command
     latency the plant measures (PlantTruth.command_latency: publishing the measurement of step k
     to receiving the controller's command of step k), one sample per command step seen in the
-    truth samples a probe in this process receives. Run twice: under normal scheduling, and with
-    the loop nodes under SCHED_FIFO (``realtime_priority``, ``--realtime-priority``, default 20;
-    the probe at 10 less), and at 1 kHz under SCHED_FIFO with ``estimator.latency_steps`` 2 (the
-    rate at which this machine holds the model, docs/reliability.md R1).
+    truth samples a probe in this process receives. Three runs: 2 kHz under normal scheduling,
+    2 kHz with the loop nodes under SCHED_FIFO (``realtime_priority``, ``--realtime-priority``,
+    default 20; the probe stays under normal scheduling), and 1 kHz under SCHED_FIFO with
+    ``estimator.latency_steps`` 2 (the rate at which this machine holds the model,
+    docs/reliability.md R1). The runs with priority are skipped where SCHED_FIFO is refused.
 ``offline``
     The ROS-free core: real-time factor of one ``simulate`` run, cost of each module per
     step, batch throughput of a robustness sweep through Dask (``msbs_core.sweep``), and
@@ -259,6 +260,7 @@ def _lockstep_run(duration: float, *, domain_id: int, out_dir: Path, name: str,
     cpu = {role: (last[2][role] - first[2][role]) / wall
            for role in first[2] if role in last[2]}
     return dict(duration=duration, steps=int(round(steps)), wall=wall,
+                realtime_priority=int(priority),
                 wall_per_step_s=wall / steps, real_time_factor=sim / wall,
                 cpu_fraction=cpu, samples=samples, bag=str(graph.bag) if record else None)
 
@@ -283,12 +285,12 @@ def _rss_summary(samples):
 
 
 # ---------------------------------------------------------------------------- sections
-def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 20):
+def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 0):
     """
     Section a: lockstep graph with recording, and the relay floor in the same run.
 
-    Also the graph with recording with the loop nodes under SCHED_FIFO at ``priority`` and the
-    recorder 10 below (if the machine grants it).
+    With ``priority`` > 0 (granted: :func:`_granted`), also the graph with recording with the
+    loop nodes under SCHED_FIFO at ``priority`` and the recorder 10 below.
     """
     from relay_floor import measure_floor
     load = load_average()
@@ -296,14 +298,12 @@ def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 20):
                         name='bench_lockstep')
     shutil.rmtree(run['bag'], ignore_errors=True)
     run.pop('samples')
-    priority = _granted(priority)
     fifo = None
     if priority:
         fifo = _lockstep_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
                              name='bench_lockstep_fifo', priority=priority)
         shutil.rmtree(fifo['bag'], ignore_errors=True)
         fifo.pop('samples')
-        fifo['realtime_priority'] = priority
     bare = _lockstep_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
                          name='bench_lockstep_norec', record=False)
     bare.pop('samples')
@@ -331,15 +331,13 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
     """
     Section b: realtime plant; commands_missed, late ticks and the plant's command latency.
 
-    With ``priority`` > 0 the loop nodes run under SCHED_FIFO at ``priority`` (if this machine
-    refuses it, the nodes log it and the figures are those of normal scheduling: the result
-    says so). The probe stays under normal scheduling and takes PlantTruth best effort: it may
+    With ``priority`` > 0 (granted: :func:`_granted`) the loop nodes run under SCHED_FIFO at
+    ``priority``. The probe stays under normal scheduling and takes PlantTruth best effort: it may
     see only part of the samples, but every figure but the CPU comes from the plant itself.
     """
     from msbs_interfaces.msg import PlantTruth
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     load = load_average()
-    priority = _granted(priority)
     name = 'bench_realtime' + (f'_fifo{priority}' if priority else '') + (
         f'_{control_period * 1e3:g}ms' if control_period else '')
     graph = Graph(domain_id=domain_base + 2, out_dir=out_dir, name=name,
@@ -744,15 +742,14 @@ def _realtime_rows(add, r, label):
     if r.get('realtime_priority'):
         add(label, 'realtime_priority of the loop nodes',
             r['realtime_priority'], '-')
-    rate = 1.0 / r.get('control_period', 5e-4)
+    period = r.get('control_period', 5e-4)
     add(label, f'plant tick rate ({r["duration"]:.0f} s wall)', r['tick_rate_hz'], 'Hz',
-        f'{rate:.0f}')
+        f'{1.0 / period:.0f}')
     add(label, 'commands_missed (timeout 1 period)', r['missed_fraction'], '%', '< 1 %',
         r['missed_fraction'] < 0.01)
     add(label, 'late tick deadlines (made up)', r['late_ticks'] / max(r['plant_steps'], 1), '%')
     add(label, f'command latency p50 (plant, {r["latency_samples"]} commands)',
         r['latency_p50_s'], 'ms')
-    period = r.get('control_period', 5e-4)
     add(label, 'command latency p99 (plant)', r['latency_p99_s'], 'ms',
         f'< {period * 1e3:g} ms', r['latency_p99_s'] < period)
     add(label, 'command latency max (plant)', r['latency_max_s'], 'ms')
@@ -796,23 +793,24 @@ def main(argv=None) -> int:
     t_all = time.perf_counter()
     sections = [s for s in SECTIONS if s in args.only]
     memory_bag = None
+    # asked once: 0 when the machine refuses SCHED_FIFO (then the runs with priority are skipped)
+    priority = _granted(args.realtime_priority) if {'lockstep', 'realtime'} & set(sections) \
+        else 0
     for section in sections:
         t0 = time.perf_counter()
         print(f'[{section}] running (load average {load_average():.2f}) ...', flush=True)
         if section == 'lockstep':
             results[section] = bench_lockstep(cfg, domain_base=args.domain_base,
-                                              out_dir=out_dir,
-                                              priority=args.realtime_priority)
+                                              out_dir=out_dir, priority=priority)
         elif section == 'realtime':
             results[section] = bench_realtime(cfg, domain_base=args.domain_base,
                                               out_dir=out_dir)
-            if _granted(args.realtime_priority):
+            if priority:
                 results['realtime_fifo'] = bench_realtime(
-                    cfg, domain_base=args.domain_base, out_dir=out_dir,
-                    priority=args.realtime_priority)
+                    cfg, domain_base=args.domain_base, out_dir=out_dir, priority=priority)
                 results['realtime_fifo_1khz'] = bench_realtime(
-                    cfg, domain_base=args.domain_base, out_dir=out_dir,
-                    priority=args.realtime_priority, control_period=0.001, latency_steps=2)
+                    cfg, domain_base=args.domain_base, out_dir=out_dir, priority=priority,
+                    control_period=0.001, latency_steps=2)
         elif section == 'offline':
             results[section] = bench_offline(cfg, workers=args.workers)
         elif section == 'memory':

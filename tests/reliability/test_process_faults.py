@@ -74,12 +74,16 @@ def _start_loop(graph, tmp_path, *, mode, strategy='geometric', plant=None, sens
     return parameters
 
 
+def _last_steps(rows, steps):
+    """Return the truth rows of the last ``steps`` plant steps."""
+    return [row for row in rows if row[0] > rows[-1][0] - steps]
+
+
 def _held(rows):
     """True when the rows' last HOLD_STEPS steps are all off the stops and within HOLD_BAND."""
     if not rows or rows[-1][0] - rows[0][0] < HOLD_STEPS:
         return False
-    last = rows[-1][0]
-    window = [row for row in rows if row[0] > last - HOLD_STEPS]
+    window = _last_steps(rows, HOLD_STEPS)
     # the probe may miss samples of a busy real-time graph: ask for a tenth of the steps
     return len(window) >= HOLD_STEPS // 10 and all(
         not row[3] and not row[4] and abs(row[1]) < HOLD_BAND and abs(row[2]) < HOLD_BAND
@@ -90,7 +94,7 @@ def _summary(rows, last=HOLD_STEPS):
     """Describe the last ``last`` steps of truth rows (for a timeout message)."""
     if not rows:
         return 'no truth'
-    window = [row for row in rows if row[0] > rows[-1][0] - last]
+    window = _last_steps(rows, last)
     return (f'{len(rows)} rows to step {rows[-1][0]}; last {last} steps: {len(window)} rows, '
             f'contact {sum(r[3] for r in window)}, fail-safe {sum(r[4] for r in window)}, '
             f'max |z| {max(max(abs(r[1]), abs(r[2])) for r in window) * 1e3:.2f} mm')
