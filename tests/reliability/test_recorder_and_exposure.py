@@ -116,7 +116,7 @@ def test_fastdds_profile_shortens_the_participant_lease_and_yields_to_the_caller
     lease = participant.find('f:rtps/f:builtin/f:discovery_config/f:leaseDuration', ns)
     announce = participant.find('f:rtps/f:builtin/f:discovery_config/f:leaseAnnouncement', ns)
     assert (lease.findtext('f:sec', namespaces=ns), announce.findtext('f:sec', namespaces=ns)) \
-        == ('5', '1')
+        == ('5', '3')
     for name in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE'):
         env = apply_ros_defaults({name: '/etc/site_profile.xml'})
         assert env[name] == '/etc/site_profile.xml'
