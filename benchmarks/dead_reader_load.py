@@ -100,8 +100,12 @@ def main(argv=None):
                         help='realtime_priority of the loop nodes (recorder 10 less); 0 = off')
     parser.add_argument('--lease', type=int, default=None,
                         help='participant lease [s] (default: the project profile, 5 s)')
-    parser.add_argument('--domain-id', type=int, default=98)
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help='ROS domain (default: MSBS_ROS_DOMAIN_ID, else a free private one)')
     args = parser.parse_args(argv)
+    from msbs_bringup.domain import choose_domain, requested_domain
+    args.domain_id = choose_domain(requested_domain(args.domain_id))
+    print(f'ROS domain {args.domain_id}', file=sys.stderr, flush=True)
     with tempfile.TemporaryDirectory(prefix='dead_reader_') as tmp:
         if args.lease is not None:      # the nodes inherit it (apply_ros_defaults keeps it)
             os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(_profile_with_lease(args.lease,

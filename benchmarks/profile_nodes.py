@@ -50,8 +50,12 @@ def main(argv=None) -> int:
     parser.add_argument('--seconds', type=int, default=6, help='py-spy duration [s]')
     parser.add_argument('--rate', type=int, default=400, help='py-spy samples per second')
     parser.add_argument('--top', type=int, default=15, help='rows per table')
-    parser.add_argument('--domain-id', type=int, default=77)
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help='ROS domain (default: MSBS_ROS_DOMAIN_ID, else a free private one)')
     args = parser.parse_args(argv)
+    from msbs_bringup.domain import choose_domain, requested_domain
+    args.domain_id = choose_domain(requested_domain(args.domain_id))
+    print(f'ROS domain {args.domain_id}', file=sys.stderr, flush=True)
     from msbs_bringup.processes import ros_environment
     spy = shutil.which('py-spy') or str(Path(sys.executable).parent / 'py-spy')
     out = Path(tempfile.mkdtemp(prefix='msbs-profile-'))

@@ -117,8 +117,12 @@ def main(argv=None):
                         help='controller estimator.latency_steps (default: its default)')
     parser.add_argument('--priority', type=int, default=0,
                         help='realtime_priority (SCHED_FIFO 1-99) of the loop nodes; 0 = off')
-    parser.add_argument('--domain-id', type=int, default=97)
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help='ROS domain (default: MSBS_ROS_DOMAIN_ID, else a free private one)')
     args = parser.parse_args(argv)
+    from msbs_bringup.domain import choose_domain, requested_domain
+    args.domain_id = choose_domain(requested_domain(args.domain_id))
+    print(f'ROS domain {args.domain_id}', file=sys.stderr, flush=True)
     with tempfile.TemporaryDirectory(prefix='realtime_hold_') as tmp:
         rows, summary = run(seconds=args.seconds, strategy=args.strategy,
                             control_period=args.control_period,

@@ -256,7 +256,8 @@ def main(argv=None):
     parser.add_argument('--with-tap', action='store_true',
                         help='add a bare recording tap on the six topics')
     parser.add_argument('--steps', type=int, default=4000)
-    parser.add_argument('--domain-id', type=int, default=91)
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help='ROS domain (default: MSBS_ROS_DOMAIN_ID, else a free private one)')
     args = parser.parse_args(argv)
     if args.role == 'tap':
         run_tap()
@@ -264,6 +265,9 @@ def main(argv=None):
     if args.role:
         run_relay(args.role, lean=args.lean)
         return 0
+    from msbs_bringup.domain import choose_domain, requested_domain
+    args.domain_id = choose_domain(requested_domain(args.domain_id))
+    print(f'ROS domain {args.domain_id}', file=sys.stderr, flush=True)
     print(json.dumps(measure_floor(args.steps, domain_id=args.domain_id,
                                    with_tap=args.with_tap, lean=args.lean), indent=2))
     return 0

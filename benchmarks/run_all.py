@@ -42,7 +42,8 @@ Sections (``--only``):
     recording: start, end, peak and slope.
 
 Every process is started in a process group of its own and stopped with SIGINT to the group,
-SIGKILL after a timeout. Domains 101-106 (``--domain-base``).
+SIGKILL after a timeout. Five consecutive ROS domains of their own: from ``--domain-base`` (or
+``MSBS_ROS_DOMAIN_ID``), else a free block of the private ones (msbs_bringup.domain), printed.
 """
 
 from __future__ import annotations
@@ -65,6 +66,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 SECTIONS = ('lockstep', 'realtime', 'offline', 'analysis', 'memory')
+#: Consecutive ROS domains the sections use (domain base + 0 ... + 4).
+DOMAINS_USED = 5
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 
 #: Durations per mode: quick / full.
@@ -824,7 +827,9 @@ def main(argv=None) -> int:
     parser.add_argument('--only', nargs='+', choices=SECTIONS, default=list(SECTIONS))
     parser.add_argument('--json', type=Path, default=Path('results/performance.json'))
     parser.add_argument('--out', type=Path, default=None, help='bags and logs (default tmp)')
-    parser.add_argument('--domain-base', type=int, default=101)
+    parser.add_argument('--domain-base', type=int, default=None,
+                        help='first of the five ROS domains of the runs (default: '
+                             'MSBS_ROS_DOMAIN_ID, else a free private block)')
     parser.add_argument('--workers', type=int, default=2, help='Dask workers (offline)')
     parser.add_argument('--realtime-priority', type=int, default=20,
                         help='SCHED_FIFO priority of the loop nodes in the lockstep run with '
@@ -845,6 +850,9 @@ def main(argv=None) -> int:
                    cpus=os.cpu_count())
     t_all = time.perf_counter()
     sections = [s for s in SECTIONS if s in args.only]
+    from msbs_bringup.domain import choose_domain_block, requested_domain
+    args.domain_base = choose_domain_block(DOMAINS_USED, requested_domain(args.domain_base))
+    print(f'ROS domains {args.domain_base}-{args.domain_base + DOMAINS_USED - 1}', flush=True)
     memory_bag = None
     # asked once: 0 when the machine refuses SCHED_FIFO (then the runs with priority are skipped)
     priority = _granted(args.realtime_priority) if {'lockstep', 'realtime'} & set(sections) \

@@ -56,8 +56,8 @@ RUN source /opt/ros/jazzy/setup.bash \
 
 COPY docker/entrypoint.sh /entrypoint.sh
 RUN chmod +x /entrypoint.sh
-# Discovery stays on this container's host unless the user overrides it (docker run -e ...).
-ENV ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST \
-    ROS_DOMAIN_ID=42
+# Discovery stays on this container's host unless the user overrides it (docker run -e ...); the
+# ROS domain is the user's (docker run -e ROS_DOMAIN_ID=N; unset: domain 0, as in any ROS shell).
+ENV ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 ENTRYPOINT ["/entrypoint.sh"]
 CMD ["bash"]

@@ -11,8 +11,9 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / 'tests' / 'helpers'))
 
 # Cross-package tests use ROS domain ids 60..99, one per test, so concurrent runs of different
-# tests never see each other's graphs (package tests use their own ranges below 60).
-_domain_ids = itertools.cycle(range(60, 100))
+# tests never see each other's graphs (package tests use their own ranges below 60); the cycle
+# starts at an id derived from the process id, so two test runs at once start apart.
+_domain_ids = itertools.islice(itertools.cycle(range(60, 100)), os.getpid() % 40, None)
 
 
 @pytest.fixture

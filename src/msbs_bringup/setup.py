@@ -29,7 +29,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'recorder_node = msbs_bringup.recorder_node:main',
+            'recorder_node = msbs_bringup.entry:main',
             'run_scenarios = msbs_bringup.run_scenarios:main',
         ],
     },

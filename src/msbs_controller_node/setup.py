@@ -27,7 +27,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'controller_node = msbs_controller_node.controller_node:main',
+            'controller_node = msbs_controller_node.entry:main',
         ],
     },
 )

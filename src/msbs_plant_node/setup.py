@@ -27,7 +27,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'plant_node = msbs_plant_node.plant_node:main',
+            'plant_node = msbs_plant_node.entry:main',
         ],
     },
 )

@@ -27,7 +27,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'sensor_node = msbs_sensor_node.sensor_node:main',
+            'sensor_node = msbs_sensor_node.entry:main',
         ],
     },
 )

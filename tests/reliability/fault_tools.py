@@ -29,8 +29,9 @@ from msbs_core.environment import apply_ros_defaults  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 
-#: This suite's ROS domain ids (helper range 121-149), one per graph.
-_DOMAIN_IDS = itertools.cycle(range(121, 150))
+#: This suite's ROS domain ids (range 121-149), one per graph, starting at one derived from the
+#: process id, so two runs of the suite at once start apart.
+_DOMAIN_IDS = itertools.islice(itertools.cycle(range(121, 150)), os.getpid() % 29, None)
 
 #: Package and executable of every node, by node name.
 EXECUTABLES = {

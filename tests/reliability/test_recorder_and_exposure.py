@@ -16,7 +16,7 @@ import xml.etree.ElementTree as ElementTree
 
 from mcap.stream_reader import StreamReader
 from msbs_bringup.processes import ros_environment
-from msbs_core.environment import apply_ros_defaults, fastdds_profile_path
+from msbs_core.environment import apply_ros_defaults, describe_ros_environment, fastdds_profile_path
 from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
 from msbs_ros_common.qos import PUBLISHER_QOS
 import pytest
@@ -95,17 +95,28 @@ def test_recorder_killed_leaves_an_mcap_the_stream_reader_recovers(graph, probe,
     assert total - 300 * len(TOPICS) <= recovered <= total
 
 
-def test_environment_defaults_confine_discovery_and_take_a_domain_id():
+def test_environment_defaults_confine_discovery_and_keep_the_callers_domain():
     assert apply_ros_defaults({}) == {
-        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '42',
+        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
         'FASTRTPS_DEFAULT_PROFILES_FILE': str(fastdds_profile_path())}
-    assert apply_ros_defaults({'MSBS_ROS_DOMAIN_ID': '7'})['ROS_DOMAIN_ID'] == '7'
+    assert 'ROS_DOMAIN_ID' not in apply_ros_defaults({'MSBS_ROS_DOMAIN_ID': '7'})
     kept = apply_ros_defaults({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'ROS_DOMAIN_ID': '3'})
     assert kept['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET' and kept['ROS_DOMAIN_ID'] == '3'
     assert apply_ros_defaults({'ROS_DOMAIN_ID': '3'}, domain_id=9)['ROS_DOMAIN_ID'] == '9'
     env = ros_environment(base={})
-    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST' and env['ROS_DOMAIN_ID'] == '42'
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST' and 'ROS_DOMAIN_ID' not in env
     assert ros_environment(5, base={})['ROS_DOMAIN_ID'] == '5'
+
+
+@pytest.mark.parametrize('given, expected', [
+    ({}, 'ROS domain 0 (ROS_DOMAIN_ID unset), discovery LOCALHOST (this host only; export '
+         'ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET to open it to the network)'),
+    ({'ROS_DOMAIN_ID': '7', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'},
+     'ROS domain 7 (ROS_DOMAIN_ID), discovery SUBNET (set by the environment)'),
+])
+def test_the_start_up_line_names_the_domain_and_the_discovery_range(given, expected):
+    assert describe_ros_environment(given) == expected
+    assert '\n' not in expected
 
 
 def test_fastdds_profile_shortens_the_participant_lease_and_yields_to_the_callers_profile():
@@ -120,21 +131,49 @@ def test_fastdds_profile_shortens_the_participant_lease_and_yields_to_the_caller
     for name in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE'):
         env = apply_ros_defaults({name: '/etc/site_profile.xml'})
         assert env[name] == '/etc/site_profile.xml'
-        assert set(env) == {name, 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID'}
+        assert set(env) == {name, 'ROS_AUTOMATIC_DISCOVERY_RANGE'}
 
 
 @pytest.mark.parametrize('given, expected', [
-    ({}, ('LOCALHOST', '42')),
-    ({'MSBS_ROS_DOMAIN_ID': '17'}, ('LOCALHOST', '17')),
+    ({}, ('LOCALHOST', '<unset>')),
+    ({'MSBS_ROS_DOMAIN_ID': '17'}, ('LOCALHOST', '<unset>')),
     ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'ROS_DOMAIN_ID': '5'}, ('SUBNET', '5')),
 ])
-def test_env_sh_in_a_clean_shell_sets_localhost_and_the_domain(given, expected):
-    command = ('source scripts/env.sh && echo "$ROS_AUTOMATIC_DISCOVERY_RANGE $ROS_DOMAIN_ID"')
+def test_env_sh_in_a_clean_shell_sets_localhost_and_leaves_the_domain_to_the_caller(
+        given, expected):
+    command = ('source scripts/env.sh && '
+               'echo "$ROS_AUTOMATIC_DISCOVERY_RANGE ${ROS_DOMAIN_ID-<unset>}"')
     out = subprocess.run(['env', '-i', f'HOME={os.environ.get("HOME", "/tmp")}',
                           *[f'{k}={v}' for k, v in given.items()], 'bash', '--noprofile',
                           '--norc', '-c', command], cwd=REPO, capture_output=True, text=True,
                          timeout=60.0, check=True)
     assert tuple(out.stdout.split()[-2:]) == expected
+
+
+def test_env_sh_sourced_twice_after_a_ros_setup_keeps_that_install_and_repeats_nothing(
+        tmp_path):
+    ros = tmp_path / 'ros'
+    (ros / 'bin').mkdir(parents=True)
+    setup = ros / 'setup.bash'
+    setup.write_text(f'export AMENT_PREFIX_PATH={ros}\nexport CMAKE_PREFIX_PATH={ros}\n'
+                     f'export PATH={ros}/bin:$PATH\n')
+    show = 'echo "$AMENT_PREFIX_PATH|$CMAKE_PREFIX_PATH|$PATH|$PYTHONPATH"'
+    command = (f'source {setup} && source scripts/env.sh && {show} && '
+               f'source scripts/env.sh && {show}')
+    out = subprocess.run(['env', '-i', f'HOME={os.environ.get("HOME", "/tmp")}',
+                          'PATH=/usr/bin:/bin', 'bash', '--noprofile', '--norc', '-c', command],
+                         cwd=REPO, capture_output=True, text=True, timeout=60.0, check=True)
+    once, twice = out.stdout.splitlines()[-2:]
+    assert once == twice
+    ament, cmake, path, _ = once.split('|')
+    venv = str(REPO / '.venv')
+    for value in (ament, cmake):
+        entries = [entry for entry in value.split(':') if entry]
+        assert str(ros) in entries and venv in entries, value
+        assert len(entries) == len(set(entries)), value
+        assert entries.index(venv) < entries.index(str(ros)), value
+    entries = path.split(':')
+    assert entries.count(venv + '/bin') == 1 and f'{ros}/bin' in entries
 
 
 def _node_mains():
@@ -154,6 +193,17 @@ def test_every_node_main_goes_through_run_node():
         assert 'rclpy.init' not in path.read_text(), f'{path} calls rclpy.init itself'
     run_node = (REPO / 'src/msbs_ros_common/msbs_ros_common/node_main.py').read_text()
     assert run_node.index('apply_ros_defaults()') < run_node.index('rclpy.init(')
+    assert 'signal_handler_options=SignalHandlerOptions.NO' in run_node
+
+
+def test_every_node_console_script_takes_the_stop_signals_before_importing_the_node():
+    for path in _node_mains():
+        package, module = path.parent.name, path.stem
+        setup = (path.parents[1] / 'setup.py').read_text()
+        assert f"'{module} = {package}.entry:main'" in setup, path
+        entry = (path.parent / 'entry.py').read_text()
+        assert f"deferred_main('{package}.{module}')" in entry, path
+        assert 'import rclpy' not in entry
 
 
 def test_every_test_and_benchmark_that_starts_ros_sets_localhost_and_a_domain_id():
@@ -178,6 +228,6 @@ def test_every_test_and_benchmark_that_starts_ros_sets_localhost_and_a_domain_id
 def test_readme_says_how_to_open_the_graph_to_other_machines():
     readme = (REPO / 'README.md').read_text()
     section = readme[readme.index('## Network exposure'):]
-    for needed in ('ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST', 'ROS_DOMAIN_ID=42',
-                   'MSBS_ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET'):
+    for needed in ('ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST', 'ROS_DOMAIN_ID',
+                   'MSBS_ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET', '--domain-id'):
         assert needed in section

@@ -2,15 +2,17 @@
 The main job of msbs (``make demo``): the strategy comparison.
 
 It runs every scenario through the ROS graph, analyses the bags and writes
-``results/report.md``. Each scenario of ``scenarios/scenarios.yaml`` runs in lockstep (plant,
-sensor, controller and recorder as separate processes from their installed executables) and
-writes one MCAP bag under
+``results/report.md``. The graph runs in a ROS domain of its own (named with ``--domain-id`` or
+``MSBS_ROS_DOMAIN_ID``, else a free private one: :mod:`msbs_bringup.domain`), printed at the
+start, so it neither drives nor records another graph on the same host. Each scenario of
+``scenarios/scenarios.yaml`` runs in lockstep (plant, sensor, controller and recorder as
+separate processes from their installed executables) and writes one MCAP bag under
 ``results/bags/``; the analysis (msbs_analysis) reads only the bags and writes the report with
 tables, plots, the paper's claims (``scenarios/paper_claims.yaml``) beside the measured values,
 the degradation of feedback decoupling under model mismatch, the voltage bump of the live switch
 and the balance estimate of the wind-on scenario.
 
-    python -m msbs_bringup.demo [--out results] [--only NAME ...] [--skip-runs]
+    python -m msbs_bringup.demo [--out results] [--only NAME ...] [--skip-runs] [--domain-id N]
 """
 
 import argparse
@@ -22,7 +24,8 @@ from msbs_analysis.claims import load_claims
 from msbs_analysis.comparisons import degradation, switch_bumps
 from msbs_analysis.report import balance_config_from_params, format_value, write_report
 from msbs_analysis.run import load_run
-from msbs_bringup.run_scenarios import run_scenario
+from msbs_bringup.domain import DomainInUseError
+from msbs_bringup.run_scenarios import resolve_domain, run_scenario
 from msbs_bringup.scenario import default_scenarios_path, load_scenarios
 from msbs_core.environment import apply_ros_defaults
 from msbs_core.params import default_params_path, load_params
@@ -78,9 +81,11 @@ def main(argv=None) -> int:
     parser.add_argument('--skip-runs', action='store_true',
                         help='analyse the bags already in OUT/bags')
     parser.add_argument('--no-plots', action='store_true')
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help='ROS domain of the runs (default: MSBS_ROS_DOMAIN_ID, else a free '
+                             'private one)')
     args = parser.parse_args(argv)
-    env = apply_ros_defaults()
-    domain_id = int(env['ROS_DOMAIN_ID'])
+    apply_ros_defaults()
     scenarios_path = default_scenarios_path()
     scenarios = load_scenarios(scenarios_path)
     names = args.only or list(scenarios)
@@ -88,6 +93,11 @@ def main(argv=None) -> int:
     bags_dir = args.out / 'bags'
     started = time.monotonic()
     bags = []
+    try:
+        domain_id = None if args.skip_runs else resolve_domain(args.domain_id)
+    except DomainInUseError as error:
+        print(f'demo: error: {error}', file=sys.stderr)
+        return 2
     for i, name in enumerate(names, 1):
         scenario = scenarios[name]
         if args.skip_runs:
@@ -95,8 +105,12 @@ def main(argv=None) -> int:
             continue
         print(f'[{i}/{len(names)}] {name}: {scenario.title} '
               f'({scenario.duration:.1f} s simulated) ...', flush=True)
-        result = run_scenario(scenario, out_dir=bags_dir, domain_id=domain_id,
-                              params_file=params_file)
+        try:
+            result = run_scenario(scenario, out_dir=bags_dir, domain_id=domain_id,
+                                  params_file=params_file)
+        except DomainInUseError as error:
+            print(f'demo: error: {error}', file=sys.stderr)
+            return 2
         print(f'[{i}/{len(names)}] {name}: {result.steps} steps in {result.wall_seconds:.1f} s '
               f'wall -> {result.bag}', flush=True)
         bags.append(result.bag)

@@ -18,11 +18,10 @@ import tempfile
 import time
 from typing import Mapping, Optional, Sequence
 
-from msbs_core.environment import apply_ros_defaults, DEFAULT_DOMAIN_ID
+from msbs_core.environment import apply_ros_defaults
 import yaml
 
 __all__ = [
-    'DEFAULT_DOMAIN_ID',
     'ExecutableNotFoundError',
     'NodeProcess',
     'find_executable',
@@ -81,8 +80,9 @@ def ros_environment(domain_id: Optional[int] = None,
     Return an environment for a ROS 2 process of the project.
 
     A copy of ``base`` (default ``os.environ``) completed by
-    :func:`msbs_core.environment.apply_ros_defaults`: discovery confined to this host and a domain
-    id unless the caller set them; ``domain_id`` forces the domain.
+    :func:`msbs_core.environment.apply_ros_defaults`: discovery confined to this host unless the
+    caller set a range; ``domain_id`` sets the domain (else the caller's ``ROS_DOMAIN_ID``, 0
+    when unset).
     """
     env = apply_ros_defaults(dict(os.environ if base is None else base), domain_id)
     env.setdefault('PYTHONUNBUFFERED', '1')

@@ -9,6 +9,11 @@ its bag reproduce exactly. A segment with ``reset: true`` restarts plant, sensor
 from their initial conditions at that step (simulated time continues: the plant's ``start_step``
 parameter) while the recorder keeps recording into the same bag.
 
+A run uses its own ROS domain (:mod:`msbs_bringup.domain`): the one named with ``--domain-id``
+(or ``MSBS_ROS_DOMAIN_ID``), or else a free private one; it is printed at the start. Before
+starting a node, the runner looks for msbs nodes already in that domain and refuses to run
+beside them (:class:`msbs_bringup.domain.DomainInUseError` names them).
+
 Usage::
 
     run_scenarios [--scenarios FILE] [--only NAME ...] [--out results/bags] [--domain-id N]
@@ -20,7 +25,6 @@ import argparse
 import dataclasses
 import json
 import math
-import os
 from pathlib import Path
 import shutil
 import sys
@@ -28,11 +32,19 @@ import threading
 import time
 from typing import Dict, Mapping, Optional
 
+from msbs_bringup.domain import (
+    choose_domain,
+    DomainInUseError,
+    foreign_msbs_nodes,
+    graph_nodes,
+    requested_domain,
+)
 from msbs_bringup.processes import install_base, NodeProcess, ros_environment, start_node
 from msbs_bringup.provenance import git_commit_of
 from msbs_bringup.scenario import load_scenarios, Scenario
 
-__all__ = ['RunResult', 'ScenarioRunner', 'main', 'run_scenario']
+__all__ = ['RunResult', 'ScenarioRunError', 'ScenarioRunner', 'main', 'resolve_domain',
+           'run_scenario']
 
 #: Node names: the executables' own defaults, so ``ros2 param set /controller_node strategy ...``
 #: addresses a node of a scenario run exactly as one started with ``ros2 run``.
@@ -222,6 +234,12 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
              'start': step * dt, 'duration': seg.duration}
             for step, kind, seg in points if kind == 'segment']
     runner = ScenarioRunner(domain_id)
+    foreign = foreign_msbs_nodes(graph_nodes(runner.node))
+    if foreign:
+        runner.close()
+        raise DomainInUseError(
+            f'ROS domain {domain_id} already has msbs nodes: {", ".join(foreign)}; the run '
+            'would drive them. Stop them or run in another domain (--domain-id N)')
     procs: Dict[str, NodeProcess] = {}
     started = time.monotonic()
 
@@ -290,7 +308,7 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
         time.sleep(0.5)
         stop_loop_nodes()
         code = procs.pop('recorder').stop(timeout=30.0)
-        if code not in (0, -2, 130):
+        if code != 0:
             raise ScenarioRunError(f'recorder exited with {code}')
     finally:
         for proc in list(procs.values()):
@@ -301,6 +319,23 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
                      simulated_seconds=total_steps * dt, wall_seconds=wall)
 
 
+def resolve_domain(explicit: Optional[int] = None, *, say=print) -> int:
+    """
+    Return the ROS domain of a run and print it: named (checked for msbs nodes) or private.
+
+    Raises
+    ------
+    DomainInUseError
+        The named domain holds msbs nodes, or no private domain is free.
+
+    """
+    named = requested_domain(explicit)
+    domain_id = choose_domain(named)
+    how = 'named' if named is not None else 'private, chosen free'
+    say(f'ROS domain {domain_id} ({how}; to watch the run: export ROS_DOMAIN_ID={domain_id})')
+    return domain_id
+
+
 def main(argv=None) -> int:
     """Run the scenarios named on the command line (all by default)."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
@@ -308,9 +343,9 @@ def main(argv=None) -> int:
     parser.add_argument('--only', nargs='*', default=None, help='scenario names to run')
     parser.add_argument('--out', type=Path, default=Path('results/bags'), help='bag directory')
     parser.add_argument('--params-file', default=None, help='physical parameter YAML')
-    parser.add_argument('--domain-id', type=int,
-                        default=int(os.environ.get('ROS_DOMAIN_ID',
-                                                   os.environ.get('MSBS_ROS_DOMAIN_ID', 42))))
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help='ROS domain of the run (default: MSBS_ROS_DOMAIN_ID, else a free '
+                             'private one)')
     args = parser.parse_args(argv)
     scenarios = load_scenarios(args.scenarios)
     names = args.only or list(scenarios)
@@ -319,13 +354,22 @@ def main(argv=None) -> int:
         print(f'unknown scenario(s): {", ".join(unknown)}; known: {", ".join(scenarios)}',
               file=sys.stderr)
         return 2
+    try:
+        domain_id = resolve_domain(args.domain_id)
+    except DomainInUseError as error:
+        print(f'run_scenarios: error: {error}', file=sys.stderr)
+        return 2
     for i, name in enumerate(names, 1):
         scenario = scenarios[name]
         print(f'[{i}/{len(names)}] {name}: {scenario.title} ({scenario.duration:.1f} s simulated)',
               flush=True)
-        result = run_scenario(scenario, out_dir=args.out, domain_id=args.domain_id,
-                              params_file=args.params_file,
-                              progress=lambda line: print(line, flush=True))
+        try:
+            result = run_scenario(scenario, out_dir=args.out, domain_id=domain_id,
+                                  params_file=args.params_file,
+                                  progress=lambda line: print(line, flush=True))
+        except DomainInUseError as error:
+            print(f'run_scenarios: error: {error}', file=sys.stderr)
+            return 2
         rtf = result.simulated_seconds / result.wall_seconds if result.wall_seconds else math.nan
         print(f'[{i}/{len(names)}] {name}: {result.steps} steps in {result.wall_seconds:.1f} s '
               f'wall (real-time factor {rtf:.2f}) -> {result.bag}', flush=True)

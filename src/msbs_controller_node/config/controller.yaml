@@ -2,7 +2,7 @@
 # The gain values equal msbs_core.control.gains.default_gains() (tested).
 controller_node:
   ros__parameters:
-    strategy: pid                  # pid | feedback_decoupling | geometric
+    strategy: geometric            # pid | feedback_decoupling | geometric
     params_file: ''                # '' = msbs_core package default (read-only)
     setpoint.front: 0.0            # target height of the front end z_e1 [m]
     setpoint.rear: 0.0             # target height of the rear end z_e5 [m]

@@ -33,7 +33,7 @@ from rcl_interfaces.msg import (
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-__all__ = ['ControllerNode', 'main']
+__all__ = ['ControllerNode', 'DEFAULT_STRATEGY', 'main']
 
 MISMATCH_NAMES = ('mass', 'inertia', 'stiffness', 'current_gain', 'resistance', 'inductance')
 GAIN_GROUPS = ('pid', 'geometric', 'feedback_decoupling', 'current_loop')
@@ -56,6 +56,11 @@ def _float_descriptor(description, lo, hi, *, read_only=False):
     return ParameterDescriptor(
         type=ParameterType.PARAMETER_DOUBLE, description=description, read_only=read_only,
         floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)])
+
+
+#: Strategy of a controller started without ``strategy`` (``ros2 run``), the launch file's too:
+#: geometric holds the model still; the per-end pid sits in its limit cycle (docs/control.md).
+DEFAULT_STRATEGY = 'geometric'
 
 
 def _finite(value) -> float:
@@ -83,7 +88,7 @@ class ControllerNode(Node):
         self.declare_parameter('params_file', '', ParameterDescriptor(
             type=ParameterType.PARAMETER_STRING, read_only=True,
             description='parameter YAML of the controller model (empty: package default)'))
-        self.declare_parameter('strategy', 'pid', ParameterDescriptor(
+        self.declare_parameter('strategy', DEFAULT_STRATEGY, ParameterDescriptor(
             type=ParameterType.PARAMETER_STRING,
             description='control strategy: ' + ' | '.join(STRATEGIES)))
         for name in MISMATCH_NAMES:
@@ -208,10 +213,15 @@ class ControllerNode(Node):
                     ctrl.set_gains(group, **getattr(gains, group).__dict__)
             self.get_logger().info(f'gains updated: {sorted(names)}')
         if names & {'setpoint.front', 'setpoint.rear'}:
+            front, rear = self._value('setpoint.front'), self._value('setpoint.rear')
             try:
-                ctrl.set_setpoints(self._value('setpoint.front'), self._value('setpoint.rear'))
+                ctrl.set_setpoints(front, rear)
             except SetpointError as error:
                 self.get_logger().error(f'setpoints not applied: {error}')
+            else:
+                self.get_logger().info(
+                    f'setpoints: front {front * 1e3:+.3f} mm, rear {rear * 1e3:+.3f} mm '
+                    f'(t = {self._last_stamp:.6f} s)')
         if 'max_measurement_age' in names:
             ctrl.set_max_measurement_age(self._value('max_measurement_age'))
         if 'strategy' in names:

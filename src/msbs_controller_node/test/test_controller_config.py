@@ -22,3 +22,17 @@ def test_controller_yaml_names_only_known_parameters():
             'mass', 'inertia', 'stiffness', 'current_gain', 'resistance', 'inductance')}
     assert set(values) <= known
     assert values['strategy'] in ('pid', 'feedback_decoupling', 'geometric')
+
+
+def test_ros_run_the_parameter_file_and_the_launch_file_start_the_same_strategy():
+    import ast
+    from msbs_controller_node.controller_node import DEFAULT_STRATEGY
+    values = yaml.safe_load(CONFIG.read_text())['controller_node']['ros__parameters']
+    launch = Path(__file__).resolve().parents[2] / 'msbs_bringup' / 'launch' / \
+        'msbs_graph.launch.py'
+    defaults = {}
+    for call in ast.walk(ast.parse(launch.read_text())):
+        if isinstance(call, ast.Call) and getattr(call.func, 'id', '') == 'DeclareLaunchArgument':
+            keywords = {k.arg: k.value for k in call.keywords}
+            defaults[call.args[0].value] = keywords['default_value'].value
+    assert values['strategy'] == DEFAULT_STRATEGY == defaults['strategy'] == 'geometric'

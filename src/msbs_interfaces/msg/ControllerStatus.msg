@@ -15,11 +15,13 @@ uint32 switch_count
 # names of the error coordinates of the active strategy, e.g. ["e_front", "e_rear"] for pid,
 # ["e_zc", "e_theta"] for geometric (Eq. 37)
 string[] error_names
-# errors (measured minus reference) in the strategy's own coordinates, units in error_units
+# errors (measured minus reference) in the strategy's own coordinates, units in error_units;
+# 0.0 where an error is not defined (fail-safe)
 float64[] errors
 # units of each entry of errors, e.g. ["m", "m"] or ["m", "rad"]
 string[] error_units
-# current demands to the inner current loop [A]; NaN when the strategy commands voltage directly
+# current demands to the inner current loop [A]; 0.0 when the strategy commands voltage directly
+# (feedback_decoupling): no NaN leaves the node
 float64 current_demand_front
 float64 current_demand_rear
 # voltage commands published with this status, after limits [V]

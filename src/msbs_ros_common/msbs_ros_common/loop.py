@@ -106,9 +106,10 @@ class LoopTick:
 
 
 def spin_loop(node: Node, loop_inputs: Sequence[LoopInput], *,
-              tick: Optional[LoopTick] = None, service_period: float = 0.005) -> None:
+              tick: Optional[LoopTick] = None, service_period: float = 0.005,
+              should_stop: Callable[[], bool] = lambda: False) -> None:
     """
-    Serve ``loop_inputs`` (and ``tick``) in this thread until the context shuts down.
+    Serve ``loop_inputs`` (and ``tick``) in this thread until the context shuts down or stop.
 
     Parameters
     ----------
@@ -119,12 +120,16 @@ def spin_loop(node: Node, loop_inputs: Sequence[LoopInput], *,
     tick : LoopTick, optional
         Periodic function (real-time stepping).
     service_period : float
-        Longest time between two services of the executor [s].
+        Longest time between two services of the executor [s]; also the longest wait, so a
+        stop request is seen within this time.
+    should_stop : callable
+        Asked between two callbacks; true ends the loop (a
+        :class:`msbs_ros_common.shutdown.StopRequest`).
 
     Raises
     ------
     KeyboardInterrupt
-        On SIGINT (rclpy's signal handler wakes the wait), as ``rclpy.spin`` does.
+        On SIGINT when rclpy's own signal handlers are installed, as ``rclpy.spin`` does.
 
     """
     context = node.context
@@ -138,7 +143,7 @@ def spin_loop(node: Node, loop_inputs: Sequence[LoopInput], *,
     next_service = clock() + service_period
     next_tick = clock() + tick.period if tick is not None else None
     try:
-        while context.ok():
+        while context.ok() and not should_stop():
             took = False
             for loop_input in inputs:
                 message = loop_input.take()

@@ -2,29 +2,81 @@
 
 from typing import Callable, Optional, Sequence, Tuple, Type
 
-from msbs_core.environment import apply_ros_defaults
+from msbs_core.environment import apply_ros_defaults, describe_ros_environment
 from msbs_ros_common.loop import spin_loop
 from msbs_ros_common.priority import apply_realtime_priority
+from msbs_ros_common.shutdown import process_stop_request, StopRequest
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.duration import Duration
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
-__all__ = ['run_node']
+__all__ = ['FLUSH_TIMEOUT', 'SPIN_PERIOD', 'flush_publishers', 'run_node', 'serve']
+
+#: Longest wait of the executor between two looks at the stop request [s].
+SPIN_PERIOD = 0.05
+#: Longest wait at shutdown for the matched reliable readers (the recorder) to acknowledge
+#: every message already published [s].
+FLUSH_TIMEOUT = 2.0
+
+
+def serve(node: Node, stop: StopRequest) -> None:
+    """
+    Serve ``node`` in this thread until ``stop`` is requested or its context shuts down.
+
+    A node with a ``loop_inputs`` attribute (list of :class:`msbs_ros_common.loop.LoopInput`,
+    and optionally a ``loop_tick``) is served by :func:`msbs_ros_common.loop.spin_loop`, any
+    other by a ``SingleThreadedExecutor`` woken at least every :data:`SPIN_PERIOD`.
+    """
+    loop_inputs = getattr(node, 'loop_inputs', None)
+    if loop_inputs:
+        spin_loop(node, loop_inputs, tick=getattr(node, 'loop_tick', None),
+                  should_stop=lambda: stop.requested)
+        return
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while node.context.ok() and not stop.requested:
+            executor.spin_once(timeout_sec=SPIN_PERIOD)
+    finally:
+        executor.remove_node(node)
+        executor.shutdown(timeout_sec=0)
+
+
+def flush_publishers(node: Node, timeout: float = FLUSH_TIMEOUT) -> bool:
+    """
+    Wait until every message ``node`` published is acknowledged by its reliable readers.
+
+    A process that exits with messages still in its writers' histories loses them for a
+    reader that had not taken them yet (the recorder, a step behind under load). Returns False
+    when ``timeout`` [s] ran out first (a reader died without unmatching).
+    """
+    deadline = Duration(seconds=timeout)
+    return all([publisher.wait_for_all_acked(deadline) for publisher in node.publishers])
 
 
 def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, *,
              name: str = 'msbs', stop_on: Tuple[Type[BaseException], ...] = (),
              fatal: Tuple[Type[BaseException], ...] = ()) -> int:
     """
-    Create the node, spin it until shutdown, then destroy it.
+    Create the node, serve it until a stop is asked for, then shut down cleanly.
 
-    Discovery is confined to this host and a domain id is chosen unless the environment says
-    otherwise (:func:`msbs_core.environment.apply_ros_defaults`), before ``rclpy.init``. A node
-    with a ``loop_inputs`` attribute (list of :class:`msbs_ros_common.loop.LoopInput`, and
-    optionally a ``loop_tick``) is served by :func:`msbs_ros_common.loop.spin_loop`, any other by
-    ``rclpy.spin``. A node that declares ``realtime_priority``
-    (:mod:`msbs_ros_common.priority`) gets it applied to its process before it spins.
+    SIGINT and SIGTERM are taken over by the process's
+    :class:`msbs_ros_common.shutdown.StopRequest` (if the console script has not done so before
+    the imports) and rclpy is started without signal handlers: a signal ends the serving loop
+    between two callbacks, never inside one, and signals during the cleanup are ignored. The
+    cleanup flushes the node's publishers (:func:`flush_publishers`), destroys the node (the
+    recorder closes its bag there) and shuts the context down. The exit code is 0 for a stop by
+    signal or by ``stop_on``.
+
+    Discovery is confined to this host unless the environment says otherwise
+    (:func:`msbs_core.environment.apply_ros_defaults`); the domain is the caller's
+    ``ROS_DOMAIN_ID`` (0 when unset), as for any ROS 2 node. One log line at start-up names
+    both. A node that declares ``realtime_priority`` (:mod:`msbs_ros_common.priority`) gets it
+    applied to its process before it is served.
 
     Parameters
     ----------
@@ -37,7 +89,8 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
     stop_on : tuple of exception types
         Raised from a callback to end the node normally (e.g. a recording that is complete).
     fatal : tuple of exception types
-        Configuration errors: logged as fatal, exit code 1.
+        Configuration errors: logged as one fatal line, exit code 1. A parameter value
+        refused at declaration (``rclpy.exceptions.ParameterException``) always is.
 
     Returns
     -------
@@ -45,26 +98,33 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
         Exit code: 0, or 1 after a fatal configuration error.
 
     """
-    apply_ros_defaults()
-    rclpy.init(args=args)
+    stop = process_stop_request()
+    environment = apply_ros_defaults()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
+    code = 0
     try:
         node = factory()
+        node.get_logger().info(describe_ros_environment(environment))
         apply_realtime_priority(node)
-        loop_inputs = getattr(node, 'loop_inputs', None)
-        if not loop_inputs:
-            rclpy.spin(node)
-        else:
-            spin_loop(node, loop_inputs, tick=getattr(node, 'loop_tick', None))
+        serve(node, stop)
     except (KeyboardInterrupt, ExternalShutdownException) + tuple(stop_on):
         pass
-    except tuple(fatal) as error:
+    except (ParameterException,) + tuple(fatal) as error:
         get_logger(name).fatal(f'{type(error).__name__}: {error}')
-        return 1
+        code = 1
     finally:
         if node is not None:
+            if node.context.ok() and not flush_publishers(node):
+                node.get_logger().warn(
+                    f'a reader did not acknowledge every message within {FLUSH_TIMEOUT} s')
             node.destroy_node()
             for loop_input in getattr(node, 'loop_inputs', None) or ():
                 loop_input.destroy()
+        if len(stop.signals) > 1:
+            get_logger(name).info(
+                f'stopped on {stop.first_signal()}; {len(stop.signals) - 1} further '
+                'signal(s) during shutdown ignored')
         rclpy.try_shutdown()
-    return 0
+        stop.ignore_from_now()
+    return code

@@ -1,0 +1,7 @@
+"""Console script ``controller_node``: stop signals taken over before the node's imports."""
+
+from msbs_ros_common.shutdown import deferred_main
+
+__all__ = ['main']
+
+main = deferred_main('msbs_controller_node.controller_node')
