@@ -9,7 +9,7 @@ trial is stopped while the loop steps; the kinds and first nodes rotate. Checks 
 
 * every node exits with 0 and its log holds no ``Traceback``;
 * the bag has ``metadata.yaml``, its MCAP has the end record (mcap's reader reads the summary)
-  and ``msbs_analysis.run.load_run`` (what ``msbs_analyse`` reads) loads it;
+  and ``msbs_analysis.run.load_run`` loads it; at the end ``msbs_analyse`` reads every bag;
 * per topic, the count in metadata.yaml equals the messages in the MCAP and the recorder's own
   closing line; on every loop topic the steps run from 0 without a gap (the lockstep plant
   offers the measurement of a step again while its command is overdue, so that topic may
@@ -31,6 +31,7 @@ import time
 
 from fault_tools import EXECUTABLES, Graph, IDEAL_SENSOR, next_domain_id, Probe, wait_until
 from mcap.reader import make_reader
+from msbs_bringup.processes import find_executable
 from msbs_analysis.run import load_run
 import pytest
 from rclpy.qos import qos_profile_sensor_data
@@ -157,6 +158,13 @@ def _trials(tmp_path, count):
         summary.append({'kind': kind, 'first': first,
                         'truth': counts.get('/msbs/plant/truth', 0)})
     print(json.dumps(summary))
+    # every bag through the analysis command itself, as a user would read them
+    analyse = find_executable('msbs_analysis', 'msbs_analyse')
+    bags = [str(tmp_path / f'bag{index}') for index in range(count)]
+    done = subprocess.run([str(analyse), *bags, '--out', str(tmp_path / 'analysis'),
+                           '--no-plots'], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    assert 'Traceback' not in done.stderr and (tmp_path / 'analysis' / 'report.md').is_file()
 
 
 @pytest.mark.graph

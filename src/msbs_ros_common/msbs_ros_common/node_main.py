@@ -1,5 +1,6 @@
 """The ``main()`` of every msbs node, as in ros2/demos ``demo_nodes_py/topics/talker.py``."""
 
+import time
 from typing import Callable, Optional, Sequence, Tuple, Type
 
 from msbs_core.environment import apply_ros_defaults, describe_ros_environment
@@ -51,11 +52,16 @@ def flush_publishers(node: Node, timeout: float = FLUSH_TIMEOUT) -> bool:
     Wait until every message ``node`` published is acknowledged by its reliable readers.
 
     A process that exits with messages still in its writers' histories loses them for a
-    reader that had not taken them yet (the recorder, a step behind under load). Returns False
-    when ``timeout`` [s] ran out first (a reader died without unmatching).
+    reader that had not taken them yet (the recorder, a step behind under load). ``timeout`` [s]
+    bounds the whole wait; returns False when it ran out first (a reader died without
+    unmatching: it stays matched until its participant lease expires).
     """
-    deadline = Duration(seconds=timeout)
-    return all([publisher.wait_for_all_acked(deadline) for publisher in node.publishers])
+    deadline = time.monotonic() + timeout
+    acknowledged = True
+    for publisher in list(node.publishers):
+        left = max(deadline - time.monotonic(), 0.0)
+        acknowledged = publisher.wait_for_all_acked(Duration(seconds=left)) and acknowledged
+    return acknowledged
 
 
 def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, *,
