@@ -230,9 +230,52 @@ def load_errors(estimate: LoadEstimate, true_lift, true_moment, *, mask=None) ->
                       int(e_l.size))
 
 
+def _pair_g_array(fm, pair: str, z_end: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """
+    Return G of a coil pair (``msbs_core.physics.pair_g``, Eq. 6/9/10) on arrays of poses.
+
+    The same sum as the kernel ``pair_field``, in numpy on whole arrays: the dipole field of
+    Eq. 6 is the kernel ``dipole_field`` itself (its interpreted source, elementwise on
+    arrays), the gaps floored at ``MIN_DISTANCE`` as there. Samples with a non-finite height
+    or pitch (invalid sensor readings) give NaN without evaluating the field.
+
+    Parameters
+    ----------
+    fm : msbs_core.physics.FastModel
+        The parameter set as floats.
+    pair : {'front', 'rear'}
+        Coil pair.
+    z_end, theta : numpy.ndarray, shape (n,)
+        Height of the pair's end [m] and pitch [rad].
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        G [1/m^3], oriented so that positive pair current lifts.
+
+    """
+    from msbs_core.jit import python_source
+    from msbs_core.physics import MIN_DISTANCE, dipole_field
+
+    field = python_source(dipole_field)
+    x_coil, sign = (fm.x_f, 1.0) if pair == 'front' else (fm.x_r, -1.0)
+    out = np.full(np.shape(z_end), np.nan)
+    ok = np.isfinite(z_end) & np.isfinite(theta)
+    z, hc = z_end[ok], fm.half * np.cos(theta[ok])
+    dxa = hc - x_coil
+    dxb = -hc - x_coil
+    d_u = np.maximum(fm.gap_u - z, MIN_DISTANCE)
+    d_l = np.maximum(fm.gap_l + z, MIN_DISTANCE)
+    out[ok] = sign * ((field(dxa, d_u) - field(dxb, d_u)) + (field(dxa, d_l) - field(dxb, d_l)))
+    return out
+
+
 def core_force_function(params) -> ForceFunction:
     """
     Return the force law of ``msbs_core.physics`` (Eq. 6/9/10) as a vectorised force function.
+
+    Evaluated in numpy on whole arrays (no Python loop over the samples); equal to the scalar
+    ``msbs_core.physics.pair_g`` at every pose.
 
     Parameters
     ----------
@@ -242,22 +285,23 @@ def core_force_function(params) -> ForceFunction:
     Returns
     -------
     callable
-        ``(z_front, z_rear, i_front, i_rear) -> (F_f, F_b)`` [N]; pitch from Eq. 13.
+        ``(z_front, z_rear, i_front, i_rear) -> (F_f, F_b)`` [N]; pitch from Eq. 13. NaN where
+        a position is NaN.
 
     """
-    from msbs_core.physics import pair_g  # ROS-free; imported lazily
+    from msbs_core.physics import fast_model  # ROS-free; imported lazily
 
-    k_m = params.coils.k_m
+    fm = fast_model(params)
     length = params.model.magnet_length
-    g_front = np.vectorize(lambda z, th: pair_g(params, 'front', z, th), otypes=[float])
-    g_rear = np.vectorize(lambda z, th: pair_g(params, 'rear', z, th), otypes=[float])
 
     def force(z_front, z_rear, i_front, i_rear):
         z_front = np.asarray(z_front, dtype=float)
         z_rear = np.asarray(z_rear, dtype=float)
         theta = np.arcsin(np.clip((z_front - z_rear) / length, -1.0, 1.0))
-        return (k_m * np.asarray(i_front, dtype=float) * g_front(z_front, theta),
-                k_m * np.asarray(i_rear, dtype=float) * g_rear(z_rear, theta))
+        return (fm.k_m * np.asarray(i_front, dtype=float) * _pair_g_array(fm, 'front', z_front,
+                                                                          theta),
+                fm.k_m * np.asarray(i_rear, dtype=float) * _pair_g_array(fm, 'rear', z_rear,
+                                                                         theta))
 
     return force
 

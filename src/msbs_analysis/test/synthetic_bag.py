@@ -55,8 +55,13 @@ def signals():
     return t, z_front, z_rear, pitch, strategy
 
 
-def write_synthetic_bag(path, *, scenario='synthetic', drop_status=False):
-    """Write the synthetic run to the bag directory ``path``; return its Path."""
+def write_synthetic_bag(path, *, scenario='synthetic', drop_status=False, invalid_every=0):
+    """
+    Write the synthetic run to the bag directory ``path``; return its Path.
+
+    ``invalid_every`` > 0: every that many steps the measurement reports an invalid front
+    height (``z_front`` NaN, ``z_front_valid`` false), as the sensor does for a lost line.
+    """
     store = typestore()
     types = store.types
     t, z_front, z_rear, pitch, strategy = signals()
@@ -95,9 +100,11 @@ def write_synthetic_bag(path, *, scenario='synthetic', drop_status=False):
                 current_limited_front=False, current_limited_rear=False, commands_missed=0,
                 commands_rejected=0, failsafe_active=False, command_step=max(k - 1, 0),
                 command_latency=2.0e-4, late_ticks=0)
+            lost = bool(invalid_every) and k % invalid_every == invalid_every - 1
             meas = types['msbs_interfaces/msg/Measurement'](
-                header=header, step=k, z_front=z_front[k], z_rear=z_rear[k],
-                current_front=current_f, current_rear=current_r, z_front_valid=True,
+                header=header, step=k, z_front=float('nan') if lost else z_front[k],
+                z_rear=z_rear[k], current_front=current_f, current_rear=current_r,
+                z_front_valid=not lost,
                 z_rear_valid=True, current_front_valid=True, current_rear_valid=True)
             cmd = types['msbs_interfaces/msg/VoltageCommand'](
                 header=header, step=k, voltage_front=volt_f, voltage_rear=volt_r)

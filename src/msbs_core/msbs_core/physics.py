@@ -106,22 +106,24 @@ def dipole_field(dx, dz):
     """
     Return the normalised vertical field of a vertical dipole, b = 3 dz^2/r^5 - 1/r^3 (Eq. 6).
 
-    Computed as (3 dz^2/r^2 - 1) / r^3.
+    Computed as (3 dz^2/r^2 - 1) / r^3. Its Python source (:func:`msbs_core.jit.python_source`)
+    also works elementwise on numpy arrays (``np.sqrt``, the same correctly rounded square root
+    as ``math.sqrt``).
 
     Parameters
     ----------
-    dx, dz : float
+    dx, dz : float or numpy.ndarray
         Horizontal and vertical offset of the field point from the dipole [m].
 
     Returns
     -------
-    float
+    float or numpy.ndarray
         b [1/m^3].
 
     """
     dz2 = dz * dz
     r2 = dx * dx + dz2
-    r3 = r2 * math.sqrt(r2)
+    r3 = r2 * np.sqrt(r2)
     return (3.0 * dz2 / r2 - 1.0) / r3
 
 
