@@ -11,7 +11,8 @@ help:
 	@echo "make setup   create .venv, install ROS 2 Jazzy wheels + deps (pinned), colcon build"
 	@echo "make test    run the whole test suite (unit, node, graph, linters)"
 	@echo "make demo    run all scenarios through the ROS graph, analyse the bags, write results/report.md"
-	@echo "make bench   run the benchmarks (quick mode: make bench BENCH_ARGS=--quick)"
+	@echo "make bench   run the benchmarks: results/performance.json + .md, the README's table"
+	@echo "             (quick mode: make bench BENCH_ARGS=--quick)"
 	@echo "make clean   remove build/, install/ and results/ (keeps .venv)"
 
 setup:
@@ -26,8 +27,9 @@ demo: setup
 lint: setup
 	@$(ENV) python -m pytest -m linter $(PYTEST_ARGS)
 
+# The README's Performance table is the block that --update-readme rewrites from the run.
 bench: setup
-	@$(ENV) python benchmarks/run_all.py $(BENCH_ARGS)
+	@$(ENV) python benchmarks/run_all.py --update-readme README.md $(BENCH_ARGS)
 
 clean:
 	rm -rf build install log results

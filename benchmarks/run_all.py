@@ -1,11 +1,17 @@
 """
-Every performance figure of msbs in one command (issue 7, docs/performance.md).
+Every performance figure of msbs in one command (``make bench``; docs/performance.md).
 
 Run from the repository root in the workspace shell (``source scripts/env.sh``)::
 
-    python benchmarks/run_all.py --quick            # about 2 minutes
-    python benchmarks/run_all.py                    # full mode, about 30 minutes
+    python benchmarks/run_all.py --quick            # about 3 minutes
+    python benchmarks/run_all.py                    # full mode, about 45 minutes
     python benchmarks/run_all.py --only offline analysis --json results/perf.json
+
+It prints the full table, writes every raw figure to ``--json`` (default
+``results/performance.json``) and both tables (benchmarks/performance_table.py) to the Markdown
+file beside it (``--markdown``, default the JSON's name with ``.md``); with ``--update-readme
+README.md`` (what ``make bench`` passes) it also rewrites the README's generated block with
+the short table.
 
 Sections (``--only``):
 
@@ -63,6 +69,8 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+
+from performance_table import format_rows, full_markdown, table_rows, update_readme  # noqa: E402
 
 SECTIONS = ('lockstep', 'realtime', 'offline', 'analysis', 'memory')
 CLK_TCK = os.sysconf('SC_CLK_TCK')
@@ -638,191 +646,16 @@ def bench_memory(cfg, *, domain_base: int, out_dir: Path, keep_bag: bool):
                 load_average_end=load_average()), run['bag']
 
 
-# ---------------------------------------------------------------------------- report
-def _fmt(value, unit):
-    if value is None:
-        return '-'
-    if unit == 'ms':
-        return f'{value * 1e3:.3f}'
-    if unit == '%':
-        return f'{value * 100:.2f}'
-    if isinstance(value, float):
-        return f'{value:.3g}' if abs(value) < 1e4 else f'{value:.0f}'
-    return str(value)
-
-
-def table_rows(results):
-    """Return (section, figure, value, unit, target, met) rows of the figures."""
-    rows = []
-
-    def add(section, figure, value, unit, target=None, met=None):
-        rows.append((section, figure, value, unit, target, met))
-    if 'lockstep' in results:
-        r = results['lockstep']
-        g, f = r['graph'], r['floor']
-        add('a lockstep', f'graph wall per step ({g["duration"]:.0f} s, recording)',
-            g['wall_per_step_s'], 'ms')
-        add('a lockstep', 'graph real-time factor', g['real_time_factor'], '-', '>= 1.0',
-            g['real_time_factor'] >= 1.0)
-        b = r['graph_without_recorder']
-        add('a lockstep', 'graph wall per step without recorder', b['wall_per_step_s'], 'ms')
-        add('a lockstep', 'graph real-time factor without recorder', b['real_time_factor'],
-            '-', '>= 1.0', b['real_time_factor'] >= 1.0)
-        if r.get('graph_fifo'):
-            q = r['graph_fifo']
-            add('a lockstep', f'graph wall per step, recording, loop under SCHED_FIFO '
-                f'{q["realtime_priority"]} (recorder {q["realtime_priority"] - 10})',
-                q['wall_per_step_s'], 'ms')
-            add('a lockstep', 'graph real-time factor, recording, SCHED_FIFO',
-                q['real_time_factor'], '-', '>= 1.0', q['real_time_factor'] >= 1.0)
-            add('a lockstep', 'ratio graph (recording, SCHED_FIFO) / floor',
-                r['ratio_to_floor_fifo'], '-', '<= 1.5', r['ratio_to_floor_fifo'] <= 1.5)
-        add('a lockstep', 'relay floor wall per step', f['wall_per_step_s'], 'ms')
-        add('a lockstep', 'relay floor real-time factor', f['real_time_factor'], '-')
-        add('a lockstep', 'ratio graph / floor', r['ratio_to_floor'], '-', '<= 1.5',
-            r['ratio_to_floor'] <= 1.5)
-        add('a lockstep', 'ratio graph without recorder / floor',
-            r['ratio_to_floor_without_recorder'], '-', '<= 1.5',
-            r['ratio_to_floor_without_recorder'] <= 1.5)
-        if 'lean_floor' in r:
-            lean, tap = r['lean_floor'], r['lean_floor_with_tap']
-            add('a lockstep', 'lean relay floor wall per step (spin_loop relays)',
-                lean['wall_per_step_s'], 'ms')
-            add('a lockstep', 'lean relay floor real-time factor', lean['real_time_factor'], '-')
-            add('a lockstep', 'lean relay floor with recording tap, wall per step',
-                tap['wall_per_step_s'], 'ms')
-            add('a lockstep', 'ratio graph without recorder / lean floor',
-                r['ratio_to_lean_floor'], '-')
-            add('a lockstep', 'ratio graph with recorder / lean floor with tap',
-                r['ratio_to_lean_floor_with_tap'], '-')
-        for role, c in sorted(g['cpu_fraction'].items()):
-            add('a lockstep', f'CPU {role} (fraction of one core; CPU per step)',
-                f'{c:.2f} ({c * g["wall_per_step_s"] * 1e3:.3f} ms)', '-')
-    for key, label in (('realtime', 'b realtime'),
-                       ('realtime_fifo', 'b realtime, SCHED_FIFO'),
-                       ('realtime_fifo_1khz', 'b realtime 1 kHz, SCHED_FIFO')):
-        if key in results:
-            _realtime_rows(add, results[key], label)
-    if 'offline' in results:
-        r = results['offline']
-        for run, s in r['single_run'].items():
-            if s.get('engine', 'python') == 'compiled':
-                add('c offline', f'RTF one run, {run} ({s["duration"]} s)',
-                    s['real_time_factor'], '-', '>= 50', s['real_time_factor'] >= 50)
-            else:
-                add('c offline', f'RTF one run, {run} ({s["duration"]} s)',
-                    s['real_time_factor'], '-')
-        u = r['us_per_step']
-        add('c offline', 'plant step (RK4, 4 substeps)', u['plant'], 'us')
-        add('c offline', 'sensor sample', u['sensor'], 'us')
-        for strategy, c in u['controller'].items():
-            add('c offline', f'controller update, {strategy}', c, 'us')
-        b = r['batch']
-        add('c offline', f'batch {b["runs"]} runs x {b["duration"]} s, {b["workers"]} Dask '
-            'workers: simulated s per wall s', b['simulated_s_per_wall_s'], '-')
-        add('c offline', 'batch runs per wall s', b['runs_per_s'], '1/s')
-        if 'startup_s' in b:
-            add('c offline', 'batch: LocalCluster start (in the wall above)', b['startup_s'],
-                's')
-            add('c offline', f'batch after the start ({b["tasks"]} Dask tasks): simulated s '
-                'per wall s', b['simulated_s_per_wall_s_after_startup'], '-')
-        add('c offline', 'batch parallel speed-up (sum of run times / wall after the start)',
-            b['parallel_speedup'], '-')
-        p = r['python_control']
-        add('c offline', f'python-control input_output_response ({p["duration"]} s, RK45)',
-            p['python_control_wall'], 's')
-        add('c offline', 'core RK4 same continuous loop (numpy stages)', p['core_rk4_wall'],
-            's')
-        add('c offline', 'speed ratio python-control / core RK4', p['speed_ratio'], '-')
-        if 'compiled_rk4_wall' in p:
-            add('c offline', 'core RK4 same loop, compiled (kernels + compiled LQR law)',
-                p['compiled_rk4_wall'], 's')
-            add('c offline', 'speed ratio python-control / compiled core RK4',
-                p['compiled_speed_ratio'], '-')
-            add('c offline', 'max end difference, compiled core RK4 vs python-control',
-                p['max_end_difference_compiled_m'], 'm')
-            add('c offline', 'max state difference, compiled vs numpy-stage core RK4',
-                p['max_difference_compiled_vs_numpy_rk4'], '-')
-        add('c offline', 'vector-field evaluations python-control / core RK4',
-            f'{p["python_control_evaluations"]} / {p["core_rk4_evaluations"]}', '-')
-        add('c offline', 'max end-position difference over the run, core RK4 vs '
-            'python-control',
-            p['max_end_difference_m'], 'm')
-        add('c offline', 'speed ratio python-control / core sampled loop (Plant, ZOH)',
-            p['sampled_speed_ratio'], '-')
-        add('c offline', 'max end difference, sampled loop vs continuous',
-            p['max_end_difference_sampled_m'], 'm')
-    if 'analysis' in results:
-        r = results['analysis']
-        w, n = r['with_plots'], r['without_plots']
-        add('d analysis', f'bag size ({r.get("bag_seconds", "?")} s)', r['bag_mib'], 'MiB')
-        add('d analysis', 'load_run', w['load_run_s'], 's')
-        add('d analysis', 'run_metrics', w['run_metrics_s'], 's')
-        add('d analysis', 'write_report with plots', w['write_report_s'], 's')
-        add('d analysis', 'total with plots', w['total_s'], 's', '< 2 s', w['total_s'] < 2.0)
-        add('d analysis', 'total without plots', n['total_s'], 's', '< 2 s',
-            n['total_s'] < 2.0)
-        add('d analysis', 'peak RSS (with plots)', w['peak_rss_mib'], 'MiB')
-        add('d analysis', 'RSS after imports', w['rss_after_import_mib'], 'MiB')
-    if 'memory' in results:
-        r = results['memory']
-        add('e memory', f'run: {r["run"]["duration"]:.0f} s simulated, RTF',
-            r['run']['real_time_factor'], '-')
-        for role, m in sorted(r['rss'].items()):
-            add('e memory', f'{role} RSS start / end / peak',
-                f'{m["start_mib"]:.1f} / {m["end_mib"]:.1f} / {m["peak_mib"]:.1f}', 'MiB')
-            add('e memory', f'{role} RSS slope, whole run / second half',
-                f'{m["slope_mib_per_sim_min"]:.2f} / '
-                f'{m["second_half_slope_mib_per_sim_min"]:.2f}', 'MiB/sim-min', 'flat')
-    return rows
-
-
-def format_rows(rows) -> str:
-    """Return the rows as a Markdown table."""
-    lines = ['| section | figure | value | unit | target | met |', '|---|---|---|---|---|---|']
-    for section, figure, value, unit, target, met in rows:
-        shown = _fmt(value, unit)
-        unit_shown = {'%': '%', 'ms': 'ms'}.get(unit, unit)
-        if unit == 'us':
-            shown = f'{value:.0f}'
-        lines.append(f'| {section} | {figure} | {shown} | {unit_shown} | {target or ""} | '
-                     f'{"" if met is None else ("yes" if met else "NO")} |')
-    return '\n'.join(lines)
-
-
-def _realtime_rows(add, r, label):
-    """Add the table rows of one realtime run."""
-    if r.get('realtime_priority'):
-        add(label, 'realtime_priority of the loop nodes',
-            r['realtime_priority'], '-')
-    period = r.get('control_period', 5e-4)
-    add(label, f'plant tick rate ({r["duration"]:.0f} s wall)', r['tick_rate_hz'], 'Hz',
-        f'{1.0 / period:.0f}')
-    add(label, 'commands_missed (timeout 1 period)', r['missed_fraction'], '%', '< 1 %',
-        r['missed_fraction'] < 0.01)
-    add(label, 'late tick deadlines (made up)', r['late_ticks'] / max(r['plant_steps'], 1), '%')
-    add(label, f'command latency p50 (plant, {r["latency_samples"]} commands)',
-        r['latency_p50_s'], 'ms')
-    add(label, 'command latency p99 (plant)', r['latency_p99_s'], 'ms',
-        f'< {period * 1e3:g} ms', r['latency_p99_s'] < period)
-    add(label, 'command latency max (plant)', r['latency_max_s'], 'ms')
-    add(label, 'commands later than 1 period', r['latency_over_one_period_fraction'], '%')
-    for role, c in sorted(r['cpu_fraction'].items()):
-        add(label, f'CPU {role} (fraction of one core)', c, '-')
-    add(label, 'realtime RTF (plant steps x dt / wall)', r['real_time_factor'], '-')
-    if 'contact_fraction' in r:
-        add(label, 'truth samples in contact with a stop (model not held)',
-            r['contact_fraction'], '%')
-        add(label, 'largest |end height| over the run (stops at 15 mm)',
-            r['max_abs_end_height'] * 1e3, 'mm')
-
-
 def main(argv=None) -> int:
     """Run the sections, print the table and write the JSON."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--quick', action='store_true', help='short runs (CI)')
     parser.add_argument('--only', nargs='+', choices=SECTIONS, default=list(SECTIONS))
     parser.add_argument('--json', type=Path, default=Path('results/performance.json'))
+    parser.add_argument('--markdown', type=Path, default=None,
+                        help='both tables (default: the --json path with .md)')
+    parser.add_argument('--update-readme', type=Path, default=None, metavar='README',
+                        help="rewrite this file's generated block with the short table")
     parser.add_argument('--out', type=Path, default=None, help='bags and logs (default tmp)')
     parser.add_argument('--domain-base', type=int, default=101)
     parser.add_argument('--workers', type=int, default=2, help='Dask workers (offline)')
@@ -900,6 +733,13 @@ def main(argv=None) -> int:
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(results, indent=2, default=str))
     print(f'JSON: {args.json}')
+    markdown = args.markdown or args.json.with_suffix('.md')
+    markdown.parent.mkdir(parents=True, exist_ok=True)
+    markdown.write_text(full_markdown(json.loads(args.json.read_text())))
+    print(f'Markdown: {markdown}')
+    if args.update_readme:
+        update_readme(args.update_readme, json.loads(args.json.read_text()))
+        print(f'README block: {args.update_readme}')
     if args.out is None and not args.keep_bags:
         shutil.rmtree(out_dir, ignore_errors=True)
     return 0
