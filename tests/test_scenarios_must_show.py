@@ -1,5 +1,5 @@
 """
-Issue 6 "Must show", from bags recorded by the real graph.
+What the scenarios must show, from bags recorded by the real graph.
 
 Scenarios 1-4 of ``scenarios/scenarios.yaml`` run through the installed plant, sensor, controller
 and recorder executables in lockstep (as ``make demo`` runs them); every assertion reads the bag.

@@ -40,7 +40,7 @@ INVALID = [
     ('plant_node', 'variant', 3, 'wrong type'),
     ('plant_node', 'mode', 'realtime', 'read-only'),
     ('plant_node', 'start_step', 5, 'read-only'),
-    ('plant_node', 'params_file', '/tmp/x.yaml', 'read-only'),
+    ('plant_node', 'params_file', 'other_params.yaml', 'read-only'),
     ('plant_node', 'initial_pitch_deg', NAN, 'NaN'),
     ('plant_node', 'initial_pitch_deg', INF, '+inf'),
     ('plant_node', 'initial_z_cm', -INF, '-inf'),
@@ -88,7 +88,7 @@ INVALID = [
     ('controller_node', 'max_measurement_age', -1.0, 'negative'),
     ('controller_node', 'model_mismatch.mass', 2.0, 'read-only'),
     ('controller_node', 'estimator.latency_steps', 3, 'read-only'),
-    ('controller_node', 'params_file', '/tmp/x.yaml', 'read-only'),
+    ('controller_node', 'params_file', 'other_params.yaml', 'read-only'),
     ('controller_node', 'pid.anti_windup', 'sometimes', 'unknown anti-windup'),
     ('controller_node', 'realtime_priority', 'high', 'read-only, wrong type'),
     # recorder_node (every parameter is read-only)

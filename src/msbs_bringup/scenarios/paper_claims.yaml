@@ -1,6 +1,6 @@
 # The paper's claims, as data, beside which `make demo` puts the values measured from the bags.
-# `paper` is the value as printed; `min`/`max` are this project's acceptance bounds (issue 6,
-# "Must show"), not the paper's numbers; `note` says why the project differs where it does.
+# `paper` is the value as printed; `min`/`max` are this project's acceptance bounds (what the
+# scenarios must show, tests/test_scenarios_must_show.py), not the paper's numbers; `note` says why the project differs where it does.
 # Metric keys and units: docs/analysis.md. Segments are counted from 0 within a scenario.
 claims:
   # --- Section 4.1, linear model (scenario s1), Tables 2 and 3, Fig. 6-7 ---------------------

@@ -11,9 +11,13 @@ __all__ = ['install_base', 'sourced_env', 'TEST_DOMAIN_ID']
 TEST_DOMAIN_ID = '43'
 
 
+#: The repository's own install tree (src/msbs_bringup/test/ -> repository root).
+DEFAULT_INSTALL_BASE = Path(__file__).resolve().parents[3] / 'install'
+
+
 def install_base() -> Path:
-    """Return the install base under test (``MSBS_INSTALL_BASE``, default /work/main/install)."""
-    return Path(os.environ.get('MSBS_INSTALL_BASE', '/work/main/install'))
+    """Return the install base under test (``MSBS_INSTALL_BASE``, default the repo's install/)."""
+    return Path(os.environ.get('MSBS_INSTALL_BASE', DEFAULT_INSTALL_BASE))
 
 
 def sourced_env(base: Path) -> dict:

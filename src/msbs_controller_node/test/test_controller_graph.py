@@ -2,7 +2,7 @@
 Graph test: plant, sensor and controller in lockstep; live switch pid -> geometric; bogus name.
 
 The executables are taken from the install base in ``MSBS_INSTALL_BASE`` (default
-/work/main/install). ``controller_node`` must be installed; ``plant_node`` and ``sensor_node``
+the repository's ``install/``). ``controller_node`` must be installed; ``plant_node`` and ``sensor_node``
 are used when installed, otherwise a minimal stand-in inside this test plays both (the
 msbs_core plant and sensor model, publishing ``msbs/sensor/measurement`` and stepping on each
 command). The test process must run in a sourced environment (msbs_interfaces importable).
@@ -33,7 +33,8 @@ except ImportError as exc:  # pragma: no cover - environment without ROS
 
 from msbs_interfaces.msg import ControllerStatus, Measurement, VoltageCommand  # noqa: E402
 
-INSTALL_BASE = Path(os.environ.get('MSBS_INSTALL_BASE', '/work/main/install'))
+INSTALL_BASE = Path(os.environ.get('MSBS_INSTALL_BASE',
+                                   Path(__file__).resolve().parents[3] / 'install'))
 DOMAIN_ID = int(os.environ.get('MSBS_TEST_DOMAIN_ID', '33'))
 QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                  depth=100)

@@ -2,7 +2,7 @@
 Node test: the installed plant_node in lockstep with a scripted command publisher.
 
 The executable is taken from the install base in ``MSBS_INSTALL_BASE`` (default
-/work/main/install). The test process must run in a sourced environment (msbs_interfaces
+the repository's ``install/``). The test process must run in a sourced environment (msbs_interfaces
 importable); it only skips when rclpy itself cannot be imported.
 """
 
@@ -21,7 +21,8 @@ try:
 except ImportError as exc:  # pragma: no cover - environment without ROS
     pytest.skip(f'rclpy cannot be imported: {exc}', allow_module_level=True)
 
-INSTALL_BASE = Path(os.environ.get('MSBS_INSTALL_BASE', '/work/main/install'))
+INSTALL_BASE = Path(os.environ.get('MSBS_INSTALL_BASE',
+                                   Path(__file__).resolve().parents[3] / 'install'))
 EXECUTABLE = INSTALL_BASE / 'msbs_plant_node' / 'lib' / 'msbs_plant_node' / 'plant_node'
 DOMAIN_ID = int(os.environ.get('MSBS_TEST_DOMAIN_ID', '11'))
 PERIOD_NS = 500_000
@@ -43,7 +44,7 @@ def _stop(proc):
 
 @pytest.fixture
 def plant_process(tmp_path):
-    """Start the installed plant_node (lockstep) in its own session; stop it afterwards."""
+    """Start the installed plant_node (lockstep) in its own process group; stop it afterwards."""
     assert EXECUTABLE.is_file(), (
         f'plant_node executable not found at {EXECUTABLE}; build the workspace and set '
         'MSBS_INSTALL_BASE to its install base')

@@ -20,7 +20,8 @@ try:
 except ImportError as exc:  # pragma: no cover - environment without ROS
     pytest.skip(f'rclpy cannot be imported: {exc}', allow_module_level=True)
 
-INSTALL_BASE = Path(os.environ.get('MSBS_INSTALL_BASE', '/work/main/install'))
+INSTALL_BASE = Path(os.environ.get('MSBS_INSTALL_BASE',
+                                   Path(__file__).resolve().parents[3] / 'install'))
 EXECUTABLE = INSTALL_BASE / 'msbs_plant_node' / 'lib' / 'msbs_plant_node' / 'plant_node'
 DOMAIN_ID = int(os.environ.get('MSBS_TEST_DOMAIN_ID', '11')) + 2
 PERIOD_NS = 500_000

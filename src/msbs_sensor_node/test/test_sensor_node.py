@@ -2,7 +2,7 @@
 The installed sensor_node between a scripted publisher and a subscriber in this process.
 
 Needs the workspace environment (``source <install>/setup.bash``); the executable is taken
-from ``$MSBS_INSTALL_BASE`` (default /work/main/install). ROS domain ids 21 and 22.
+from ``$MSBS_INSTALL_BASE`` (default the repository's ``install/``). ROS domain ids 21 and 22.
 """
 
 import math
@@ -26,7 +26,8 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
 DT = 0.5e-3
-INSTALL_BASE = Path(os.environ.get('MSBS_INSTALL_BASE', '/work/main/install'))
+INSTALL_BASE = Path(os.environ.get('MSBS_INSTALL_BASE',
+                                   Path(__file__).resolve().parents[3] / 'install'))
 EXECUTABLE = INSTALL_BASE / 'msbs_sensor_node' / 'lib' / 'msbs_sensor_node' / 'sensor_node'
 PARAMS_FILE = INSTALL_BASE / 'msbs_sensor_node' / 'share' / 'msbs_sensor_node' / 'config' / \
     'sensor.yaml'
