@@ -25,9 +25,11 @@ def params():
 
 
 def _poses(params):
-    """Return end heights and currents over the stops' range, and a few invalid samples."""
+    """Return end heights over the stops' range and beyond the coil gaps, and currents."""
     z_min, z_max = params.stops.z_min, params.stops.z_max
     heights = np.linspace(z_min - 2e-3, z_max + 2e-3, 13)   # inside and slightly past the stops
+    # past a coil face: the coil distance is floored at MIN_DISTANCE there
+    heights = np.append(heights, [-params.coils.gap_lower - 5e-4, params.coils.gap_upper + 5e-4])
     z_front, z_rear = (a.ravel() for a in np.meshgrid(heights, heights))
     rng = np.random.default_rng(7)
     i_front = rng.uniform(-params.coils.i_max, params.coils.i_max, z_front.size)

@@ -1,11 +1,11 @@
 """
 Graph test: plant, sensor and controller in lockstep; live switch pid -> geometric; bogus name.
 
-The executables are taken from the install base in ``MSBS_INSTALL_BASE`` (default
-the repository's ``install/``). ``controller_node`` must be installed; ``plant_node`` and ``sensor_node``
-are used when installed, otherwise a minimal stand-in inside this test plays both (the
-msbs_core plant and sensor model, publishing ``msbs/sensor/measurement`` and stepping on each
-command). The test process must run in a sourced environment (msbs_interfaces importable).
+The executables are taken from the install base in ``MSBS_INSTALL_BASE`` (default the
+repository's ``install/``). ``controller_node`` must be installed; ``plant_node`` and
+``sensor_node`` are used when installed, otherwise a minimal stand-in inside this test plays
+both (the msbs_core plant and sensor model, publishing ``msbs/sensor/measurement`` and stepping
+on each command). The test process must run in a sourced environment (msbs_interfaces importable).
 
 Scenario (steady state, so "bumpless" is measurable): the plant starts at rest in equilibrium,
 the sensor is noise-free, and the controller's model has a 5 % current-gain error, so at
