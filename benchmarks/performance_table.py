@@ -223,8 +223,11 @@ def make_command(results) -> str:
 
 def section_command(results, section: str) -> str:
     """Return the command that measures ``section`` alone in the run's mode."""
-    command = SECTION_COMMANDS[section]
-    return command + ' --quick' if results.get('mode') == 'quick' else command
+    if results.get('mode') != 'quick':
+        return SECTION_COMMANDS[section]
+    if section == 'analysis':          # quick mode analyses the bag of the memory run
+        return 'python benchmarks/run_all.py --only analysis memory --quick'
+    return SECTION_COMMANDS[section] + ' --quick'
 
 
 def _pct(value) -> str:

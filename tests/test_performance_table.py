@@ -95,6 +95,8 @@ def test_a_quick_run_names_the_quick_commands_and_marks_missing_sections():
     assert len(rows) == 1 + 12                       # header + the same twelve figures
     assert '| 80 / 88 / 92 | >= 50 | yes | `python benchmarks/run_all.py --only offline ' \
         '--quick` |' in text
+    # a quick run analyses the memory run's bag: measured alone with both sections
+    assert '`python benchmarks/run_all.py --only analysis memory --quick` |' in text
     missing = [r for r in rows[1:] if '| not measured |' in r]
     assert len(missing) == 10                        # all but the two offline figures
 
