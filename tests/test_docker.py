@@ -16,16 +16,52 @@ TEXT = DOCKERFILE.read_text()
 # are what the base image provides natively; colcon/linters come from apt).
 _PIP_TO_APT = {
     'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'pyyaml': 'python3-yaml',
-    'matplotlib': 'python3-matplotlib', 'pytest': 'python3-pytest',
+    'matplotlib': 'python3-matplotlib', 'pytest': 'python3-pytest', 'numba': 'python3-numba',
     'colcon-common-extensions': 'python3-colcon-common-extensions',
 }
 _PROVIDED_BY_ROS_BASE = {'flake8', 'pydocstyle', 'ruff'}
 
 
+def _parse(text):
+    """
+    Return the Dockerfile's instructions as (KEYWORD, arguments) pairs.
+
+    As Docker reads it: comment lines (first non-blank character ``#``) are dropped, also
+    inside a continued instruction, then backslash continuations are joined.
+    """
+    lines = [line for line in text.splitlines() if not line.lstrip().startswith('#')]
+    joined = re.sub(r'\\\n', ' ', '\n'.join(lines))
+    return [(line.split(None, 1)[0].upper(), line.split(None, 1)[1] if ' ' in line.strip()
+             else '') for line in joined.splitlines() if line.strip()]
+
+
+INSTRUCTIONS = _parse(TEXT)
+
+
 def _instructions(keyword):
-    joined = re.sub(r'\\\n', ' ', TEXT)
-    return [line.split(None, 1)[1] for line in joined.splitlines()
-            if line.strip().startswith(keyword + ' ')]
+    return [args for key, args in INSTRUCTIONS if key == keyword]
+
+
+def _installed(installer):
+    """Return the package names the RUN instructions install with ``installer`` (apt or pip)."""
+    pattern = r'apt-get install' if installer == 'apt' else r'pip install'
+    names = set()
+    for command in _instructions('RUN'):
+        for part in re.split(r'&&|;', command):
+            if re.search(pattern, part):
+                words = part.split(pattern.split()[-1], 1)[1].split()
+                names |= {re.split(r'[\[<>=]', w.strip('"\''))[0].lower()
+                          for w in words if not w.startswith('-')}
+    return names
+
+
+APT = _installed('apt')
+PIP = _installed('pip')
+
+
+def test_dockerfile_parser_ignores_comments_and_joins_continuations():
+    parsed = _parse('# RUN pip install fake\nRUN pip install a \\\n# b\n    c\nENV X=1\n')
+    assert parsed == [('RUN', 'pip install a      c'), ('ENV', 'X=1')]
 
 
 def test_image_is_based_on_the_official_ros2_jazzy_image():
@@ -47,7 +83,7 @@ def test_python_dependencies_match_the_setup_requirements():
             wanted.add(name)
     for name in sorted(wanted):
         apt = _PIP_TO_APT.get(name)
-        assert (apt and apt in TEXT) or re.search(rf'\b{re.escape(name)}\b', TEXT), \
+        assert (apt and apt in APT) or name in PIP, \
             f'{name} (requirements/requirements.in) is not installed by the Dockerfile'
 
 
@@ -60,14 +96,15 @@ def test_every_ros_dependency_of_every_package_is_installed_or_built():
                 name = dep.text.strip()
                 if name in own or name.startswith('python3-'):
                     if name.startswith('python3-'):
-                        assert name in TEXT, f'{package_xml.parent.name}: {name} not in Dockerfile'
+                        assert name in APT, f'{package_xml.parent.name}: {name} not in Dockerfile'
                     continue
                 apt = 'ros-jazzy-' + name.replace('_', '-')
-                assert apt in TEXT, f'{package_xml.parent.name} needs {name}: add {apt}'
+                assert apt in APT, f'{package_xml.parent.name} needs {name}: add {apt}'
 
 
 def test_entrypoint_sources_ros_and_the_workspace():
     entry = (REPO / 'docker' / 'entrypoint.sh').read_text()
     assert 'source /opt/ros/jazzy/setup.bash' in entry
     assert 'source /ws/install/setup.bash' in entry
-    assert 'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST' in TEXT
+    assert any('ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST' in env.split()
+               for env in _instructions('ENV'))

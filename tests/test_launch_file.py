@@ -1,8 +1,9 @@
 """
-Static checks of the launch file (``launch`` is not installable here).
+Static checks of the launch file: ``launch`` is not installable here, so nothing starts it.
 
-Every package, executable, installed file and node parameter it names must exist, and it must
-start the same four executables as the scenario runner.
+What its AST declares is checked: the same four executables and node names as the scenario
+runner, every package, executable and installed file it names exists, and every parameter it
+passes is declared by the node it passes it to.
 """
 
 import ast
@@ -26,7 +27,7 @@ def _const(value):
     return value.value
 
 
-def test_launch_file_starts_the_four_graph_executables_with_the_runner_node_names():
+def test_launch_file_declares_the_four_graph_executables_with_the_runner_node_names():
     from msbs_bringup.run_scenarios import NODE_NAMES
     started = {(_const(c['package']), _const(c['executable']), _const(c['name']))
                for c in _node_calls()}
@@ -72,3 +73,34 @@ def test_every_installed_file_the_launch_file_names_exists(install_base):
 def test_launch_file_is_installed_to_share_launch(install_base):
     installed = install_base / 'msbs_bringup' / 'share' / 'msbs_bringup' / 'launch' / LAUNCH.name
     assert installed.read_text() == LAUNCH.read_text()
+
+
+def _declared_parameters(package, executable):
+    """Return the names the node's source declares (``declare_parameter('<name>', ...)``)."""
+    source = REPO / 'src' / package / package / f'{executable}.py'
+    names = set()
+    for node in ast.walk(ast.parse(source.read_text())):
+        if isinstance(node, ast.Call) and getattr(node.func, 'attr', '') == 'declare_parameter':
+            first = node.args[0]
+            if isinstance(first, ast.Constant):
+                names.add(first.value)
+            elif isinstance(first, ast.JoinedStr):          # f'prefix.{name}': the prefix
+                names.add(_const(first.values[0]) + '*')
+    return names
+
+
+def test_every_parameter_the_launch_file_passes_is_declared_by_its_node():
+    checked = 0
+    for call in _node_calls():
+        declared = _declared_parameters(_const(call['package']), _const(call['executable']))
+        declared.add('use_sim_time')                        # every rclpy node has it
+        for entry in call['parameters'].elts:
+            if not isinstance(entry, ast.Dict):
+                continue                                     # a parameter file
+            for key in entry.keys:
+                name = _const(key)
+                assert name in declared or any(
+                    d.endswith('*') and name.startswith(d[:-1]) for d in declared), \
+                    f'{_const(call["executable"])} does not declare parameter {name!r}'
+                checked += 1
+    assert checked >= 8

@@ -26,6 +26,69 @@ def lqr_gain(lin):
     return np.linalg.solve(r, lin.B.T @ p)
 
 
+def _dipole_b(x, z):
+    """Return one term of Eq. 6 as printed: 3 z^2 (z^2 + x^2)^(-5/2) - (z^2 + x^2)^(-3/2)."""
+    return 3.0 * z ** 2 * (z ** 2 + x ** 2) ** -2.5 - (z ** 2 + x ** 2) ** -1.5
+
+
+def eq6_pair_forces(state, params=PARAMS):
+    """
+    Return (F_f, F_b) [N] from Eq. 6 and Eq. 13, transcribed independently of msbs_core.
+
+    Front pole at x = +(L/2) cos(theta), rear pole at -(L/2) cos(theta); both at the end height
+    z_e = z_o +- (L/2) sin(theta); upper coil at distance gap_upper - z_e, lower coil at
+    gap_lower + z_e (docs/plant.md); the rear pair has reversed polarity.
+    """
+    z_o, theta, _, _, i_f, i_b = (float(v) for v in state)
+    c = params.coils
+    half = 0.5 * params.model.magnet_length
+    hc = half * math.cos(theta)
+    forces = []
+    for z_end, x_coil, current, sign in ((z_o + half * math.sin(theta), c.x_front, i_f, 1.0),
+                                         (z_o - half * math.sin(theta), c.x_rear, i_b, -1.0)):
+        g = 0.0
+        for d in (c.gap_upper - z_end, c.gap_lower + z_end):
+            g += _dipole_b(hc - x_coil, d) - _dipole_b(-hc - x_coil, d)
+        forces.append(sign * c.k_m * current * g)
+    return tuple(forces)
+
+
+def test_forces_and_accelerations_at_the_centred_level_pose_match_the_hand_worked_eq_5_6():
+    # z_o = 0, theta = 0: each pole is right under its coil pair (dx = 0, b = 2/d^3) and the
+    # other pole is 2 h = L_per away: G = 2/d_u^3 + 2/d_l^3 - b(L, d_u) - b(L, d_l)
+    c, m = PARAMS.coils, PARAMS.model
+    assert c.x_front == pytest.approx(0.5 * m.magnet_length)       # premise of the hand sum
+    length = m.magnet_length
+
+    def far(d):
+        r2 = length ** 2 + d ** 2
+        return (3.0 * d ** 2 / r2 - 1.0) / r2 ** 1.5
+
+    g = 2.0 / c.gap_upper ** 3 + 2.0 / c.gap_lower ** 3 - far(c.gap_upper) - far(c.gap_lower)
+    current = 5.0
+    expected = c.k_m * current * g                 # 1.04e-4 * 5 * 11285.1 = 5.868 N
+    assert expected == pytest.approx(5.868, abs=2e-3)
+    state = [0.0, 0.0, 0.0, 0.0, current, current]
+    ld = loads(state, PARAMS)
+    assert (ld.force_front, ld.force_rear) == pytest.approx((expected, expected), rel=1e-12)
+    # Eq. 5: m z'' = F_f + F_b - m g, J theta'' = (F_f - F_b) L/2
+    dx = state_derivative(state, [0.0, 0.0], PARAMS)
+    assert dx[2] == pytest.approx(2.0 * expected / m.mass - PARAMS.gravity, rel=1e-12)
+    assert dx[3] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_forces_and_accelerations_at_a_tilted_raised_pose_follow_eq_5_6():
+    state = [0.0012, math.radians(0.8), 0.0, 0.0, 4.0, 6.5]
+    f_f, f_b = eq6_pair_forces(state)
+    ld = loads(state, PARAMS)
+    assert (ld.force_front, ld.force_rear) == pytest.approx((f_f, f_b), rel=1e-12)
+    m = PARAMS.model
+    hc = 0.5 * m.magnet_length * math.cos(state[1])
+    dx = state_derivative(state, [0.0, 0.0], PARAMS, dynamic_pressure=0.0)
+    assert dx[2] == pytest.approx((f_f + f_b) / m.mass - PARAMS.gravity, rel=1e-12)
+    assert dx[3] == pytest.approx((f_f - f_b) * hc / m.pitch_inertia, rel=1e-12)
+
+
 def test_open_loop_until_contact_matches_dop853_within_a_micrometre():
     plant = Plant(PARAMS)
     x0 = plant.state
@@ -120,9 +183,17 @@ def test_reset_restores_the_initial_conditions():
     assert s.z_cm == 0.002 and s.pitch == 0.0
 
 
-def test_uncommanded_plant_starts_in_equilibrium():
+def test_plant_starts_in_equilibrium_and_holds_it_under_its_holding_voltages():
     plant = Plant(PARAMS, pitch0=math.radians(0.57))
     s0 = plant.sample()
+    # the initial currents balance the weight with no net moment (Eq. 5/6, wind off) ...
+    f_f, f_b = eq6_pair_forces(s0.state)
+    assert f_f + f_b == pytest.approx(PARAMS.model.mass * PARAMS.gravity, rel=1e-9)
+    assert f_f - f_b == pytest.approx(0.0, abs=1e-9)
+    # ... and the reported voltages are the holding voltages R I of Eq. 15/16
+    c = PARAMS.coils
+    assert s0.voltage_front == pytest.approx(c.resistance_front * s0.state[4], rel=1e-12)
+    assert s0.voltage_rear == pytest.approx(c.resistance_rear * s0.state[5], rel=1e-12)
     s = plant.step([s0.voltage_front, s0.voltage_rear])
     assert abs(s.pitch - s0.pitch) < 1e-12 and abs(s.z_cm - s0.z_cm) < 1e-12
 
@@ -204,7 +275,7 @@ def test_unknown_variant_is_rejected():
         Plant(PARAMS, variant='quadratic')
 
 
-def test_nonlinear_step_is_one_rk4_period_and_the_sample_matches_the_loads():
+def test_nonlinear_step_is_one_rk4_period_and_the_sample_forces_follow_eq_6():
     # the compiled step equals the generic RK4 (rk4_hold) on the vector field, bit for bit,
     # through saturation, rejection, contact and the current clamp
     fm = fast_model(PARAMS)
@@ -226,9 +297,9 @@ def test_nonlinear_step_is_one_rk4_period_and_the_sample_matches_the_loads():
                      currents=(4, 5), current_bounds=bounds)
         s = plant.step(cmd)
         assert s.state.tolist() == x and s.step == k + 1
-        ld = loads(s.state, PARAMS)
-        assert (s.force_front, s.force_rear, s.contact_force_front, s.contact_force_rear,
-                s.contact_front, s.contact_rear, s.aero_lift, s.aero_pitching_moment) == ld
+        # the sample's forces against the closed form of Eq. 6 written out in this test
+        f_f, f_b = eq6_pair_forces(s.state)
+        assert (s.force_front, s.force_rear) == pytest.approx((f_f, f_b), rel=1e-12, abs=1e-12)
         assert [s.z_front, s.z_rear] == end_positions(s.state, PARAMS).tolist()
         assert [s.z_front_rate, s.z_rear_rate] == pytest.approx(
             end_velocities(s.state, PARAMS).tolist(), rel=1e-14, abs=1e-18)

@@ -366,10 +366,12 @@ def test_readings_are_python_scalars():
     assert reading.step == 3 and reading.t == 1.5e-3 and reading.z_front_valid
 
 
-# Reference scenario of the bit-identity tests: 3000 steps, noise, bias, sample period 2 DT,
-# latency 2, a hold and a fixed fault, dropout 0.1, positions out of view and currents out of
-# the ADC range. REFERENCE_* were computed with the vectorised numpy implementation that
-# preceded the kernels (SensorModel and simulate_sensor gave the same sequence).
+# Reference scenario: 3000 steps, noise, bias, sample period 2 DT, latency 2, a hold and a
+# fixed fault, dropout 0.1, positions out of view and currents out of the ADC range.
+# REFERENCE_* are a characterisation (regression) record: digests of what the vectorised numpy
+# implementation that preceded the kernels produced. They detect any change of the random
+# stream or the arithmetic, not whether the readings are right; that is checked against the
+# sensor model's definition by test_reference_scenario_readings_follow_the_sensor_model.
 REFERENCE_STEPS = 3000
 REFERENCE_DIGEST = 'fe136a557776fecbc790a63d47e4bfcb2e9b23b932766dc0e2380e5e5b9c8b28'
 REFERENCE_VALID_PER_CHANNEL = [2081, 2703, 2397, 2703]
@@ -417,7 +419,54 @@ def _assert_reference(values, valid):
     assert _digest(values, valid) == REFERENCE_DIGEST
 
 
-def test_simulation_and_step_by_step_readings_are_bit_identical_to_the_reference():
+def test_reference_scenario_readings_follow_the_sensor_model():
+    """Timing, bias, noise, quantisation, dropout and faults of the reference scenario."""
+    params, truth = _reference_params(), _reference_truth()
+    trace = simulate_sensor(params, truth, control_period=DT)
+    values, valid = trace.values, trace.valid
+    steps = np.arange(REFERENCE_STEPS)
+    ratio = int(round(params.sample_period / DT))
+    # reading k shows the truth of the sample taken latency sensor samples before k's sample
+    source = ratio * (steps // ratio - params.latency_samples)
+    seen = source >= 0
+    assert not valid[~seen].any()
+    pitch, resolution = params.effective_pitch, params.current_resolution
+    hold_start = int(round(params.stuck_at[1].start_time / DT))
+    fixed_start = int(round(params.stuck_at[2].start_time / DT))
+    for channel, bias, healthy in ((0, params.position_bias[0], seen),
+                                   (1, params.position_bias[1], seen & (steps < hold_start))):
+        expected = truth[np.maximum(source, 0), channel] + bias
+        in_view = (expected > params.field_of_view[0] + 1e-4) & \
+            (expected < params.field_of_view[1] - 1e-4)
+        out_view = (expected < params.field_of_view[0] - 1e-4) | \
+            (expected > params.field_of_view[1] + 1e-4)
+        assert not valid[healthy & out_view, channel].any()
+        used = healthy & in_view & valid[:, channel]
+        codes = values[used, channel] / pitch
+        assert np.abs(codes - np.round(codes)).max() < 1e-6            # on the pixel grid
+        error = values[used, channel] - expected[used]
+        # noise and a uniform quantisation error: variance sigma^2 + q^2 / 12
+        std = np.sqrt(params.position_noise_std ** 2 + pitch ** 2 / 12.0)
+        assert np.std(error) == pytest.approx(std, rel=0.1)
+        assert abs(np.mean(error)) < 4.0 * std / np.sqrt(used.sum() / ratio)
+    used = seen & valid[:, 3]
+    codes = values[used, 3] / resolution
+    assert np.abs(codes - np.round(codes)).max() < 1e-6                # on the ADC grid
+    error = values[used, 3] - truth[source[used], 3]
+    std = np.sqrt(params.current_noise_std ** 2 + resolution ** 2 / 12.0)
+    assert np.std(error) == pytest.approx(std, rel=0.1)
+    # the fixed fault reports its value, flagged valid, whenever the sample is not dropped
+    faulted = (steps >= fixed_start + ratio) & valid[:, 3]
+    assert_array_equal(values[faulted, 2], params.stuck_at[2].value)
+    assert valid[faulted, 2].all()
+    # dropout: whole rows invalid at the set rate (binomial over the sensor samples)
+    samples = seen.sum() / ratio
+    dropped = (~valid[seen]).all(axis=1).sum() / ratio
+    p = params.dropout_probability
+    assert dropped / samples == pytest.approx(p, abs=4.0 * np.sqrt(p * (1 - p) / samples))
+
+
+def test_characterisation_simulation_and_step_by_step_readings_reproduce_the_recorded_digest():
     params, truth = _reference_params(), _reference_truth()
     trace = simulate_sensor(params, truth, control_period=DT)
     _assert_reference(trace.values, trace.valid)
@@ -425,7 +474,7 @@ def test_simulation_and_step_by_step_readings_are_bit_identical_to_the_reference
     _assert_reference(values, valid)
 
 
-def test_interpreted_kernels_give_the_reference_readings():
+def test_characterisation_interpreted_kernels_reproduce_the_recorded_digest():
     """MSBS_JIT=0 in a fresh interpreter: the Python source of the kernels, not compiled."""
     code = ('import sys, numpy as np; from msbs_core import jit, sensor; '
             'assert not jit.ENABLED and sensor.sensor_step is jit.python_source('

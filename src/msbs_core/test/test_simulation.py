@@ -39,10 +39,17 @@ def test_geometric_converges_from_0_57_deg_to_within_0_01_deg_without_oscillatio
     assert np.max(-pitch) < 0.02 * PITCH0
 
 
-def test_geometric_moves_both_ends_in_phase_during_the_transient(geometric):
+def test_geometric_returns_the_pitch_alone_with_the_ends_moving_as_mirror_images(geometric):
+    # from a pure pitch offset the decoupled law moves only the pitch mode: the ends come
+    # back in anti-phase about a centre of mass that stays put (no heave excited)
     zf, zr = geometric.z_true.T
     zc = geometric.truth[:, 0]
-    assert np.max(np.abs(zc)) < 1e-4
+    offset = abs(zf[0] - zr[0]) / 2                                   # 2 mm at 0.57 deg
+    assert np.max(np.abs(zc)) < 0.05 * offset
+    transient = geometric.t < 0.3
+    step_f, step_r = np.diff(zf[transient]), np.diff(zr[transient])
+    assert np.corrcoef(step_f, step_r)[0, 1] < -0.99                   # opposite directions
+    assert np.max(np.abs(zf[transient] + zr[transient])) < 0.05 * offset
     assert np.all(np.abs(zf[-200:]) < 5e-5) and np.all(np.abs(zr[-200:]) < 5e-5)
 
 

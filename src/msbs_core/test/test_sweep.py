@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from msbs_core.params import load_params
+from msbs_core.simulation import simulate
 from msbs_core.sweep import (
     draw_factors, evaluate_run, format_table, PERTURBED_PARAMETERS, run_sweep,
     StabilityCriteria, SweepError)
@@ -44,9 +45,14 @@ def test_sweep_table_has_one_record_per_strategy_and_draw_on_the_same_plants(cli
     assert result.runs[1].seed == result.runs[3].seed == 4
     assert [s.strategy for s in result.summary] == ['geometric', 'pid']
     assert all(s.runs == 2 for s in result.summary)
+    # each record is the run it names: the same plant and seed simulated here, outside Dask,
+    # give its RMS end error (computed here from the end heights)
     for r in result.runs:
-        assert r.finite and math.isfinite(r.rms_error) and r.rms_error > 0.0
-        assert r.wall_seconds > 0.0
+        assert r.finite
+        direct = simulate(PARAMS.mismatched(**r.factors), strategy=r.strategy, duration=0.05,
+                          pitch0_deg=0.57, controller_params=PARAMS, seed=r.seed)
+        assert r.rms_error == pytest.approx(np.sqrt(np.mean(direct.z_true ** 2)), rel=1e-12)
+        assert 0.0 < r.wall_seconds <= result.wall_seconds
     table = format_table(result)
     assert '| geometric | 0 |' in table and 'fraction stable' in table
 

@@ -5,6 +5,7 @@ import threading
 import time
 
 from msbs_core.environment import apply_ros_defaults
+import numpy as np
 import pytest
 import rclpy
 from rclpy.node import Node
@@ -76,25 +77,59 @@ def test_loop_input_messages_arrive_in_order_and_the_service_is_answered(context
     assert answered == [True]             # the executor was serviced between messages
 
 
-def test_a_late_tick_is_made_up_by_one_call_per_elapsed_period(context):
+class _SteppedClock:
+    """
+    Stand-in for ``time.monotonic`` in msbs_ros_common.loop: time moves only when read.
+
+    Every reading advances it by ``step`` [s] (the cost of one pass of the loop), and
+    :meth:`spend` advances it by a callback's duration, so the tick schedule depends on the
+    loop's logic alone, not on how loaded the machine is.
+    """
+
+    def __init__(self, step):
+        self.now = 1000.0
+        self.step = step
+
+    def monotonic(self):
+        self.now += self.step
+        return self.now
+
+    def spend(self, seconds):
+        self.now += seconds
+
+
+def test_a_late_tick_is_made_up_by_one_call_per_elapsed_period(context, monkeypatch):
+    import msbs_ros_common.loop as loop_module
+    clock = _SteppedClock(step=1e-4)
+    monkeypatch.setattr(loop_module, 'time', clock)
     node = Node('loop_ticks', context=context)
     loop_input = LoopInput(node, Int32, 'loop_test/unused', lambda msg: None, LOOP_QOS)
+    period = 0.01
+    start = clock.now
     calls = []
-    start = time.monotonic()
+    real_deadline = time.monotonic() + 30.0        # bound on the wall-clock time of the test
 
     def on_tick():
-        calls.append(time.monotonic())
+        calls.append(clock.now)
         if len(calls) == 10:
-            time.sleep(0.055)             # miss five 10 ms deadlines once
-        if time.monotonic() - start >= 0.5:
+            clock.spend(0.055)                     # miss the next five 10 ms deadlines
+        assert time.monotonic() < real_deadline, f'{len(calls)} ticks in 30 s'
+        if clock.now - start >= 0.5:
             raise _Stop
-    tick = LoopTick(0.01, on_tick)
+    tick = LoopTick(period, on_tick)
     try:
         with pytest.raises(_Stop):
             spin_loop(node, [loop_input], tick=tick)
     finally:
         loop_input.destroy()
         node.destroy_node()
-    elapsed = calls[-1] - start
-    assert tick.late_ticks >= 4
-    assert abs(len(calls) - elapsed / 0.01) <= 2    # simulated periods keep pace with time
+    # deadlines +10 ... +50 ms fall inside the 55 ms: the one due at +10 is served when the
+    # loop regains control, four make-up calls follow back to back (late by more than a
+    # period: +20 ... +50), then the schedule resumes on its grid
+    assert tick.late_ticks == 4
+    gaps = np.diff(calls)
+    assert np.sum(gaps < 0.1 * period) == 4
+    on_grid = (np.asarray(calls[15:]) - start) / period
+    assert np.abs(on_grid - np.round(on_grid)).max() < 0.1
+    # and over the whole run there is one call per elapsed period
+    assert len(calls) == int((calls[-1] - start) / period)
