@@ -1,16 +1,22 @@
 """
 Amplitude spectra, dominant vibration and front/rear phase of uniformly sampled signals.
 
-Definitions (docs/analysis.md): the signal is linearly detrended, multiplied by a Hann
-window and zero-padded to ``PAD_FACTOR`` times the next power of two; the amplitude spectrum
-is ``2 |X(f)| / sum(w)``, which reads the amplitude of a sinusoid directly (the padding keeps
-the scalloping loss of an off-bin tone below 1 %).
+Definitions (docs/analysis.md): the signal is linearly detrended, multiplied by a symmetric
+Hann window and zero-padded to ``PAD_FACTOR`` times the next power of two; the amplitude
+spectrum is ``2 |X(f)| / sum(w)``, which reads the amplitude of a sinusoid directly (the padding
+keeps the scalloping loss of an off-bin tone below 1 %).
+
+The spectra are scipy.signal's single-segment estimates: :func:`scipy.signal.periodogram`
+(``scaling='spectrum'``, one-sided power ``2 |X|^2 / sum(w)^2``) for the amplitude and
+:func:`scipy.signal.csd` for the front/rear cross spectrum, with ``detrend='linear'`` and
+``get_window('hann', n, fftbins=False)``.
 
 """
 
 from typing import NamedTuple
 
 import numpy as np
+import scipy.signal
 
 __all__ = [
     'PAD_FACTOR',
@@ -41,9 +47,8 @@ class Spectrum(NamedTuple):
     frequency : numpy.ndarray, shape (m,)
         Frequencies [Hz].
     amplitude : numpy.ndarray, shape (m,)
-        Amplitude of a sinusoid at that frequency [signal unit].
-    transform : numpy.ndarray, shape (m,), complex
-        Windowed, normalised transform (phase information for cross-spectra).
+        Amplitude of a sinusoid at that frequency [signal unit] (at 0 Hz and at the Nyquist
+        frequency: the level of a constant / of an alternating sequence).
     duration : float
         Length of the analysed window [s].
 
@@ -51,7 +56,6 @@ class Spectrum(NamedTuple):
 
     frequency: np.ndarray
     amplitude: np.ndarray
-    transform: np.ndarray
     duration: float
 
 
@@ -129,14 +133,17 @@ def amplitude_spectrum(t, y) -> Spectrum:
 
     """
     dt, y = uniform_samples(t, y)
-    n = y.size
-    k = np.arange(n)
-    y = y - np.polyval(np.polyfit(k, y, 1), k)
-    w = np.hanning(n)
-    nfft = PAD_FACTOR * (1 << int(np.ceil(np.log2(n))))
-    x = np.fft.rfft(y * w, nfft) * (2.0 / np.sum(w))
-    f = np.fft.rfftfreq(nfft, dt)
-    return Spectrum(f, np.abs(x), x, n * dt)
+    f, power = scipy.signal.periodogram(y, fs=1.0 / dt, **_welch_options(y.size))
+    amplitude = np.sqrt(power)
+    amplitude[1:-1] *= np.sqrt(2.0)        # one-sided power: 2 |X|^2 / sum(w)^2 inside
+    return Spectrum(f, amplitude, y.size * dt)
+
+
+def _welch_options(n: int) -> dict:
+    """Return the window, FFT length, detrending and scaling of a single-segment estimate."""
+    return dict(window=scipy.signal.get_window('hann', n, fftbins=False),
+                nfft=PAD_FACTOR * (1 << int(np.ceil(np.log2(n)))), detrend='linear',
+                scaling='spectrum')
 
 
 def _peak_index(spectrum: Spectrum, f_min: float) -> int:
@@ -200,11 +207,15 @@ def phase_difference(t, y_front, y_rear, *, f_min: float = None) -> tuple:
     rear = amplitude_spectrum(t, y_rear)
     if f_min is None:
         f_min = 2.0 / front.duration
-    summed = Spectrum(front.frequency, front.amplitude + rear.amplitude, front.transform,
-                      front.duration)
+    summed = Spectrum(front.frequency, front.amplitude + rear.amplitude, front.duration)
     i = _peak_index(summed, f_min)
-    cross = front.transform[i] * np.conj(rear.transform[i])
-    return float(front.frequency[i]), float(abs(np.degrees(np.angle(cross))))
+    dt, front_samples = uniform_samples(t, y_front)
+    _, rear_samples = uniform_samples(t, y_rear)
+    # csd returns conj(X_f) X_r: its angle is minus the phase of the front against the rear
+    _, cross = scipy.signal.csd(front_samples, rear_samples, fs=1.0 / dt,
+                                nperseg=front_samples.size,
+                                **_welch_options(front_samples.size))
+    return float(front.frequency[i]), float(abs(np.degrees(np.angle(cross[i]))))
 
 
 def antiphase_index(y_front, y_rear) -> float:

@@ -76,3 +76,31 @@ def test_bad_input_raises_a_spectrum_error():
     y[3] = np.nan
     with pytest.raises(SpectrumError):
         amplitude_spectrum(T, y)
+
+
+def _definition(y, dt):
+    """The spectrum of docs/analysis.md written out with numpy: 2 |X(f)| / sum(w) (complex)."""
+    k = np.arange(y.size)
+    y = y - np.polyval(np.polyfit(k, y, 1), k)
+    w = np.hanning(y.size)
+    nfft = 8 * (1 << int(np.ceil(np.log2(y.size))))
+    return np.fft.rfftfreq(nfft, dt), np.fft.rfft(y * w, nfft) * (2.0 / np.sum(w))
+
+
+@pytest.mark.parametrize('n', [2000, 777])
+def test_scipy_spectra_equal_the_numpy_definition_of_detrend_hann_and_zero_padding(n):
+    rng = np.random.default_rng(n)
+    t = np.arange(n) * DT
+    front = 0.003 + 0.01 * t + 2e-3 * np.sin(2 * np.pi * 66.7 * t) + 1e-4 * rng.normal(size=n)
+    rear = -1e-3 * np.sin(2 * np.pi * 66.7 * t - 1.0) + 1e-4 * rng.normal(size=n)
+    f, x_front = _definition(front, DT)
+    spec = amplitude_spectrum(t, front)
+    assert spec.frequency == pytest.approx(f, rel=1e-12, abs=0)
+    inner = slice(1, -1)
+    scale = np.abs(x_front).max()
+    assert np.abs(spec.amplitude[inner] - np.abs(x_front)[inner]).max() < 1e-12 * scale
+    _, x_rear = _definition(rear, DT)
+    freq, phase = phase_difference(t, front, rear)
+    i = int(np.argmin(np.abs(f - freq)))
+    assert phase == pytest.approx(abs(np.degrees(np.angle(x_front[i] * np.conj(x_rear[i])))),
+                                  abs=1e-9)

@@ -4,7 +4,8 @@ Steady-state Kalman filter of the Eq. 17 state from the sensor readings.
 The feedback-decoupling law needs the full state X_v = [z_e1, dz_e1, I_vf, z_e5, dz_e5, I_vb]
 (Eq. 17) but the sensors report quantized, noisy end heights and coil currents, possibly
 ``latency_steps`` control periods old. The filter runs on the controller's linear model
-(Eq. 22) discretised with a zero-order hold at the control period (matrix exponential), with
+(Eq. 22) discretised with a zero-order hold at the control period
+(``scipy.signal.cont2discrete``), with
 the applied voltage commands (clipped at +-v_max) as known input:
 
     x_{k+1} = Ad x_k + Bd u_k + G w_k,    y_k = Cm x_{k-d} + n_k,
@@ -23,6 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
+import scipy.signal
 
 from ..jit import kernel
 
@@ -63,11 +65,9 @@ def discretise(a, b, dt: float):
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
     n, m = b.shape
-    block = np.zeros((n + m, n + m))
-    block[:n, :n] = a
-    block[:n, n:] = b
-    expm = scipy.linalg.expm(block * float(dt))
-    return expm[:n, :n], expm[:n, n:]
+    ad, bd, _, _, _ = scipy.signal.cont2discrete(
+        (a, b, np.zeros((1, n)), np.zeros((1, m))), float(dt), method='zoh')
+    return ad, bd
 
 
 class EstimatorOutput(NamedTuple):
