@@ -10,6 +10,12 @@ layout (a strategy name of another length after a switch) get templates of their
 Per message this costs a few numpy element operations instead of one Python deserialization
 (docs/analysis.md, "Loading speed"; ``benchmarks/run_all.py`` section d).
 
+Why not a library: rosbags (``Typestore.deserialize_cdr``) and mcap-ros2-support decode one
+message at a time into Python objects, which for the tens of thousands of messages of a run is
+most of the analysis time; neither offers a columnar (struct-of-arrays) decoder. The field
+definitions, their node types (``rosbags.interfaces.Nodetype``) and the fallback for layouts
+this module does not handle come from rosbags.
+
 The columns have the shapes and dtypes that ``msbs_analysis.run`` gives the rosbags-decoded
 messages: numeric scalars as float64, bools as bool, ``builtin_interfaces/Time`` fields as
 seconds, fixed arrays and equal-length sequences of numbers as (n, k) arrays, strings as object
@@ -21,6 +27,7 @@ from dataclasses import dataclass
 from typing import Dict, List, Mapping, Sequence, Tuple
 
 import numpy as np
+from rosbags.interfaces import Nodetype
 
 __all__ = ['Columns', 'UnsupportedLayout', 'decode_columns', 'decode_rows']
 
@@ -34,8 +41,6 @@ _PRIMITIVES = {
     'int32': ('i4', 4), 'uint32': ('u4', 4), 'int64': ('i8', 8), 'uint64': ('u8', 8),
     'float32': ('f4', 4), 'float64': ('f8', 8),
 }
-
-_BASE, _NAME, _ARRAY, _SEQUENCE = 1, 2, 3, 4
 
 
 class UnsupportedLayout(ValueError):
@@ -113,17 +118,17 @@ class _Walker:
         leaves: List[_Leaf] = []
         stamp = -1
         for name, (node, detail) in self.fielddefs[typename][1]:
-            if node == _NAME and detail == _HEADER and stamp < 0 and not leaves:
+            if node == Nodetype.NAME and detail == _HEADER and stamp < 0 and not leaves:
                 stamp = self.skip_header()
-            elif node == _NAME and detail == _TIME:
+            elif node == Nodetype.NAME and detail == _TIME:
                 leaves.append(_Leaf(name, 'time', (self.time(),), 8, self.endian))
-            elif node == _BASE:
+            elif node == Nodetype.BASE:
                 leaves.append(self._base(name, detail[0]))
-            elif node in (_ARRAY, _SEQUENCE):
+            elif node in (Nodetype.ARRAY, Nodetype.SEQUENCE):
                 (inner_node, inner), count = detail
-                if inner_node != _BASE:
+                if inner_node != Nodetype.BASE:
                     raise UnsupportedLayout(f'{typename}.{name}: array of messages')
-                if node == _SEQUENCE:
+                if node == Nodetype.SEQUENCE:
                     count = self.length()
                 leaves.append(self._array(name, inner[0], count))
             else:

@@ -7,8 +7,9 @@ suffix of their name, so a bag recorded in a namespace loads the same way. The m
 topic are decoded together from their CDR bytes (:mod:`msbs_analysis.cdr_bulk`), not one by
 one, located in the MCAP file without rosbags' per-message iteration
 (:mod:`msbs_analysis.mcap_scan`); a bag that cannot be scanned that way (several files,
-compressed chunks, SQLite3 storage) is read through rosbags, and a type the bulk decoder does
-not handle is deserialized by rosbags message by message.
+compressed chunks, SQLite3 storage) is read and deserialized by rosbags message by message, as
+is a type the bulk decoder does not handle. The custom metadata comes from rosbags' reading of
+``metadata.yaml``.
 
 """
 
@@ -19,7 +20,6 @@ from typing import Dict, List, Mapping, NamedTuple, Optional, Tuple
 
 import numpy as np
 from rosbags.highlevel import AnyReader
-import yaml
 
 from .cdr_bulk import decode_rows, UnsupportedLayout
 from .mcap_scan import McapScanError, scan_mcap
@@ -260,24 +260,6 @@ def _scanned(path: Path, wanted) -> Dict[str, _Messages]:
     return out
 
 
-def _iterated(reader, connections) -> Dict[str, _Messages]:
-    """Collect the wanted topics' messages through rosbags' reader."""
-    raws: Dict[str, List[bytes]] = {}
-    times: Dict[str, List[int]] = {}
-    types = {}
-    for conn, stamp, data in reader.messages(connections=connections):
-        raws.setdefault(conn.topic, []).append(bytes(data))
-        times.setdefault(conn.topic, []).append(stamp)
-        types[conn.topic] = conn.msgtype
-    out = {}
-    for topic, datas in raws.items():
-        lengths = np.fromiter(map(len, datas), dtype=np.int64, count=len(datas))
-        offsets = np.concatenate(([0], np.cumsum(lengths)[:-1])).astype(np.int64)
-        out[topic] = _Messages(types[topic], b''.join(datas), offsets, lengths,
-                               np.asarray(times[topic], dtype=np.int64))
-    return out
-
-
 def _switches(status: Optional[Series]) -> Tuple[SwitchEvent, ...]:
     if status is None or len(status) == 0:
         return ()
@@ -305,14 +287,27 @@ def _parameter_changes(events) -> Tuple[ParameterChange, ...]:
     return tuple(changes)
 
 
-def _custom_metadata(path: Path) -> Dict[str, str]:
-    meta_file = path / 'metadata.yaml'
+def bag_custom_data(reader) -> Dict[str, str]:
+    """
+    Return the ``custom_data`` of an open rosbags ``AnyReader`` over one rosbag2 directory.
+
+    rosbags parses ``metadata.yaml`` when the reader opens and keeps ``custom_data`` in the
+    metadata of the directory storage (``Reader.storage.metadata.custom``); it has no accessor
+    of its own. This function is the one place that reaches for it
+    (``test_load_run_reads_every_topic_and_the_custom_metadata`` fails if rosbags moves it).
+
+    Raises
+    ------
+    BagReadError
+        The reader does not expose the metadata where this function looks.
+
+    """
     try:
-        info = yaml.safe_load(meta_file.read_text(encoding='utf-8'))
-        custom = info['rosbag2_bagfile_information'].get('custom_data') or {}
-    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
-        raise BagReadError(f'{meta_file}: unreadable bag metadata ({exc})') from exc
-    return {str(k): str(v) for k, v in custom.items()}
+        custom = reader.readers[0].storage.metadata.custom
+    except (AttributeError, IndexError) as exc:
+        raise BagReadError(f'rosbags does not expose the bag metadata as expected ({exc})') \
+            from exc
+    return {str(k): str(v) for k, v in (custom or {}).items()}
 
 
 def _topic_attribute(topic: str) -> Optional[str]:
@@ -344,13 +339,13 @@ def load_run(bag_path) -> Run:
     path = Path(bag_path)
     if not path.is_dir() or not (path / 'metadata.yaml').is_file():
         raise BagReadError(f'{path}: not a rosbag2 bag directory (no metadata.yaml)')
-    metadata = _custom_metadata(path)
     counts: Dict[str, int] = {}
     series: Dict[str, Optional[Series]] = {attr: None for attr in TOPIC_SUFFIXES}
     clock = np.empty(0)
     events = []
     try:
         with AnyReader([path]) as reader:
+            metadata = bag_custom_data(reader)
             wanted = [c for c in reader.connections
                       if _topic_attribute(c.topic) is not None or c.msgtype in (
                           'rosgraph_msgs/msg/Clock', 'rcl_interfaces/msg/ParameterEvent')]
@@ -359,8 +354,22 @@ def load_run(bag_path) -> Run:
             try:
                 topics = _scanned(path, {c.topic: c.msgtype for c in wanted})
             except McapScanError:
-                topics = _iterated(reader, wanted)
-            for topic, messages in topics.items():
+                topics = None
+            if topics is None:
+                # not one plain MCAP file: rosbags reads and deserializes message by message
+                decoded: Dict[str, Tuple[str, List[Tuple[int, object]]]] = {}
+                for conn, stamp, data in reader.messages(connections=wanted):
+                    decoded.setdefault(conn.topic, (conn.msgtype, []))[1].append(
+                        (stamp, reader.deserialize(data, conn.msgtype)))
+                for topic, (msgtype, items) in decoded.items():
+                    attr = _topic_attribute(topic)
+                    if attr is not None:
+                        series[attr] = _series([m for _, m in items])
+                    elif msgtype == 'rosgraph_msgs/msg/Clock':
+                        clock = _series([m for _, m in items])['clock']
+                    else:
+                        events.extend((stamp * 1e-9, msg) for stamp, msg in items)
+            for topic, messages in (topics or {}).items():
                 attr = _topic_attribute(topic)
                 if attr is not None:
                     series[attr] = _series_of(messages, reader) if messages.offsets.size \

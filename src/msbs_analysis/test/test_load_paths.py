@@ -51,12 +51,15 @@ def _assert_same_run(a, b):
 
 def test_scan_reader_and_per_message_paths_agree(bag, monkeypatch):
     scanned = run_module.load_run(bag)
-    monkeypatch.setattr(run_module, '_scanned', _no_scan)
-    iterated = run_module.load_run(bag)
-    monkeypatch.setattr(run_module, 'decode_rows', _no_bulk)
-    per_message = run_module.load_run(bag)
-    _assert_same_run(scanned, iterated)
+    with monkeypatch.context() as patch:
+        patch.setattr(run_module, '_scanned', _no_scan)       # rosbags reads and deserializes
+        through_rosbags = run_module.load_run(bag)
+    with monkeypatch.context() as patch:
+        patch.setattr(run_module, 'decode_rows', _no_bulk)    # scanned, deserialized one by one
+        per_message = run_module.load_run(bag)
+    _assert_same_run(scanned, through_rosbags)
     _assert_same_run(scanned, per_message)
+    assert scanned.metadata == through_rosbags.metadata
     assert len(scanned.status) > 0 and len(scanned.clock) > 0
 
 

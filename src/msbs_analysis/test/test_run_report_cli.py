@@ -37,7 +37,9 @@ def test_load_run_reads_every_topic_and_the_custom_metadata(run):
     n = int(round(syn.T_END / syn.DT)) + 1
     assert len(run.truth) == len(run.measurement) == len(run.command) == len(run.status) == n
     assert run.clock.size == n
-    assert run.metadata['scenario'] == 'synthetic'
+    # every custom_data entry the writer set, read back through rosbags (bag_custom_data)
+    assert {k: run.metadata[k] for k in ('scenario', 'git_commit', 'seed')} == \
+        {'scenario': 'synthetic', 'git_commit': 'test', 'seed': '1'}
     assert run.truth['variant'][0] == 'nonlinear'
     assert run.status['state_estimate'].shape == (n, 6)
     np.testing.assert_allclose(run.truth.t[:3], [0.0, syn.DT, 2 * syn.DT])

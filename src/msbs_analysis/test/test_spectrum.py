@@ -79,7 +79,7 @@ def test_bad_input_raises_a_spectrum_error():
 
 
 def _definition(y, dt):
-    """The spectrum of docs/analysis.md written out with numpy: 2 |X(f)| / sum(w) (complex)."""
+    """Return the spectrum of docs/analysis.md written out with numpy, 2 X(f) / sum(w)."""
     k = np.arange(y.size)
     y = y - np.polyval(np.polyfit(k, y, 1), k)
     w = np.hanning(y.size)
