@@ -1,9 +1,11 @@
 """
 Bag writing for the recorder: typestore, topic table, stamps and a time-ordering writer.
 
-ROS-free (rosbags only; ``ament_index_python`` is imported lazily to find the installed
-message definitions). The recorder node hands serialized CDR bytes to :class:`BagRecorder`,
-which writes them to a rosbag2 bag (metadata version 9, MCAP storage) in time order.
+ROS-free at import (rosbags only; ``ament_index_python`` is imported lazily to find the
+installed message definitions, ``msbs_ros_common.qos`` and rclpy's QoS profiles lazily for the
+offered QoS recorded by default). The recorder node hands serialized CDR bytes to
+:class:`BagRecorder`, which writes them to a rosbag2 bag (metadata version 9, MCAP storage) in
+time order.
 
 """
 
@@ -32,9 +34,11 @@ __all__ = [
     'PROJECT_MESSAGES',
     'TOPICS',
     'TopicSpec',
+    'default_offered_qos',
     'find_msg_dir',
+    'flush_open_chunk',
     'project_typestore',
-    'qos_reliable_keep_last',
+    'rosbags_qos',
     'stamp_ns_from_cdr',
     'timeline_json',
 ]
@@ -66,7 +70,8 @@ class TopicSpec:
         ``'clock'`` (the ``clock`` field of rosgraph_msgs/Clock) or ``'receive'`` (the last
         simulated time the recorder saw on ``/clock``).
     qos : str
-        ``'graph'`` (reliable, keep-last 100, volatile) or ``'parameter_events'``.
+        ``'graph'`` (the publishers' ``msbs_ros_common.qos.PUBLISHER_QOS``) or
+        ``'parameter_events'`` (rclpy's ``qos_profile_parameter_events``).
 
     """
 
@@ -158,25 +163,74 @@ def project_typestore(msg_dir: Optional[str] = None):
     return store
 
 
-def qos_reliable_keep_last(depth: int) -> Qos:
+def rosbags_qos(profile) -> Qos:
     """
-    Return the rosbags description of a reliable, volatile, keep-last QoS profile.
+    Return the rosbags description of an rclpy QoS profile (policies matched by name).
 
     Parameters
     ----------
-    depth : int
-        History depth [-].
+    profile : rclpy.qos.QoSProfile
+        Or any object with its attributes (``history``, ``depth``, ``reliability``,
+        ``durability``, ``deadline``, ``lifespan``, ``liveliness``,
+        ``liveliness_lease_duration``, ``avoid_ros_namespace_conventions``).
 
     Returns
     -------
     rosbags.interfaces.Qos
-        Profile stored as the topic's offered QoS in the bag metadata (``ros2 bag play``
-        republishes with it).
+        Stored as a topic's offered QoS in the bag metadata (``ros2 bag play`` republishes
+        with it).
 
     """
-    zero = QosTime(0, 0)
-    return Qos(QosHistory.KEEP_LAST, int(depth), QosReliability.RELIABLE,
-               QosDurability.VOLATILE, zero, zero, QosLiveliness.AUTOMATIC, zero, False)
+    def duration(value) -> QosTime:
+        ns = int(value.nanoseconds)
+        return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+    return Qos(QosHistory[profile.history.name], int(profile.depth),
+               QosReliability[profile.reliability.name], QosDurability[profile.durability.name],
+               duration(profile.deadline), duration(profile.lifespan),
+               QosLiveliness[profile.liveliness.name],
+               duration(profile.liveliness_lease_duration),
+               bool(profile.avoid_ros_namespace_conventions))
+
+
+def default_offered_qos() -> Dict[str, Qos]:
+    """
+    Return the offered QoS of each :attr:`TopicSpec.qos` kind, from the publishers' profiles.
+
+    ``'graph'``: ``msbs_ros_common.qos.PUBLISHER_QOS`` (what every graph publisher offers);
+    ``'parameter_events'``: rclpy's ``qos_profile_parameter_events``.
+    """
+    from msbs_ros_common.qos import PUBLISHER_QOS
+    from rclpy.qos import qos_profile_parameter_events
+    return {'graph': rosbags_qos(PUBLISHER_QOS),
+            'parameter_events': rosbags_qos(qos_profile_parameter_events)}
+
+
+def flush_open_chunk(writer) -> bool:
+    """
+    Write the open MCAP chunk of a rosbags ``Writer`` to disk and flush the file.
+
+    rosbags' MCAP writer keeps the open chunk in memory until it reaches 1 MiB or the bag is
+    closed and offers no public flush. This function is the one place that reaches into its
+    storage (``storage.chunk.bio``, ``storage.close_chunk()``, ``storage.bio``);
+    ``test_bag_io.py::test_flushed_messages_are_on_disk_before_the_bag_is_closed`` fails if
+    rosbags changes them.
+
+    Returns
+    -------
+    bool
+        True if a chunk was written, False if there was nothing to write or the writer does
+        not have the expected internals (the bag is then only complete at close).
+
+    """
+    storage = getattr(writer, 'storage', None)
+    chunk = getattr(storage, 'chunk', None)
+    bio = getattr(chunk, 'bio', None)
+    if bio is None or not hasattr(storage, 'close_chunk') or not bio.tell():
+        return False
+    storage.close_chunk()
+    storage.bio.flush()
+    return True
 
 
 def stamp_ns_from_cdr(data: bytes) -> int:
@@ -236,13 +290,17 @@ class BagRecorder:
         Resolved topic name -> spec.
     reorder_window_ns : int
         Reorder window [ns] of simulated time.
-    graph_depth : int
-        Depth recorded as offered QoS of the graph topics [-].
+    offered_qos : mapping of str to rosbags.interfaces.Qos, optional
+        Offered QoS recorded per :attr:`TopicSpec.qos` kind; default
+        :func:`default_offered_qos` (the publishers' profiles).
+    sync_interval_ns : int
+        Simulated time [ns] between two :func:`flush_open_chunk`; 0: only at close.
 
     """
 
     def __init__(self, path, typestore, topics: Mapping[str, TopicSpec], *,
-                 reorder_window_ns: int = 50_000_000, graph_depth: int = 100,
+                 reorder_window_ns: int = 50_000_000,
+                 offered_qos: Optional[Mapping[str, Qos]] = None,
                  sync_interval_ns: int = 100_000_000):
         if reorder_window_ns < 0:
             raise BagIoError('reorder_window_ns must be >= 0')
@@ -255,13 +313,12 @@ class BagRecorder:
         self._last_sync = 0
         self._specs = dict(topics)
         self._connections = {}
+        offered = dict(default_offered_qos() if offered_qos is None else offered_qos)
         for name, spec in self._specs.items():
-            if spec.qos == 'parameter_events':
-                qos = [qos_reliable_keep_last(1000)]
-            else:
-                qos = [qos_reliable_keep_last(graph_depth)]
+            if spec.qos not in offered:
+                raise BagIoError(f'{name}: no offered QoS for kind {spec.qos!r}')
             self._connections[name] = self._writer.add_connection(
-                name, spec.msgtype, typestore=typestore, offered_qos_profiles=qos)
+                name, spec.msgtype, typestore=typestore, offered_qos_profiles=[offered[spec.qos]])
         self._heap: List[Tuple[int, int, str, bytes]] = []
         self._seq = 0
         self._newest = 0
@@ -310,19 +367,14 @@ class BagRecorder:
         """
         Put what was written so far on disk as a complete MCAP chunk.
 
-        rosbags' MCAP writer keeps the open chunk in memory until it reaches 1 MiB or the bag is
-        closed, so a recorder killed with SIGKILL would leave nothing. Closing the chunk every
-        ``sync_interval_ns`` of simulated time and flushing the file bounds the loss to that
-        interval plus the reorder window: an MCAP stream reader recovers the rest of a killed
-        recording (``metadata.yaml`` is only written at close; docs/recording.md).
+        Without it a recorder killed with SIGKILL would leave nothing (rosbags keeps the open
+        chunk in memory). Closing the chunk every ``sync_interval_ns`` of simulated time and
+        flushing the file bounds the loss to that interval plus the reorder window: an MCAP
+        stream reader recovers the rest of a killed recording (``metadata.yaml`` is only
+        written at close; docs/recording.md).
         """
         self._last_sync = self._last_written
-        storage = getattr(self._writer, 'storage', None)
-        chunk = getattr(storage, 'chunk', None)
-        if chunk is None or not hasattr(storage, 'close_chunk') or not chunk.bio.tell():
-            return
-        storage.close_chunk()
-        storage.bio.flush()
+        flush_open_chunk(self._writer)
 
     def counts(self) -> Dict[str, int]:
         """Return the number of messages received per topic."""

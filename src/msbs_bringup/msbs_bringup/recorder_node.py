@@ -81,7 +81,7 @@ class RecorderNode(Node):
         topics = {self.resolve_topic_name(spec.name): spec for spec in TOPICS}
         window_ns = int(round(self.get_parameter('reorder_window').value * 1e9))
         self._bag = BagRecorder(self._output, self._typestore, topics,
-                                reorder_window_ns=window_ns, graph_depth=GRAPH_QOS.depth)
+                                reorder_window_ns=window_ns)
         self._timeline = StrategyTimeline()
         self._sim_now_ns = 0
         self._step_topics = [name for name, spec in topics.items()

@@ -13,6 +13,7 @@ sys.path[:0] = [str(HERE), str(HERE.parent)]
 from msbs_bringup.bag_io import (  # noqa: E402
     BagIoError,
     BagRecorder,
+    flush_open_chunk,
     project_typestore,
     stamp_ns_from_cdr,
     TOPICS,
@@ -111,3 +112,48 @@ def test_timeline_records_initial_strategy_and_each_switch():
     assert changes == [True, False, True, False, True]
     assert [(e.step, e.strategy, e.previous_strategy) for e in timeline.entries] == [
         (0, 'pid', ''), (2, 'geometric', 'pid'), (4, 'geometric', 'geometric')]
+
+
+def test_offered_qos_in_the_bag_is_what_the_publishers_offer(tmp_path, store):
+    from msbs_ros_common.qos import PUBLISHER_QOS
+    from rclpy.qos import DurabilityPolicy, qos_profile_parameter_events
+    topics = {'/' + s.name.lstrip('/'): s for s in TOPICS}
+    bag = BagRecorder(tmp_path / 'bag', store, topics)
+    bag.close()
+    with Reader(tmp_path / 'bag') as reader:
+        offered = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+    for name, spec in topics.items():
+        [qos] = offered[name]
+        profile = PUBLISHER_QOS if spec.qos == 'graph' else qos_profile_parameter_events
+        assert (qos.history.name, qos.depth, qos.reliability.name, qos.durability.name) == (
+            profile.history.name, profile.depth, profile.reliability.name,
+            profile.durability.name), name
+    # the graph's publishers are transient local: `ros2 bag play` must offer that too
+    [clock_qos] = offered['/clock']
+    assert PUBLISHER_QOS.durability == DurabilityPolicy.TRANSIENT_LOCAL
+    assert clock_qos.durability.name == 'TRANSIENT_LOCAL'
+
+
+def test_flushed_messages_are_on_disk_before_the_bag_is_closed(tmp_path, store):
+    # fences bag_io.flush_open_chunk, the one use of rosbags' MCAP writer internals
+    from mcap.records import Message
+    from mcap.stream_reader import StreamReader
+    topic = '/msbs/sensor/measurement'
+    spec = next(s for s in TOPICS if s.name == 'msbs/sensor/measurement')
+    bag = BagRecorder(tmp_path / 'bag', store, {topic: spec}, reorder_window_ns=0,
+                      sync_interval_ns=0)
+    for k in range(20):
+        bag.add(topic, k * 1_000_000, _measurement(store, 0, k * 1_000_000, k))
+    assert flush_open_chunk(bag._writer)
+    assert not flush_open_chunk(bag._writer)                  # nothing left to write
+    steps = []
+    with open(next((tmp_path / 'bag').glob('*.mcap')), 'rb') as stream:
+        try:
+            for record in StreamReader(stream).records:
+                if isinstance(record, Message):
+                    steps.append(store.deserialize_cdr(
+                        record.data, 'msbs_interfaces/msg/Measurement').step)
+        except Exception:                                     # the unfinished end of the file
+            pass
+    assert steps == list(range(20))
+    bag.close()
