@@ -1,13 +1,11 @@
 """Every msbs_interfaces message crosses a process boundary intact, field by field."""
 
-import os
 from pathlib import Path
-import signal
-import subprocess
 import sys
 import time
 
 from message_fill import diff, fill
+from msbs_bringup.processes import start_command
 import pytest
 
 rclpy = pytest.importorskip('rclpy')
@@ -22,11 +20,9 @@ HELPER = Path(__file__).resolve().parent / 'helpers' / 'publish_all_messages.py'
 
 @pytest.mark.graph
 def test_each_message_published_in_one_process_is_received_field_by_field_in_another(
-        ros_domain_id):
-    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id),
-               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    publisher = subprocess.Popen([sys.executable, str(HELPER)], env=env, start_new_session=True,
-                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        ros_domain_id, tmp_path):
+    publisher = start_command([sys.executable, HELPER], name='publish_all_messages',
+                              log_dir=tmp_path, domain_id=ros_domain_id)
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=ros_domain_id)
     node = rclpy.create_node('roundtrip_subscriber', context=context)
@@ -42,12 +38,8 @@ def test_each_message_published_in_one_process_is_received_field_by_field_in_ano
         while len(received) < len(TYPES) and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
     finally:
-        os.killpg(publisher.pid, signal.SIGINT)
-        try:
-            output = publisher.communicate(timeout=10)[0].decode(errors='replace')
-        except subprocess.TimeoutExpired:
-            os.killpg(publisher.pid, signal.SIGKILL)
-            output = publisher.communicate()[0].decode(errors='replace')
+        publisher.stop()
+        output = publisher.log()
         executor.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=context)

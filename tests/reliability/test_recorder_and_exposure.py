@@ -157,9 +157,11 @@ def test_every_node_main_goes_through_run_node():
 
 
 def test_every_test_and_benchmark_that_starts_ros_sets_localhost_and_a_domain_id():
-    starters = ('rclpy.init', 'start_node(', 'subprocess.Popen', 'create_node(')
+    starters = ('rclpy.init', 'start_node(', 'start_command(', 'subprocess.Popen',
+                'create_node(')
+    # start_node / start_command run their process in processes.ros_environment
     confined = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'apply_ros_defaults', 'ros_environment',
-                'start_node(', 'sourced_env', 'next_domain_id')
+                'start_node(', 'start_command(', 'sourced_env', 'next_domain_id')
     domain = ('domain_id', 'ROS_DOMAIN_ID', 'TEST_DOMAIN_ID', 'apply_ros_defaults',
               'ros_environment', 'next_domain_id', 'sourced_env')
     files = [p for base in ('tests', 'benchmarks', 'src')

@@ -28,6 +28,7 @@ __all__ = [
     'find_executable',
     'install_base',
     'ros_environment',
+    'start_command',
     'start_node',
     'wait_for',
     'write_parameter_file',
@@ -203,3 +204,32 @@ def wait_for(predicate, timeout: float, interval: float = 0.02) -> bool:
         if value or time.monotonic() >= deadline:
             return bool(value)
         time.sleep(interval)
+
+
+def start_command(command: Sequence[str], *, name: str, env: Optional[Mapping[str, str]] = None,
+                  log_dir: Optional[Path] = None,
+                  domain_id: Optional[int] = None) -> NodeProcess:
+    """
+    Start any command (e.g. a test's helper script) the way :func:`start_node` starts a node.
+
+    In a process group of its own, stdin closed, stdout and stderr to ``<log_dir>/<name>.log``,
+    in :func:`ros_environment` of ``env``; stop it with :meth:`NodeProcess.stop`.
+
+    Parameters
+    ----------
+    command : sequence of str
+        Program and arguments.
+    name : str
+        Name of the process (and of its log file).
+    env, log_dir, domain_id
+        As for :func:`start_node`.
+
+    """
+    log_dir = Path(log_dir) if log_dir is not None else Path(tempfile.mkdtemp(prefix='msbs-'))
+    log_dir.mkdir(parents=True, exist_ok=True)
+    log_path = log_dir / f'{name}.log'
+    with open(log_path, 'wb') as log_file:
+        popen = subprocess.Popen([str(c) for c in command], stdout=log_file,
+                                 stderr=subprocess.STDOUT, env=ros_environment(domain_id, env),
+                                 stdin=subprocess.DEVNULL, start_new_session=True)
+    return NodeProcess(name=name, popen=popen, log_path=log_path)

@@ -1,7 +1,6 @@
 """The installed recorder_node records every topic losslessly and closes the bag on signals."""
 
 import json
-import os
 from pathlib import Path
 import signal
 import subprocess
@@ -15,6 +14,7 @@ HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE), str(HERE.parent)]
 
 from msbs_bringup.bag_io import project_typestore  # noqa: E402
+from msbs_bringup.processes import start_command, start_node  # noqa: E402
 from ros_env import install_base, sourced_env  # noqa: E402
 
 N_STEPS = 120
@@ -24,47 +24,32 @@ GRAPH_TOPICS = ['/clock', '/msbs/plant/truth', '/msbs/plant/measurement',
 MSG_DIR = HERE.parent.parent / 'msbs_interfaces' / 'msg'
 
 
-def _stop(proc, sig, timeout=20.0):
-    if proc.poll() is None:
-        os.killpg(proc.pid, sig)
-    try:
-        return proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        return proc.communicate(timeout=5.0)
-
-
 def _record(tmp_path, stop_signal, *, extra=()):
     base = install_base()
     env = sourced_env(base)
-    exe = base / 'msbs_bringup' / 'lib' / 'msbs_bringup' / 'recorder_node'
-    assert exe.is_file(), f'{exe} not installed (set MSBS_INSTALL_BASE)'
     params = tmp_path / 'run_params.yaml'
     params.write_text('plant:\n  ros__parameters:\n    seed: 7\n')
     bag = tmp_path / 'bag'
-    recorder = subprocess.Popen(
-        [str(exe), '--ros-args', '-p', 'scenario:=recorder_test', '-p', 'seed:=7',
-         '-p', f'params_file:={params}', '-p', f'output_dir:={bag}',
-         '-p', 'git_commit:=abc123', *extra],
-        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        start_new_session=True)
-    publisher = subprocess.Popen(
-        [sys.executable, str(HERE / 'scripted_publisher.py'), str(N_STEPS)], env=env,
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    recorder = start_node(
+        'msbs_bringup', 'recorder_node', base=base, env=env, log_dir=tmp_path,
+        ros_args=['-p', 'scenario:=recorder_test', '-p', 'seed:=7',
+                  '-p', f'params_file:={params}', '-p', f'output_dir:={bag}',
+                  '-p', 'git_commit:=abc123', *extra])
+    publisher = start_command([sys.executable, HERE / 'scripted_publisher.py', str(N_STEPS)],
+                              name='scripted_publisher', env=env, log_dir=tmp_path)
     try:
-        pub_out, _ = publisher.communicate(timeout=60.0)
+        publisher.popen.wait(timeout=60.0)
     finally:
-        if publisher.poll() is None:
-            _stop(publisher, signal.SIGKILL)
+        publisher.stop(sig=signal.SIGKILL)
     if stop_signal is None:
         try:
-            rec_out, _ = recorder.communicate(timeout=20.0)
+            recorder.popen.wait(timeout=20.0)
         except subprocess.TimeoutExpired:
-            rec_out, _ = _stop(recorder, signal.SIGKILL)
+            recorder.stop(sig=signal.SIGKILL)
     else:
-        rec_out, _ = _stop(recorder, stop_signal)
-    assert publisher.returncode == 0, pub_out
-    return bag, rec_out, recorder.returncode
+        recorder.stop(timeout=20.0, sig=stop_signal)
+    assert publisher.popen.returncode == 0, publisher.log()
+    return bag, recorder.log(), recorder.popen.returncode
 
 
 def _check_bag(bag, rec_out, *, events_at_least=N_STEPS):

@@ -17,8 +17,6 @@ of v_max. Then ``bogus`` is rejected with a reason naming the valid strategies.
 import math
 import os
 from pathlib import Path
-import signal
-import subprocess
 import time
 
 import pytest
@@ -31,6 +29,7 @@ try:
 except ImportError as exc:  # pragma: no cover - environment without ROS
     pytest.skip(f'rclpy cannot be imported: {exc}', allow_module_level=True)
 
+from msbs_bringup.processes import start_node  # noqa: E402
 from msbs_interfaces.msg import ControllerStatus, Measurement, VoltageCommand  # noqa: E402
 
 INSTALL_BASE = Path(os.environ.get('MSBS_INSTALL_BASE', '/work/main/install'))
@@ -44,18 +43,6 @@ TOTAL_STEPS = 200000
 
 def _executable(package, name):
     return INSTALL_BASE / package / 'lib' / package / name
-
-
-def _stop(proc):
-    """Stop the process group with SIGINT, escalate to SIGKILL after a timeout."""
-    if proc.poll() is not None:
-        return
-    os.killpg(proc.pid, signal.SIGINT)
-    try:
-        proc.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=10)
 
 
 class _StandIn:
@@ -108,37 +95,32 @@ def graph(tmp_path):
     controller = _executable('msbs_controller_node', 'controller_node')
     assert controller.is_file(), (
         f'controller_node not found at {controller}; build and set MSBS_INSTALL_BASE')
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID),
-               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    commands = [[str(controller), '--ros-args', '-p', 'strategy:=pid',
-                 '-p', 'model_mismatch.current_gain:=0.95', '-p', 'use_sim_time:=true']]
+    starts = [('msbs_controller_node', 'controller_node',
+               ['-p', 'strategy:=pid', '-p', 'model_mismatch.current_gain:=0.95',
+                '-p', 'use_sim_time:=true'])]
     plant = _executable('msbs_plant_node', 'plant_node')
     sensor = _executable('msbs_sensor_node', 'sensor_node')
     use_nodes = plant.is_file() and sensor.is_file()
     if use_nodes:
-        commands.append([str(plant), '--ros-args', '-p', 'mode:=lockstep',
-                         '-p', 'republish_period:=0.05', '-p', f'max_steps:={TOTAL_STEPS}'])
-        commands.append([str(sensor), '--ros-args', '-p', 'pixel_size:=0.0',
-                         '-p', 'position_noise_std:=0.0', '-p', 'current_noise_std:=0.0',
-                         '-p', 'current_adc_bits:=0'])
+        starts.append(('msbs_plant_node', 'plant_node',
+                       ['-p', 'mode:=lockstep', '-p', 'republish_period:=0.05',
+                        '-p', f'max_steps:={TOTAL_STEPS}']))
+        starts.append(('msbs_sensor_node', 'sensor_node',
+                       ['-p', 'pixel_size:=0.0', '-p', 'position_noise_std:=0.0',
+                        '-p', 'current_noise_std:=0.0', '-p', 'current_adc_bits:=0']))
     procs = []
-    logs = []
     stand_in = None
     rclpy.init(domain_id=DOMAIN_ID)
     node = rclpy.create_node('controller_graph_test')
     try:
-        for index, command in enumerate(commands):
-            log = open(tmp_path / f'process_{index}.log', 'w')
-            logs.append(log)
-            procs.append(subprocess.Popen(command, env=env, stdout=log,
-                                          stderr=subprocess.STDOUT, start_new_session=True))
+        for package, executable, ros_args in starts:
+            procs.append(start_node(package, executable, ros_args=ros_args, log_dir=tmp_path,
+                                    domain_id=DOMAIN_ID, base=INSTALL_BASE))
         stand_in = None if use_nodes else _StandIn(node)
         yield node, procs, tmp_path
     finally:
         for proc in reversed(procs):
-            _stop(proc)
-        for log in logs:
-            log.close()
+            proc.stop()
         node.destroy_node()
         rclpy.try_shutdown()
         del stand_in
@@ -208,6 +190,6 @@ def test_live_switch_pid_to_geometric_is_accepted_logged_and_bumpless(graph):
     assert statuses[max(statuses)].strategy == 'geometric'
     assert statuses[max(statuses)].switch_count == 1
     for proc in procs:
-        assert proc.poll() is None, 'a graph process died'
-    log = (log_dir / 'process_0.log').read_text()
+        assert proc.alive(), f'{proc.name} died: {proc.log()}'
+    log = procs[0].log()
     assert 'strategy switch pid -> geometric' in log

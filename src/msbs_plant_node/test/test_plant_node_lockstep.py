@@ -9,10 +9,9 @@ importable); it only skips when rclpy itself cannot be imported.
 import math
 import os
 from pathlib import Path
-import signal
-import subprocess
 import time
 
+from msbs_bringup.processes import start_node
 import pytest
 
 try:
@@ -29,36 +28,20 @@ QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.K
                  depth=100)
 
 
-def _stop(proc):
-    """Stop the process group with SIGINT, escalate to SIGKILL after a timeout."""
-    if proc.poll() is not None:
-        return
-    os.killpg(proc.pid, signal.SIGINT)
-    try:
-        proc.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=10)
-
-
 @pytest.fixture
 def plant_process(tmp_path):
     """Start the installed plant_node (lockstep) in its own session; stop it afterwards."""
     assert EXECUTABLE.is_file(), (
         f'plant_node executable not found at {EXECUTABLE}; build the workspace and set '
         'MSBS_INSTALL_BASE to its install base')
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID),
-               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    log = open(tmp_path / 'plant_node.log', 'w')
-    proc = subprocess.Popen(
-        [str(EXECUTABLE), '--ros-args', '-p', 'mode:=lockstep', '-p', 'republish_period:=0.05',
-         '-p', 'max_steps:=1000'],
-        env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    proc = start_node('msbs_plant_node', 'plant_node', base=INSTALL_BASE, log_dir=tmp_path,
+                      domain_id=DOMAIN_ID,
+                      ros_args=['-p', 'mode:=lockstep', '-p', 'republish_period:=0.05',
+                                '-p', 'max_steps:=1000'])
     try:
         yield proc
     finally:
-        _stop(proc)
-        log.close()
+        proc.stop()
 
 
 def test_lockstep_advances_one_step_per_command_and_clock_by_the_period(plant_process):
@@ -85,7 +68,7 @@ def test_lockstep_advances_one_step_per_command_and_clock_by_the_period(plant_pr
         while time.monotonic() < deadline:
             if cond():
                 return True
-            assert plant_process.poll() is None, 'plant_node died'
+            assert plant_process.alive(), 'plant_node died: ' + plant_process.log()
             executor.spin_once(timeout_sec=0.02)
         return cond()
 

@@ -8,10 +8,9 @@ SetParameters service (what ``ros2 param set`` calls) releases the withheld step
 
 import os
 from pathlib import Path
-import signal
-import subprocess
 import time
 
+from msbs_bringup.processes import start_node
 import pytest
 
 try:
@@ -21,7 +20,6 @@ except ImportError as exc:  # pragma: no cover - environment without ROS
     pytest.skip(f'rclpy cannot be imported: {exc}', allow_module_level=True)
 
 INSTALL_BASE = Path(os.environ.get('MSBS_INSTALL_BASE', '/work/main/install'))
-EXECUTABLE = INSTALL_BASE / 'msbs_plant_node' / 'lib' / 'msbs_plant_node' / 'plant_node'
 DOMAIN_ID = int(os.environ.get('MSBS_TEST_DOMAIN_ID', '11')) + 2
 PERIOD_NS = 500_000
 QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
@@ -34,12 +32,10 @@ def test_plant_pauses_at_max_steps_with_clock_only_and_resumes_when_it_is_raised
     from rcl_interfaces.srv import SetParameters
     from rosgraph_msgs.msg import Clock
 
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    log = open(tmp_path / 'plant.log', 'w')
-    proc = subprocess.Popen(
-        [str(EXECUTABLE), '--ros-args', '-r', '__node:=plant', '-p', 'republish_period:=0.05',
-         '-p', 'start_step:=100', '-p', 'max_steps:=110'],
-        env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    proc = start_node('msbs_plant_node', 'plant_node', name='plant', base=INSTALL_BASE,
+                      log_dir=tmp_path, domain_id=DOMAIN_ID,
+                      ros_args=['-p', 'republish_period:=0.05', '-p', 'start_step:=100',
+                                '-p', 'max_steps:=110'])
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=DOMAIN_ID)
     node = rclpy.create_node('plant_pause_tester', context=context)
@@ -54,7 +50,7 @@ def test_plant_pauses_at_max_steps_with_clock_only_and_resumes_when_it_is_raised
     def spin_for(seconds, until=lambda: False):
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline and not until():
-            assert proc.poll() is None, 'plant_node died:\n' + (tmp_path / 'plant.log').read_text()
+            assert proc.alive(), 'plant_node died:\n' + proc.log()
             executor.spin_once(timeout_sec=0.01)
             for t in list(truths):  # answer each published step once, at the bias voltages
                 if t.step not in answered:
@@ -89,10 +85,4 @@ def test_plant_pauses_at_max_steps_with_clock_only_and_resumes_when_it_is_raised
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGINT)
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-        log.close()
+        proc.stop()

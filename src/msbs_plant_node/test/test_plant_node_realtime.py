@@ -6,10 +6,9 @@ Same environment rules as test_plant_node_lockstep.py (``MSBS_INSTALL_BASE``).
 
 import os
 from pathlib import Path
-import signal
-import subprocess
 import time
 
+from msbs_bringup.processes import start_node
 import pytest
 
 try:
@@ -31,24 +30,14 @@ QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.K
 def realtime_process(tmp_path):
     """Start the installed plant_node in real-time mode; stop it afterwards."""
     assert EXECUTABLE.is_file(), f'plant_node executable not found at {EXECUTABLE}'
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID),
-               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    log = open(tmp_path / 'plant_node.log', 'w')
-    proc = subprocess.Popen(
-        [str(EXECUTABLE), '--ros-args', '-p', 'mode:=realtime', '-p', 'failsafe_timeout:=0.2',
-         '-p', 'command_timeout:=0.002'],
-        env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    proc = start_node('msbs_plant_node', 'plant_node', base=INSTALL_BASE, log_dir=tmp_path,
+                      domain_id=DOMAIN_ID,
+                      ros_args=['-p', 'mode:=realtime', '-p', 'failsafe_timeout:=0.2',
+                                '-p', 'command_timeout:=0.002'])
     try:
         yield proc
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGINT)
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait(timeout=10)
-        log.close()
+        proc.stop()
 
 
 def test_realtime_failsafe_missed_commands_and_parameter_validation(realtime_process):
@@ -72,7 +61,7 @@ def test_realtime_failsafe_missed_commands_and_parameter_validation(realtime_pro
         while time.monotonic() < deadline:
             if cond():
                 return True
-            assert realtime_process.poll() is None, 'plant_node died'
+            assert realtime_process.alive(), 'plant_node died: ' + realtime_process.log()
             executor.spin_once(timeout_sec=0.01)
         return cond()
 

@@ -8,8 +8,6 @@ from ``$MSBS_INSTALL_BASE`` (default /work/main/install). ROS domain ids 21 and 
 import math
 import os
 from pathlib import Path
-import signal
-import subprocess
 import time
 
 import numpy as np
@@ -18,6 +16,7 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
+from msbs_bringup.processes import start_node  # noqa: E402
 from msbs_core.sensor import params_from_flat, params_to_flat, simulate_sensor  # noqa: E402
 from msbs_interfaces.msg import Measurement  # noqa: E402
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
@@ -55,18 +54,14 @@ def _ros_arg(name, value):
 class Harness:
     """The sensor node process plus a publisher/subscriber node in this process."""
 
-    def __init__(self, domain_id, log_path, overrides):
+    def __init__(self, domain_id, log_dir, overrides):
         if not EXECUTABLE.exists():
             pytest.fail('sensor_node not installed at %s (set MSBS_INSTALL_BASE)' % EXECUTABLE)
-        command = [str(EXECUTABLE), '--ros-args', '--params-file', str(PARAMS_FILE)]
+        ros_args = ['--params-file', str(PARAMS_FILE)]
         for name, value in overrides.items():
-            command += _ros_arg(name, value)
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
-                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-        self.log_path = log_path
-        self._log = open(log_path, 'w')
-        self.process = subprocess.Popen(command, env=env, start_new_session=True,
-                                        stdout=self._log, stderr=subprocess.STDOUT)
+            ros_args += _ros_arg(name, value)
+        self.process = start_node('msbs_sensor_node', 'sensor_node', base=INSTALL_BASE,
+                                  log_dir=log_dir, domain_id=domain_id, ros_args=ros_args)
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node('sensor_node_test_driver', context=self.context)
@@ -79,16 +74,15 @@ class Harness:
 
     def log(self):
         """Return what the sensor node printed so far."""
-        self._log.flush()
-        return Path(self.log_path).read_text(errors='replace')
+        return self.process.log()
 
     def spin_until(self, condition, timeout=TIMEOUT):
         """Spin until ``condition()`` is true; return it."""
         deadline = time.monotonic() + timeout
         while not condition() and time.monotonic() < deadline:
-            if self.process.poll() is not None:
+            if not self.process.alive():
                 pytest.fail('sensor_node exited with %s:\n%s'
-                            % (self.process.returncode, self.log()))
+                            % (self.process.popen.returncode, self.log()))
             self.executor.spin_once(timeout_sec=0.01)
         return condition()
 
@@ -114,15 +108,8 @@ class Harness:
     def close(self):
         """Stop the node process (SIGINT, then SIGKILL) and shut this process' ROS down."""
         try:
-            if self.process.poll() is None:
-                os.killpg(self.process.pid, signal.SIGINT)
-            try:
-                self.process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.process.pid, signal.SIGKILL)
-                self.process.wait(timeout=10)
+            self.process.stop()
         finally:
-            self._log.close()
             self.executor.shutdown()
             self.node.destroy_node()
             rclpy.shutdown(context=self.context)
@@ -168,7 +155,7 @@ def harness_factory(tmp_path):
     harnesses = []
 
     def start(domain_id, overrides):
-        harness = Harness(domain_id, tmp_path / ('sensor_node_%d.log' % domain_id), overrides)
+        harness = Harness(domain_id, tmp_path / ('domain_%d' % domain_id), overrides)
         harnesses.append(harness)
         return harness
 
