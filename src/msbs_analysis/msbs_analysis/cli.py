@@ -11,6 +11,7 @@ from typing import List, Optional
 
 from .claims import ClaimError, load_claims
 from .evaluate import MetricOptions
+from .loop_margins import margins_config_from_params
 from .report import (
     BalanceConfig, balance_config_from_params, format_value, SUMMARY_COLUMNS, write_report)
 from .run import BagReadError, load_run
@@ -45,7 +46,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--balance', action='store_true',
                         help='estimate aerodynamic loads with the msbs_core force law')
     parser.add_argument('--model-params',
-                        help='msbs_core parameter YAML for --balance (default: msbs_core\'s)')
+                        help='msbs_core parameter YAML for --balance and --margins (default: '
+                             'msbs_core\'s)')
+    parser.add_argument('--margins', action='store_true',
+                        help='add the loop margins per mode (python-control, default gains) '
+                             'and compare the pid pitch instability with the bags')
     return parser
 
 
@@ -80,13 +85,22 @@ def main(argv: Optional[List[str]] = None) -> int:
             print(f'msbs_analyse: error: cannot set up the balance estimate: {exc}',
                   file=sys.stderr)
             return 2
+    margins = None
+    if args.margins:
+        try:
+            from msbs_core.params import load_params
+            margins = margins_config_from_params(load_params(args.model_params))
+        except (ImportError, OSError, ValueError) as exc:
+            print(f'msbs_analyse: error: cannot set up the loop margins: {exc}',
+                  file=sys.stderr)
+            return 2
     options = MetricOptions(reference_front=args.reference_front,
                             reference_rear=args.reference_rear,
                             spectrum_window=args.spectrum_window,
                             position_threshold=args.position_threshold,
                             pitch_threshold=args.pitch_threshold)
     report = write_report(runs, args.out, claims=claims, options=options, balance=balance,
-                          plots_enabled=not args.no_plots)
+                          plots_enabled=not args.no_plots, margins=margins)
     columns = [c for c in _PRINTED if c in SUMMARY_COLUMNS]
     cells = [[c for c in columns]] + [[format_value(r.get(c), c) for c in columns]
                                       for r in report.rows]

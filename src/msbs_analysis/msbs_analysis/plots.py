@@ -22,7 +22,7 @@ from .segments import segment_series, split_segments  # noqa: E402
 from .spectrum import amplitude_spectrum  # noqa: E402
 from .metrics import window_mask  # noqa: E402
 
-__all__ = ['envelope', 'plot_centroid', 'plot_ends', 'plot_loads', 'plot_pitch',
+__all__ = ['envelope', 'plot_bode', 'plot_centroid', 'plot_ends', 'plot_loads', 'plot_pitch',
            'plot_spectra', 'zoom_window']
 
 _DPI = 120
@@ -249,5 +249,48 @@ def plot_loads(t, estimate_lift, estimate_moment, true_lift, true_moment, path, 
     ax2.set_ylabel('pitching moment M [N m]')
     ax2.set_xlabel('time t [s]')
     ax1.set_title(title or 'balance: aerodynamic loads')
+    _layout(fig)
+    return _save(fig, Path(path))
+
+
+def plot_bode(loops, path, *, title: str = 'loop transfer L(z) per mode') -> Path:
+    """
+    Plot the Bode diagram of several loops: abs(L) [dB] and phase [deg] over frequency [Hz].
+
+    Parameters
+    ----------
+    loops : sequence of (str, omega, magnitude, phase_deg)
+        Label, frequencies [rad/s], abs(L) [-] and unwrapped phase [deg] of each loop.
+    path : str or pathlib.Path
+        PNG file.
+    title : str
+        Figure title.
+
+    """
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    styles = ('-', '--')
+    for k, (label, omega, magnitude, phase) in enumerate(loops):
+        f = np.asarray(omega) / (2.0 * np.pi)
+        colour = f'C{k // 2}'
+        style = styles[k % 2]
+        ax1.semilogx(f, 20.0 * np.log10(np.maximum(magnitude, 1e-300)), color=colour,
+                     linestyle=style, linewidth=1.0, label=label)
+        # the phase at the (last) gain crossover shown in (-360, 0]: -180 deg is the
+        # instability line of every loop
+        phase = np.asarray(phase, dtype=float)
+        above = np.flatnonzero(np.asarray(magnitude) >= 1.0)
+        ref = phase[above[-1]] if above.size else phase[0]
+        wrapped = phase - 360.0 * np.ceil(ref / 360.0)
+        ax2.semilogx(f, wrapped, color=colour, linestyle=style, linewidth=1.0, label=label)
+    ax1.axhline(0.0, color='k', linewidth=0.8)
+    ax2.axhline(-180.0, color='k', linewidth=0.8)
+    ax1.set_ylabel('abs(L) [dB]')
+    ax2.set_ylabel('phase of L [deg]')
+    ax2.set_xlabel('frequency [Hz]')
+    ax1.set_ylim(-60.0, 80.0)
+    ax1.set_title(title, fontsize=9)
+    for ax in (ax1, ax2):
+        ax.grid(True, which='both', alpha=0.3)
+    ax1.legend(loc='best', fontsize=7, ncol=2)
     _layout(fig)
     return _save(fig, Path(path))

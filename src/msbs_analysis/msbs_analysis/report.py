@@ -20,6 +20,7 @@ from . import plots
 from .balance import load_errors, run_loads
 from .claims import Claim, ClaimResult, evaluate_claims
 from .evaluate import METRIC_UNITS, MetricOptions, run_metrics
+from .loop_margins import MarginsConfig, margins_section
 from .run import Run
 from .segments import split_segments
 
@@ -196,7 +197,8 @@ def _claims_table(results: Sequence[ClaimResult]) -> str:
 def write_report(runs: Sequence[Run], out_dir, *, claims: Sequence[Claim] = (),
                  options: MetricOptions = MetricOptions(),
                  balance: Optional[BalanceConfig] = None, plots_enabled: bool = True,
-                 title: str = 'msbs strategy comparison') -> Report:
+                 title: str = 'msbs strategy comparison',
+                 margins: Optional[MarginsConfig] = None) -> Report:
     """
     Write ``out_dir/report.md`` with tables (CSV/JSON beside) and PNG figures.
 
@@ -217,6 +219,10 @@ def write_report(runs: Sequence[Run], out_dir, *, claims: Sequence[Claim] = (),
         Write the figures.
     title : str
         Report title.
+    margins : MarginsConfig, optional
+        Add the section "Loop margins per mode" (margins table, Bode plot, the pid pitch
+        oscillation predicted and measured; :mod:`msbs_analysis.loop_margins`) computed
+        from these parameters and gains; tables in ``margins.csv`` / ``margins.json``.
 
     Returns
     -------
@@ -269,6 +275,12 @@ def write_report(runs: Sequence[Run], out_dir, *, claims: Sequence[Claim] = (),
                       'Lift errors in N, moment errors in N m, samples with an end on a stop '
                       f'excluded ([balance.csv]({btables[0].name})).', '',
                       summary_table(balance_rows, cols)]
+    if margins is not None:
+        mlines, mfigures, mrows = margins_section(runs, rows, margins, fig_dir,
+                                                  options=options, plots_enabled=plots_enabled)
+        mtables = write_table(mrows, out / 'margins')
+        lines += mlines + ['', f'Margins table: [margins.csv]({mtables[0].name}).']
+        figures += mfigures
     if plots_enabled:
         lines += ['', '## Figures']
         for run in runs:

@@ -7,8 +7,9 @@ sensor, controller and recorder as separate processes from their installed execu
 writes one MCAP bag under
 ``results/bags/``; the analysis (msbs_analysis) reads only the bags and writes the report with
 tables, plots, the paper's claims (``scenarios/paper_claims.yaml``) beside the measured values,
-the degradation of feedback decoupling under model mismatch, the voltage bump of the live switch
-and the balance estimate of the wind-on scenario.
+the degradation of feedback decoupling under model mismatch, the voltage bump of the live switch,
+the balance estimate of the wind-on scenario and the loop margins per mode (computed from the
+parameter set, compared with the pid oscillation in the bags).
 
     python -m msbs_bringup.demo [--out results] [--only NAME ...] [--skip-runs]
 """
@@ -20,6 +21,7 @@ import time
 
 from msbs_analysis.claims import load_claims
 from msbs_analysis.comparisons import degradation, switch_bumps
+from msbs_analysis.loop_margins import margins_config_from_params
 from msbs_analysis.report import balance_config_from_params, format_value, write_report
 from msbs_analysis.run import load_run
 from msbs_bringup.run_scenarios import run_scenario
@@ -106,6 +108,7 @@ def main(argv=None) -> int:
     claims = load_claims(scenarios_path.parent / 'paper_claims.yaml')
     report = write_report(runs, args.out, claims=claims, plots_enabled=not args.no_plots,
                           balance=balance_config_from_params(params),
+                          margins=margins_config_from_params(params),
                           title='msbs: strategy comparison on the nonlinear MSBS model')
     extra = _comparison_sections(runs, report.rows, params.coils.v_max)
     if extra:

@@ -818,8 +818,14 @@ def pid_saturated_oscillation(params: MsbsParams, current_amplitude: float, *,
                 return f, n_df, abs(linear(w) * n_df)
         return None
 
-    small = balance(1e-3)
-    lo, hi = 0.5 * float(current_amplitude), 4.0 * params.coils.i_max
+    small_amplitude = 1e-3 * params.coils.i_max
+    small = balance(small_amplitude)
+    if small is not None and abs(small[1]) * small_amplitude >= current_amplitude:
+        f, n_df, gain = small                    # below the limits: the linear balance
+        return SaturatedOscillation(float(f), float(current_amplitude), small_amplitude,
+                                    float(np.degrees(np.angle(n_df))), float(gain),
+                                    float(f))
+    lo, hi = max(0.5 * float(current_amplitude), small_amplitude), 4.0 * params.coils.i_max
     f_hi = balance(hi)
     if f_hi is None or abs(f_hi[1]) * hi < current_amplitude:
         raise MarginError(f'no phase balance reaches a current amplitude of '
