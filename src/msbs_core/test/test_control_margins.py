@@ -217,3 +217,38 @@ def test_saturated_pid_limit_cycle_frequency_is_the_describing_function_phase_ba
     assert predicted.frequency == pytest.approx(f_lc, rel=0.10)
     assert predicted.small_signal_frequency == pytest.approx(
         table[('pid', 'pitch', 'demand')].phase_crossover / (2 * math.pi), rel=0.02)
+
+
+@pytest.mark.parametrize('strategy,mode', [('feedback_decoupling', 'pitch'),
+                                           ('feedback_decoupling', 'heave'),
+                                           ('geometric', 'pitch')])
+def test_running_controller_measures_the_tabled_crossover_by_injection_at_the_voltage(
+        params, table, strategy, mode):
+    # the real Controller on the ZOH plant with one period of sensor latency; a sinusoid at
+    # the table's gain crossover added to the plant input in the mode's direction; the loop
+    # gain is minus the controller's returned component over the plant-input component
+    row = table[(strategy, mode, 'voltage')]
+    dt = params.timing.control_period
+    lin = analytic_linear_model(params)
+    plant = control.c2d(control.ss(lin.A, lin.B, np.eye(6), 0), dt, 'zoh')
+    direction = np.array([1.0, 1.0]) if mode == 'heave' else np.array([1.0, -1.0])
+    controller = Controller(params, strategy=strategy)
+    y_op = np.asarray(lin.x_op)[[0, 3, 2, 5]]
+    u_op = np.asarray(lin.u_op)
+    n, omega = 6000, row.gain_crossover
+    x = np.zeros(6)
+    x_seen = np.zeros(6)                                     # the plant one period ago
+    returned, applied = np.zeros(n), np.zeros(n)
+    for k in range(n):
+        y = y_op + x_seen[[0, 3, 2, 5]]
+        u = controller.update(k, k * dt, y[:2], y[2:], [True] * 4).voltage - u_op
+        u_plant = u + 1e-3 * math.sin(omega * k * dt) * direction
+        returned[k], applied[k] = 0.5 * direction @ u, 0.5 * direction @ u_plant
+        x_seen = x
+        x = plant.A @ x + plant.B @ u_plant
+    keep = slice(n // 2, n)
+    phasor = np.exp(-1j * omega * dt * np.arange(n))[keep]
+    loop = -np.sum(returned[keep] * phasor) / np.sum(applied[keep] * phasor)
+    assert abs(loop) == pytest.approx(1.0, rel=0.01)
+    phase_margin = (np.degrees(np.angle(loop)) % 360.0) - 180.0
+    assert phase_margin == pytest.approx(row.phase_margin, rel=0.01)
