@@ -123,20 +123,6 @@ def _db(value: float) -> str:
     return f'{20.0 * math.log10(value):.2f}' if math.isfinite(value) else 'inf'
 
 
-def _margins_table(rows) -> List[str]:
-    lines = ['| strategy | mode | broken at | GM [dB] | phase crossover [Hz] | PM [deg] | '
-             'gain crossover [Hz] | upper GM [dB] | closed loop max abs(z) per step | '
-             'its frequency [Hz] | growth [1/s] |',
-             '|---|---|---|---|---|---|---|---|---|---|---|']
-    for r in rows:
-        lines.append(f'| {r.strategy} | {r.mode} | {r.break_point} | {_db(r.gain_margin)} | '
-                     f'{_hz(r.phase_crossover)} | {r.phase_margin:.2f} | '
-                     f'{_hz(r.gain_crossover)} | {_db(r.upper_gain_margin)} | '
-                     f'{r.spectral_radius:.5f} | {r.dominant_frequency:.1f} | '
-                     f'{r.growth_rate:.2f} |')
-    return lines
-
-
 def margins_section(runs: Sequence[Run], rows: Sequence[Mapping], config: MarginsConfig,
                     fig_dir: Path, *, options: MetricOptions = MetricOptions(),
                     plots_enabled: bool = True
@@ -187,7 +173,7 @@ def margins_section(runs: Sequence[Run], rows: Sequence[Mapping], config: Margin
              'largest eigenvalue modulus per step with all modes closed, that eigenvalue\'s '
              'frequency and growth rate (> 0: unstable). Same table: '
              '`python -m msbs_core.control.margins`.', '']
-    lines += _margins_table(table)
+    lines += core.format_margins_table(table).split('\n')
     figures: List[Path] = []
     if plots_enabled:
         loops = []

@@ -636,21 +636,31 @@ def bode_data(loop: control.StateSpace, omega=None, *, points: int = 800) -> Bod
 
 
 def format_margins_table(rows: Sequence[LoopMargins]) -> str:
-    """Return a Markdown table of margins rows."""
-    lines = ['| strategy | mode | broken at | GM [dB] | PM [deg] | gain crossover [Hz] | '
-             'phase crossover [Hz] | GM up / down [dB] | closed loop max abs(z) | '
-             'at [Hz] | growth [1/s] |',
+    """
+    Return a Markdown table of margins rows (the CLI's and the analysis report's).
+
+    Columns: GM [dB] and its phase crossover [Hz], PM [deg] and its gain crossover [Hz]
+    (``control.margin``), the upper GM [dB], and the closed loop's largest eigenvalue
+    modulus per step with its frequency [Hz] and growth rate [1/s].
+    """
+    lines = ['| strategy | mode | broken at | GM [dB] | phase crossover [Hz] | PM [deg] | '
+             'gain crossover [Hz] | upper GM [dB] | closed loop max abs(z) per step | '
+             'its frequency [Hz] | growth [1/s] |',
              '|---|---|---|---|---|---|---|---|---|---|---|']
 
     def hz(w):
         return f'{w / (2 * math.pi):.1f}' if math.isfinite(w) else '-'
 
+    def db(value):
+        level = _db(value)
+        return f'{level:.2f}' if math.isfinite(level) else ('inf' if level > 0 else '-inf')
+
     for r in rows:
         lines.append(
-            f'| {r.strategy} | {r.mode} | {r.break_point} | {r.gain_margin_db:.2f} | '
-            f'{r.phase_margin:.2f} | {hz(r.gain_crossover)} | {hz(r.phase_crossover)} | '
-            f'{_db(r.upper_gain_margin):.1f} / {_db(r.lower_gain_margin):.1f} | '
-            f'{r.spectral_radius:.5f} | {r.dominant_frequency:.1f} | {r.growth_rate:.2f} |')
+            f'| {r.strategy} | {r.mode} | {r.break_point} | {db(r.gain_margin)} | '
+            f'{hz(r.phase_crossover)} | {r.phase_margin:.2f} | {hz(r.gain_crossover)} | '
+            f'{db(r.upper_gain_margin)} | {r.spectral_radius:.5f} | '
+            f'{r.dominant_frequency:.1f} | {r.growth_rate:.2f} |')
     return '\n'.join(lines)
 
 
