@@ -1,4 +1,8 @@
-"""ROS-free tests of the bag writer helpers: typestore, stamps, time ordering, timeline."""
+"""
+Tests of the bag writer helpers: typestore, stamps, time ordering, QoS, flush, timeline.
+
+ROS-free except the offered-QoS test, which compares the bag with the rclpy profiles.
+"""
 
 import json
 from pathlib import Path
