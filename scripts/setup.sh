@@ -107,6 +107,10 @@ fi
 # no node spends seconds compiling at its start.
 STEP="compile the kernels (python -m msbs_core.warm_up)"
 if [ ! -f build/.msbs-warm-up ] || [ build/.msbs-stamp-msbs_core -nt build/.msbs-warm-up ]; then
+    # numba checks a cached kernel against its own source file only: a kernel that calls one of
+    # a changed file (fast_loop -> control/geometric.py) would load stale code. A rebuilt
+    # msbs_core therefore starts from an empty cache.
+    find install/msbs_core -name '*.nbi' -delete -o -name '*.nbc' -delete
     ( set +u; source scripts/env.sh && python -m msbs_core.warm_up ) >&2 \
         || fail "python -m msbs_core.warm_up failed (see the error above)"
     touch build/.msbs-warm-up
