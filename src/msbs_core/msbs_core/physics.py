@@ -43,6 +43,7 @@ __all__ = [
     'FastModel',
     'Loads',
     'N_PARAMS',
+    'VOLTAGE_LIMIT_TOLERANCE',
     'aero_force',
     'aero_loads',
     'dipole_field',
@@ -69,6 +70,13 @@ __all__ = [
 
 #: Floor of a coil-to-pole vertical distance [m]; never reached inside the stops (safety only).
 MIN_DISTANCE = 1e-3
+
+#: Relative tolerance of "the command reached the amplifier limit" [-]: :func:`plant_input`
+#: flags a command with |u| >= (1 - VOLTAGE_LIMIT_TOLERANCE) v_max as saturated. A controller
+#: that clips its own output sends exactly +-v_max (or a value a float round trip away from it);
+#: the amplifier then delivers its limit, which is what the flag reports (1e-6 of 20 V is 20 uV,
+#: far below any voltage a control law resolves).
+VOLTAGE_LIMIT_TOLERANCE = 1e-6
 
 # Packed parameter vector ``p`` of the kernels (float64, length N_PARAMS), built by
 # FastModel.__init__ as ``FastModel.vector``; the index constants name its entries.
@@ -285,7 +293,9 @@ def plant_input(p, u_f, u_b, held_f, held_b):
     Return the voltages the amplifier applies for a command (the plant's input handling).
 
     A finite command is saturated at +-v_max; a non-finite one is rejected and the held
-    (previous) voltages are applied again.
+    (previous) voltages are applied again. A command counts as saturated when it reached the
+    limit: |u| >= (1 - :data:`VOLTAGE_LIMIT_TOLERANCE`) v_max, so a command a controller clipped
+    to +-v_max itself is flagged as the amplifier sitting at its limit.
 
     Parameters
     ----------
@@ -300,8 +310,9 @@ def plant_input(p, u_f, u_b, held_f, held_b):
     -------
     tuple
         ``(applied_f, applied_b, saturated_f, saturated_b, accepted)``: the voltages [V],
-        whether each command was clipped, and whether the command was accepted (the two
-        flags are False for a rejected command).
+        whether each command reached the limit (was clipped, or sits at +-v_max within the
+        tolerance), and whether the command was accepted (the two flags are False for a
+        rejected command).
 
     """
     if math.isfinite(u_f) and math.isfinite(u_b):
@@ -316,7 +327,8 @@ def plant_input(p, u_f, u_b, held_f, held_b):
             a_b = -v_max
         elif a_b > v_max:
             a_b = v_max
-        return a_f, a_b, abs(u_f) > v_max, abs(u_b) > v_max, True
+        at_limit = v_max * (1.0 - VOLTAGE_LIMIT_TOLERANCE)
+        return a_f, a_b, abs(u_f) >= at_limit, abs(u_b) >= at_limit, True
     return held_f, held_b, False, False, False
 
 

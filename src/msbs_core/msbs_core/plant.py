@@ -67,7 +67,9 @@ class PlantSample(NamedTuple):
     contact_front, contact_rear : bool
         End inside a stop.
     voltage_saturated_front, voltage_saturated_rear : bool
-        Last command clipped at +-v_max.
+        The last command reached the amplifier limit: clipped, or at +-v_max within
+        :data:`~msbs_core.physics.VOLTAGE_LIMIT_TOLERANCE` (a controller that clips itself
+        sends exactly +-v_max).
     current_limited_front, current_limited_rear : bool
         Current at the +-i_max clamp.
     commands_rejected : int

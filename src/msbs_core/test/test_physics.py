@@ -250,8 +250,12 @@ def test_pair_field_floors_the_coil_distance():
 def test_plant_input_saturates_or_rejects_and_compiled_equals_python_source():
     v = FM.v_max
     py = jit.python_source(plant_input)
+    # a command at the limit (a controller that clipped itself) reached it: saturated
     cases = {(3.0, -4.0): (3.0, -4.0, False, False, True),
-             (-0.0, v): (-0.0, v, False, False, True),
+             (-0.0, v): (-0.0, v, False, True, True),
+             (-v, 0.999 * v): (-v, 0.999 * v, True, False, True),
+             (v * (1 - 1e-7), -v * (1 - 1e-5)): (v * (1 - 1e-7), -v * (1 - 1e-5), True, False,
+                                                 True),
              (2 * v, -1e9): (v, -v, True, True, True),
              (-1.5 * v, 1.0): (-v, 1.0, True, False, True),
              (math.nan, 1.0): (7.0, -2.0, False, False, False),

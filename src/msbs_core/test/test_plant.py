@@ -73,7 +73,7 @@ def test_run_pushed_into_the_stops_reports_contact_and_stays_finite(variant, vol
         s = plant.step([volts, volts])
         assert np.all(np.isfinite(s.state))
     assert s.contact_front and s.contact_rear
-    assert s.voltage_saturated_front == (abs(volts) > PARAMS.coils.v_max)
+    assert s.voltage_saturated_front == (abs(volts) >= PARAMS.coils.v_max)
     stops = PARAMS.stops
     if volts > 0:
         assert s.current_limited_front and s.current_limited_rear
@@ -236,3 +236,40 @@ def test_nonlinear_step_is_one_rk4_period_and_the_sample_matches_the_loads():
         seen_contact |= s.contact_front or s.contact_rear
         seen_limit |= s.current_limited_front or s.current_limited_rear
     assert seen_contact and seen_limit and plant.commands_rejected == 7
+
+
+def test_a_command_at_the_voltage_limit_reads_as_saturated_and_one_below_does_not():
+    v_max = PARAMS.coils.v_max
+    plant = Plant(PARAMS)
+    s = plant.step([v_max, -v_max])             # what a controller that clips itself sends
+    assert s.voltage_saturated_front and s.voltage_saturated_rear
+    assert s.voltage_front == v_max and s.voltage_rear == -v_max
+    s = plant.step([0.99 * v_max, -1.5 * v_max])
+    assert not s.voltage_saturated_front and s.voltage_saturated_rear
+    s = plant.step([1.0, -1.0])
+    assert not (s.voltage_saturated_front or s.voltage_saturated_rear)
+
+
+def test_the_pid_limit_cycle_drives_the_plant_into_voltage_saturation():
+    from msbs_core.control.controller import Controller
+    from msbs_core.sensor import SensorModel, SensorParams
+    dt = PARAMS.timing.control_period
+    plant = Plant(PARAMS, pitch0=np.radians(0.57))
+    sensor = SensorModel(SensorParams(seed=1), control_period=dt)
+    controller = Controller(PARAMS, strategy='pid')
+    sample = plant.reset()
+    flags, at_limit = [], []
+    for k in range(int(1.5 / dt)):
+        r = sensor.sample(k, sample.time, sample.z_front, sample.z_rear, sample.current_front,
+                          sample.current_rear)
+        out = controller.update(k, sample.time, (r.z_front, r.z_rear),
+                                (r.current_front, r.current_rear),
+                                (r.z_front_valid, r.z_rear_valid, r.current_front_valid,
+                                 r.current_rear_valid))
+        sample = plant.step(out.voltage)
+        flags.append((sample.voltage_saturated_front, sample.voltage_saturated_rear))
+        at_limit.append(np.abs(out.voltage) >= PARAMS.coils.v_max)
+    flags, at_limit = np.array(flags)[1000:], np.array(at_limit)[1000:]
+    # the controller clips to +-v_max itself: every command at the limit is a saturated step
+    assert at_limit.mean() > 0.3
+    np.testing.assert_array_equal(flags, at_limit)

@@ -45,7 +45,8 @@ float64 dynamic_pressure
 # front / rear end resting on a mechanical stop [-]
 bool contact_front
 bool contact_rear
-# the commanded voltage exceeded +-V_max and was clipped [-]
+# the command reached the amplifier limit: |u| >= (1 - 1e-6) V_max, i.e. clipped by the plant or
+# already clipped to +-V_max by the controller (msbs_core.physics.VOLTAGE_LIMIT_TOLERANCE) [-]
 bool voltage_saturated_front
 bool voltage_saturated_rear
 # the coil current reached the current limit [-]
