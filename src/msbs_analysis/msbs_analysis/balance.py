@@ -9,27 +9,55 @@ solved for the aerodynamic loads:
 
 with z_o = (z_e1 + z_e5)/2, sin(theta) = (z_e1 - z_e5)/L (Eq. 13) from the measured end
 positions and F_f, F_b from the force law (Eq. 6/9/10) at the measured currents and positions.
-Accelerations are second derivatives of a Savitzky-Golay fit (docs/analysis.md); the force
-terms pass through the same filter so that both sides of the equation see the same bandwidth.
+with z_o'', theta'' central second differences. The loads are quasi-static: the raw F_L and M
+of every sample pass through one zero-phase low-pass (:func:`load_filter`, a scipy.signal
+Butterworth run forward and backward, ``sosfiltfilt``), chosen from the signal: below the
+dominant oscillation of the measured end motion, with a notch at that oscillation
+(docs/analysis.md), so that a limit cycle of the suspension does not leak into the loads.
+Filtering the sum rather than each term keeps the inertial and the magnetic terms of an
+oscillation cancelling up to the ends of the record.
 Contact forces of the mechanical stops are not modelled: samples with an end on a stop are
 not a valid balance reading.
 
 """
 
-from typing import Callable, NamedTuple, Tuple
+import math
+from typing import Callable, NamedTuple, Optional, Tuple
 
 import numpy as np
+from scipy import signal
 
 __all__ = [
     'BalanceError',
+    'DEFAULT_CUTOFF',
+    'EDGE_PERIODS',
     'LoadEstimate',
     'LoadErrors',
+    'LoadFilter',
     'core_force_function',
     'estimate_loads',
     'load_errors',
+    'load_filter',
     'run_loads',
-    'savgol_filter',
 ]
+
+#: Highest low-pass cutoff of the load filter [Hz]: the balance follows loads varying within
+#: about 0.1 s, and the sensor noise (5 um effective) differentiated twice grows with f_c^2.5:
+#: 0.02 N of lift noise at 25 Hz, 0.08 N at 40 Hz (docs/analysis.md).
+DEFAULT_CUTOFF = 25.0
+#: Cutoff below a measured oscillation f_osc: f_c = min(DEFAULT_CUTOFF, CUTOFF_RATIO f_osc).
+CUTOFF_RATIO = 1.0 / math.sqrt(2.0)
+#: Order of the Butterworth low-pass (doubled in magnitude by the forward-backward pass).
+FILTER_ORDER = 4
+#: Quality factor of the notch at the measured oscillation (scipy.signal.iirnotch).
+NOTCH_Q = 2.0
+#: Oscillations below this frequency are loads, not a suspension oscillation [Hz].
+OSCILLATION_MIN_FREQUENCY = 5.0
+#: Spectral amplitude of the end motion from which an oscillation counts [m] (one effective
+#: CCD pixel is 14 um; the analysis' vibration threshold is 10 um).
+OSCILLATION_THRESHOLD = 1.0e-5
+#: Samples at either end of a valid stretch left NaN: the filter's transient [1/f_c].
+EDGE_PERIODS = 2.0
 
 ForceFunction = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
                          Tuple[np.ndarray, np.ndarray]]
@@ -58,6 +86,123 @@ class LoadEstimate(NamedTuple):
     t: np.ndarray
     lift: np.ndarray
     pitching_moment: np.ndarray
+    #: The filter used (:func:`load_filter`).
+    filter: Optional['LoadFilter'] = None
+
+
+class LoadFilter(NamedTuple):
+    """
+    Zero-phase filter of the balance estimate.
+
+    Attributes
+    ----------
+    cutoff : float
+        Low-pass cutoff [Hz].
+    notch : float
+        Centre of the notch [Hz]; NaN for none.
+    oscillation : float
+        Dominant oscillation of the end motion [Hz]; NaN when none reached the threshold.
+    sos : numpy.ndarray, shape (k, 6)
+        Second-order sections of the low-pass and the notch.
+
+    """
+
+    cutoff: float
+    notch: float
+    oscillation: float
+    sos: np.ndarray
+
+
+def _dominant_oscillation(dt: float, *signals) -> Tuple[float, float]:
+    """Return (frequency [Hz], amplitude) of the largest spectral peak above the floor."""
+    from .spectrum import amplitude_spectrum
+    best = (math.nan, 0.0)
+    for y in signals:
+        y = np.asarray(y, dtype=float)
+        good = np.isfinite(y)
+        if np.count_nonzero(good) < 16:
+            continue
+        k = np.arange(y.size)
+        y = np.interp(k, k[good], y[good])
+        spec = amplitude_spectrum(k * dt, y)
+        band = spec.frequency >= OSCILLATION_MIN_FREQUENCY
+        if not band.any():
+            continue
+        i = int(np.argmax(np.where(band, spec.amplitude, -1.0)))
+        if spec.amplitude[i] > best[1]:
+            best = (float(spec.frequency[i]), float(spec.amplitude[i]))
+    return best
+
+
+def load_filter(dt: float, z_front, z_rear, *, cutoff: Optional[float] = None) -> LoadFilter:
+    """
+    Choose the zero-phase filter of the balance estimate from the measured end motion.
+
+    The dominant oscillation f_osc of the end heights (largest amplitude-spectrum peak at or
+    above :data:`OSCILLATION_MIN_FREQUENCY`, counted when its amplitude reaches
+    :data:`OSCILLATION_THRESHOLD`) sets a Butterworth low-pass (order :data:`FILTER_ORDER`) at
+    f_c = min(:data:`DEFAULT_CUTOFF`, :data:`CUTOFF_RATIO` f_osc) and a notch
+    (:data:`NOTCH_Q`) at f_osc; without an oscillation the low-pass alone at DEFAULT_CUTOFF.
+
+    Parameters
+    ----------
+    dt : float
+        Sample period [s].
+    z_front, z_rear : array_like, shape (n,)
+        Measured end heights [m] (NaN = invalid).
+    cutoff : float, optional
+        Low-pass cutoff [Hz]: given, no oscillation is looked for (no notch).
+
+    Returns
+    -------
+    LoadFilter
+
+    """
+    nyquist = 0.5 / dt
+    oscillation = math.nan
+    if cutoff is None:
+        freq, amplitude = _dominant_oscillation(dt, z_front, z_rear)
+        if amplitude >= OSCILLATION_THRESHOLD:
+            oscillation = freq
+        cutoff = DEFAULT_CUTOFF
+        if math.isfinite(oscillation):
+            cutoff = min(cutoff, CUTOFF_RATIO * oscillation)
+    cutoff = float(cutoff)
+    if not 0.0 < cutoff < nyquist:
+        raise BalanceError(f'cutoff must lie in (0, {nyquist}) Hz, got {cutoff}')
+    sos = signal.butter(FILTER_ORDER, cutoff, btype='lowpass', output='sos', fs=1.0 / dt)
+    notch = math.nan
+    if math.isfinite(oscillation) and oscillation < nyquist:
+        notch = oscillation
+        b, a = signal.iirnotch(notch, NOTCH_Q, fs=1.0 / dt)
+        sos = np.vstack([sos, signal.tf2sos(b, a)])
+    return LoadFilter(cutoff, notch, oscillation, sos)
+
+
+def _filtered(y, filt: LoadFilter, edge: int) -> np.ndarray:
+    """
+    Return ``y`` filtered zero-phase per finite stretch; NaN ``edge`` samples at its ends.
+
+    The least-squares cubic of each stretch is taken out before filtering and added back (the
+    low-pass passes it unchanged in the interior, and the padding at the ends then only sees
+    the remainder).
+    """
+    y = np.asarray(y, dtype=float)
+    out = np.full(y.shape, np.nan)
+    good = np.isfinite(y)
+    if not good.any():
+        return out
+    change = np.flatnonzero(np.diff(good.astype(np.int8))) + 1
+    bounds = np.concatenate([[0], change, [y.size]])
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        if not good[a] or b - a <= 2 * edge + 3 * (2 * filt.sos.shape[0] + 1):
+            continue
+        x = np.linspace(-1.0, 1.0, b - a)
+        trend = np.polynomial.polynomial.polyval(
+            x, np.polynomial.polynomial.polyfit(x, y[a:b], 3))
+        part = signal.sosfiltfilt(filt.sos, y[a:b] - trend) + trend
+        out[a + edge:b - edge] = part[edge:b - a - edge]
+    return out
 
 
 class LoadErrors(NamedTuple):
@@ -84,58 +229,9 @@ class LoadErrors(NamedTuple):
     samples: int
 
 
-def _savgol_coefficients(half: int, polyorder: int, deriv: int, dt: float) -> np.ndarray:
-    k = np.arange(-half, half + 1, dtype=float)
-    vander = np.vander(k, polyorder + 1, increasing=True)
-    pinv = np.linalg.pinv(vander)
-    factorial = float(np.prod(np.arange(1, deriv + 1))) if deriv else 1.0
-    return pinv[deriv] * factorial / dt ** deriv
-
-
-def savgol_filter(y, *, dt: float, window: int, polyorder: int = 3, deriv: int = 0):
-    """
-    Return the Savitzky-Golay smoothed value or derivative of uniformly sampled ``y``.
-
-    Parameters
-    ----------
-    y : array_like, shape (n,)
-        Samples.
-    dt : float
-        Sample period [s].
-    window : int
-        Odd number of samples of the least-squares window.
-    polyorder : int
-        Degree of the local polynomial (< window).
-    deriv : int
-        Derivative order (0 = smoothing).
-
-    Returns
-    -------
-    numpy.ndarray, shape (n,)
-        Filtered values [unit / s^deriv]; NaN for the first and last ``window // 2`` samples.
-
-    """
-    y = np.asarray(y, dtype=float)
-    if y.ndim != 1:
-        raise BalanceError('y must be 1-D')
-    if window % 2 != 1 or window <= polyorder or window < 3:
-        raise BalanceError(f'window must be odd and > polyorder, got {window}, {polyorder}')
-    if deriv > polyorder:
-        raise BalanceError('deriv must not exceed polyorder')
-    if dt <= 0:
-        raise BalanceError('dt must be positive')
-    half = window // 2
-    out = np.full(y.shape, np.nan)
-    if y.size < window:
-        return out
-    coeff = _savgol_coefficients(half, polyorder, deriv, dt)
-    out[half:y.size - half] = np.correlate(y, coeff, mode='valid')
-    return out
-
-
 def estimate_loads(t, z_front, z_rear, i_front, i_rear, *, mass: float, inertia: float,
                    magnet_length: float, force_fn: ForceFunction, gravity: float = 9.80665,
-                   window: float = 0.05, polyorder: int = 3) -> LoadEstimate:
+                   cutoff: Optional[float] = None) -> LoadEstimate:
     """
     Estimate the aerodynamic lift and pitching moment from measured positions and currents.
 
@@ -157,14 +253,13 @@ def estimate_loads(t, z_front, z_rear, i_front, i_rear, *, mass: float, inertia:
         ``force_fn(z_front, z_rear, i_front, i_rear) -> (F_f, F_b)`` [N], the force law.
     gravity : float
         g [m/s^2].
-    window : float
-        Savitzky-Golay window length [s] (rounded to an odd sample count).
-    polyorder : int
-        Savitzky-Golay polynomial degree.
+    cutoff : float, optional
+        Low-pass cutoff [Hz]; default chosen from the end motion (:func:`load_filter`).
 
     Returns
     -------
     LoadEstimate
+        NaN for ``EDGE_PERIODS / f_c`` at either end of every stretch of valid samples.
 
     """
     t = np.asarray(t, dtype=float)
@@ -179,19 +274,25 @@ def estimate_loads(t, z_front, z_rear, i_front, i_rear, *, mass: float, inertia:
     if np.max(np.abs(np.diff(t) - dt)) > 1e-6 * dt:
         raise BalanceError('the balance estimate needs uniformly sampled data')
     z_f, z_r, i_f, i_r = arrays
-    n_window = max(polyorder + 2, int(round(window / dt))) | 1
+    filt = load_filter(dt, z_f, z_r, cutoff=cutoff)
+    edge = int(math.ceil(EDGE_PERIODS / (filt.cutoff * dt)))
     z_o = 0.5 * (z_f + z_r)
     sin_theta = np.clip((z_f - z_r) / magnet_length, -1.0, 1.0)
     theta = np.arcsin(sin_theta)
     f_f, f_b = (np.asarray(f, dtype=float) for f in force_fn(z_f, z_r, i_f, i_r))
-    smooth = dict(dt=dt, window=n_window, polyorder=polyorder)
-    z_acc = savgol_filter(z_o, deriv=2, **smooth)
-    theta_acc = savgol_filter(theta, deriv=2, **smooth)
-    f_sum = savgol_filter(f_f + f_b, **smooth)
-    f_moment = savgol_filter((f_f - f_b) * 0.5 * magnet_length * np.cos(theta), **smooth)
-    lift = mass * z_acc + mass * gravity - f_sum          # Eq. 5, z row, solved for F_L
+    z_acc = _second_difference(z_o, dt)
+    theta_acc = _second_difference(theta, dt)
+    f_moment = (f_f - f_b) * 0.5 * magnet_length * np.cos(theta)
+    lift = mass * z_acc + mass * gravity - (f_f + f_b)    # Eq. 5, z row, solved for F_L
     moment = inertia * theta_acc - f_moment                # Eq. 5, theta row, solved for M
-    return LoadEstimate(t, lift, moment)
+    return LoadEstimate(t, _filtered(lift, filt, edge), _filtered(moment, filt, edge), filt)
+
+
+def _second_difference(y, dt: float) -> np.ndarray:
+    """Return the central second difference of ``y`` [unit/s^2] (exact for cubics)."""
+    out = np.full(y.shape, np.nan)
+    out[1:-1] = (y[2:] - 2.0 * y[1:-1] + y[:-2]) / (dt * dt)
+    return out
 
 
 def load_errors(estimate: LoadEstimate, true_lift, true_moment, *, mask=None) -> LoadErrors:
@@ -263,7 +364,8 @@ def core_force_function(params) -> ForceFunction:
 
 
 def run_loads(run, *, mass: float, inertia: float, magnet_length: float,
-              force_fn: ForceFunction, gravity: float = 9.80665, window: float = 0.05):
+              force_fn: ForceFunction, gravity: float = 9.80665,
+              cutoff: Optional[float] = None):
     """
     Estimate the loads of a recorded run from its sensor measurement; align the truth.
 
@@ -271,7 +373,7 @@ def run_loads(run, *, mass: float, inertia: float, magnet_length: float,
     ----------
     run : msbs_analysis.run.Run
         Needs the ``measurement`` topic; ``truth`` for the comparison.
-    mass, inertia, magnet_length, force_fn, gravity, window
+    mass, inertia, magnet_length, force_fn, gravity, cutoff
         As in :func:`estimate_loads`.
 
     Returns
@@ -294,7 +396,7 @@ def run_loads(run, *, mass: float, inertia: float, magnet_length: float,
     estimate = estimate_loads(meas.t, values['z_front'], values['z_rear'],
                               values['current_front'], values['current_rear'], mass=mass,
                               inertia=inertia, magnet_length=magnet_length,
-                              force_fn=force_fn, gravity=gravity, window=window)
+                              force_fn=force_fn, gravity=gravity, cutoff=cutoff)
     truth = run.truth
     if truth is None or len(truth) == 0:
         return estimate, None, None, None

@@ -54,8 +54,9 @@ class BalanceConfig:
         ``(z_front, z_rear, i_front, i_rear) -> (F_f, F_b)`` [N].
     gravity : float
         g [m/s^2].
-    window : float
-        Savitzky-Golay window [s].
+    cutoff : float, optional
+        Low-pass cutoff of the load filter [Hz]; None: chosen from the end motion
+        (:func:`msbs_analysis.balance.load_filter`).
 
     """
 
@@ -64,7 +65,7 @@ class BalanceConfig:
     magnet_length: float
     force_fn: Callable
     gravity: float = 9.80665
-    window: float = 0.05
+    cutoff: Optional[float] = None
 
 
 def balance_config_from_params(params) -> 'BalanceConfig':
@@ -166,14 +167,15 @@ def _slug(text: str) -> str:
 def _balance_rows(run: Run, config: BalanceConfig):
     estimate, true_lift, true_moment, no_contact = run_loads(
         run, mass=config.mass, inertia=config.inertia, magnet_length=config.magnet_length,
-        force_fn=config.force_fn, gravity=config.gravity, window=config.window)
+        force_fn=config.force_fn, gravity=config.gravity, cutoff=config.cutoff)
     rows = []
     if true_lift is not None:
         for seg in split_segments(run):
             err = load_errors(estimate, true_lift, true_moment,
                               mask=seg.mask(estimate.t) & no_contact)
             rows.append({'run': run.name, 'segment': seg.index, 'strategy': seg.strategy,
-                         **err._asdict()})
+                         **err._asdict(), 'filter_cutoff': estimate.filter.cutoff,
+                         'filter_notch': estimate.filter.notch})
     return estimate, true_lift, true_moment, rows
 
 
