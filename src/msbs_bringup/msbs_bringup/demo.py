@@ -96,7 +96,7 @@ def main(argv=None) -> int:
         print(f'[{i}/{len(names)}] {name}: {scenario.title} '
               f'({scenario.duration:.1f} s simulated) ...', flush=True)
         result = run_scenario(scenario, out_dir=bags_dir, domain_id=domain_id,
-                              params_file=params_file)
+                              params_file=params_file)   # a scenario's own variant wins
         print(f'[{i}/{len(names)}] {name}: {result.steps} steps in {result.wall_seconds:.1f} s '
               f'wall -> {result.bag}', flush=True)
         bags.append(result.bag)

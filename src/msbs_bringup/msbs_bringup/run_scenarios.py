@@ -30,7 +30,7 @@ from typing import Dict, Mapping, Optional
 
 from msbs_bringup.processes import install_base, NodeProcess, ros_environment, start_node
 from msbs_bringup.provenance import git_commit_of
-from msbs_bringup.scenario import load_scenarios, Scenario
+from msbs_bringup.scenario import load_scenarios, resolve_params_file, Scenario
 
 __all__ = ['RunResult', 'ScenarioRunner', 'main', 'run_scenario']
 
@@ -194,7 +194,8 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
     domain_id : int
         ROS domain of this run (discovery is confined to this host).
     params_file : str, optional
-        Physical parameter YAML (default: msbs_core's).
+        Physical parameter YAML for a scenario without its own ``params_file`` (default:
+        msbs_core's default set); a scenario's own variant always applies.
     log_dir : Path, optional
         Where the node logs go (default ``out_dir/<name>.logs``).
     progress : callable, optional
@@ -205,6 +206,8 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
     """
     from msbs_core.params import default_params_path
     say = progress or (lambda line: None)
+    if scenario.params_file is not None:
+        params_file = str(resolve_params_file(scenario.params_file))
     params_file = str(params_file or default_params_path())
     dt = _control_period(params_file)
     out_dir = Path(out_dir)
@@ -307,7 +310,8 @@ def main(argv=None) -> int:
     parser.add_argument('--scenarios', type=Path, default=None, help='scenario YAML file')
     parser.add_argument('--only', nargs='*', default=None, help='scenario names to run')
     parser.add_argument('--out', type=Path, default=Path('results/bags'), help='bag directory')
-    parser.add_argument('--params-file', default=None, help='physical parameter YAML')
+    parser.add_argument('--params-file', default=None,
+                        help='physical parameter YAML of scenarios without their own params_file')
     parser.add_argument('--domain-id', type=int,
                         default=int(os.environ.get('ROS_DOMAIN_ID',
                                                    os.environ.get('MSBS_ROS_DOMAIN_ID', 42))))

@@ -32,6 +32,7 @@ __all__ = [
     'VALID_STRATEGIES',
     'default_scenarios_path',
     'load_scenarios',
+    'resolve_params_file',
 ]
 
 VALID_STRATEGIES = ('pid', 'feedback_decoupling', 'geometric')
@@ -77,6 +78,9 @@ class Scenario:
     sensor: Mapping[str, Any]
     controller: Mapping[str, Any]
     segments: Tuple[Segment, ...]
+    #: Physical parameter YAML of this scenario (a variant beside the default set), resolved
+    #: by :func:`resolve_params_file`; None = the run's (default: msbs_core's default set).
+    params_file: Optional[str] = None
 
     @property
     def duration(self) -> float:
@@ -106,7 +110,8 @@ def _steps(t: float, dt: float) -> int:
     return int(round(t / dt))
 
 
-_SCENARIO_KEYS = {'title', 'paper', 'seed', 'plant', 'sensor', 'controller', 'segments'}
+_SCENARIO_KEYS = {'title', 'paper', 'seed', 'params_file', 'plant', 'sensor', 'controller',
+                  'segments'}
 _SEGMENT_KEYS = {'strategy', 'duration', 'reset', 'label', 'plant', 'controller', 'sensor',
                  'events'}
 _EVENT_KEYS = {'at', 'plant', 'controller', 'sensor'}
@@ -219,8 +224,33 @@ def load_scenarios(path: Optional[Path] = None) -> Dict[str, Scenario]:
             controller=_merge(_mapping(defaults.get('controller'), 'defaults.controller'),
                               _mapping(body.get('controller'), f'{where}.controller')),
             segments=tuple(_parse_segment(s, f'{where}.segments[{i}]')
-                           for i, s in enumerate(segments)))
+                           for i, s in enumerate(segments)),
+            params_file=_params_file(body.get('params_file'), f'{where}.params_file'))
     return scenarios
+
+
+def _params_file(value, where) -> Optional[str]:
+    if value is None:
+        return None
+    if not isinstance(value, str) or not value:
+        raise ScenarioError(f'{where} must be a file name, got {value!r}')
+    if not resolve_params_file(value).is_file():
+        raise ScenarioError(f'{where}: no parameter file {resolve_params_file(value)}')
+    return value
+
+
+def resolve_params_file(name: str) -> Path:
+    """
+    Return the path of a scenario's ``params_file``.
+
+    An absolute path is taken as it is; a relative name is looked up beside msbs_core's
+    default parameter set (``msbs_core/config/``, where the documented variants live).
+    """
+    path = Path(name)
+    if path.is_absolute():
+        return path
+    from msbs_core.params import default_params_path
+    return default_params_path().parent / path
 
 
 def default_scenarios_path() -> Path:

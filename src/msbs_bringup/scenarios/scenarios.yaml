@@ -82,3 +82,39 @@ scenarios:
         reset: true
         plant: {dynamic_pressure: 0.0}
         events: [{at: 0.5, plant: {dynamic_pressure: 2000.0}}]
+
+  s6_paper_linear_200hz:
+    title: "Paper's linear simulation: voltage-output per-end PID, 200 Hz anti-phase oscillation"
+    paper: "Section 4.1, Fig. 6, Table 2 (vibration frequency 200 Hz)"
+    # Variant: fast coil (L = 40 uH, L/R = 0.17 ms), no amplifier limits, 0.1 ms period
+    # (docs/parameters.md, "Variants"). Gains: the paper's ratios (kd/kp = 0.95/17 s,
+    # ki/kp = 53/17 1/s, N = 373 rad/s) at 1.02 x the kp where the sampled pitch loop becomes
+    # unstable (docs/control.md, "Voltage-output pid"): the pitch mode grows at about 3 1/s.
+    params_file: msbs_params_paper_200hz.yaml
+    plant:
+      variant: linear
+      initial_pitch_deg: 0.57
+      command_reject_voltage: 1.0e+5
+    sensor:
+      sample_period: 1.0e-4
+      latency_samples: 0
+      current_range: 4000.0
+    controller:
+      estimator.latency_steps: 0
+      pid.output: voltage
+      pid.kp: 3850.0
+      pid.ki: 12003.0
+      pid.kd: 215.1
+      pid.n: 373.0
+    segments:
+      - {strategy: pid, duration: 1.1}
+
+  s7_experiment_60v_pid:
+    title: "Experiment's amplifier headroom: 60 V, independent PID limit cycle near 72 Hz"
+    paper: "Section 4.3, Fig. 12 (66.7 Hz anti-phase oscillation)"
+    params_file: msbs_params_60v.yaml
+    plant:
+      variant: nonlinear
+      initial_pitch_deg: 0.57
+    segments:
+      - {strategy: pid, duration: 2.0}

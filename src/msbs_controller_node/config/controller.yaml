@@ -20,6 +20,7 @@ controller_node:
     pid.n: 800.0
     pid.anti_windup: back_calculation
     pid.tracking_time_constant: 0.0
+    pid.output: current            # current (to the current loop) | voltage (Eq. 38/39's u)
     geometric.kp_z: 1278.0
     geometric.ki_z: 6390.0
     geometric.kd_z: 51.1

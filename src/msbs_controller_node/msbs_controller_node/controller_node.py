@@ -21,7 +21,8 @@ import sys
 from msbs_core.control import STRATEGIES
 from msbs_core.control.controller import (
     Controller, ControllerStepError, EstimatorSettings, SetpointError)
-from msbs_core.control.gains import ANTI_WINDUP_STRATEGIES, default_gains, GainError
+from msbs_core.control.gains import (ANTI_WINDUP_STRATEGIES, default_gains, GainError,
+                                     PID_OUTPUTS)
 from msbs_core.params import default_params_path, load_params
 from msbs_interfaces.msg import ControllerStatus, Measurement, VoltageCommand
 from msbs_ros_common.loop import LoopInput
@@ -112,7 +113,14 @@ class ControllerNode(Node):
         for key, value in default_gains().to_flat().items():
             group, name = key.split('.', 1)
             text = f'{_GAIN_TEXT[group]}: {_UNITS.get(name.split("_")[0], name)}'
-            if isinstance(value, str):
+            if isinstance(value, str) and name == 'output':
+                self.declare_parameter(key, value, ParameterDescriptor(
+                    type=ParameterType.PARAMETER_STRING,
+                    description=f'{_GAIN_TEXT[group]}: output, one of '
+                                + ' | '.join(PID_OUTPUTS) + ' (current: a current demand to '
+                                'the current loop, gains in A/m; voltage: the coil voltage, '
+                                'gains in V/m)'))
+            elif isinstance(value, str):
                 self.declare_parameter(key, value, ParameterDescriptor(
                     type=ParameterType.PARAMETER_STRING,
                     description=f'{_GAIN_TEXT[group]}: anti-windup, one of '

@@ -7,6 +7,8 @@ Chains (``docs/control.md``):
 
 * ``pid``: measured end heights -> one filtered PID per end (Eq. 38/39) -> current-deviation
   demand + equilibrium bias current -> PI current loop on the measured current -> voltage.
+  With ``PidGains.output == 'voltage'`` (the paper's linear simulation) the PID output is the
+  coil-voltage deviation from the operating point instead, without the current loop.
 * ``geometric``: measured end heights -> z_c, theta (Eq. 32/33) -> PID per feature
   (Eq. 35/36) -> differential allocation -> the same current loop -> voltage.
 * ``feedback_decoupling``: Kalman estimate of X_v -> Eq. 27 with the nominal K_vn -> voltage.
@@ -37,7 +39,7 @@ from .estimator import kalman_push_input, kalman_update, SteadyStateKalman
 from .feedback_decoupling import decoupling_step, FeedbackDecouplingController
 from .gains import ControllerGains, default_gains, DecouplingGains, GainError
 from .geometric import geometric_features, geometric_step, GeometricController
-from .pid import Pid, pid_step
+from .pid import G_OUT, OUT_VOLTAGE, Pid, pid_step
 
 __all__ = [
     'ControlOutput',
@@ -110,8 +112,8 @@ def run_strategy(strategy, cfg, cs, pid, geometric, current_loop, decoupling, z,
     x_dev : ndarray, shape (6,)
         Estimated X_v deviation.
     voltage, demand, errors : ndarray, shape (2,)
-        Written: voltage [V], total current demand [A] (NaN under feedback_decoupling),
-        errors in the strategy's coordinates.
+        Written: voltage [V], total current demand [A] (NaN under feedback_decoupling and
+        under a voltage-output pid), errors in the strategy's coordinates.
     saturated : ndarray of bool, shape (2,)
         Written: the voltage was clipped at +-v_max.
 
@@ -127,10 +129,12 @@ def run_strategy(strategy, cfg, cs, pid, geometric, current_loop, decoupling, z,
     demand_dev = np.empty(2)
     unclipped = np.empty(2)
     clipped = np.empty(2, dtype=np.bool_)
+    voltage_output = False
     if strategy == PID:
         pid_step(pid[0], pid[1], pid[2], pid[3], dt, setpoint - z, z, demand_dev, unclipped,
                  clipped)                                              # Eq. 38/39 per end
         errors[:] = z - setpoint
+        voltage_output = pid[0][G_OUT, 0] == OUT_VOLTAGE
     else:
         features = np.empty(2)
         feature_demand = np.empty(2)
@@ -145,6 +149,14 @@ def run_strategy(strategy, cfg, cs, pid, geometric, current_loop, decoupling, z,
             small = small and abs(cs[S_FADE + c]) < 1e-9
         if small:
             cs[S_FADE_ON] = 0.0
+    if voltage_output:              # Eq. 38/39 with u the coil voltage: no current loop
+        v_max = cfg[C_V_MAX]
+        for c in range(2):
+            v = cfg[C_U_OP + c] + demand_dev[c]
+            voltage[c] = min(max(v, -v_max), v_max)
+            saturated[c] = voltage[c] != v
+        demand[:] = np.nan
+        return
     for c in range(2):
         demand[c] = cfg[C_BIAS + c] + demand_dev[c]
     pid_step(current_loop[0], current_loop[1], current_loop[2], current_loop[3], dt,
@@ -428,11 +440,12 @@ class Controller:
         lo = -self.i_max - self.bias
         hi = self.i_max - self.bias
         if hasattr(self, 'pid'):
-            self.pid.set_limits(lo, hi)
+            self.pid.set_limits(*self._pid_limits())
             self.geometric.set_limits(lo, hi)
             fd_integral = self.decoupling.integral
         else:
             self.pid = Pid([self.gains.pid] * 2, dt=self.dt, output_min=lo, output_max=hi)
+            self.pid.set_limits(*self._pid_limits())
             self.geometric = GeometricController(
                 self.gains.geometric, magnet_length=self.length, dt=self.dt,
                 deviation_min=lo, deviation_max=hi)
@@ -450,6 +463,12 @@ class Controller:
         if old_estimator is not None:
             self.estimator.reset(x0=old_estimator.delayed_state, inputs=old_estimator.inputs,
                                  initialised=old_estimator.initialised)
+
+    def _pid_limits(self):
+        """Return the pid output limits: current or voltage deviation (``PidGains.output``)."""
+        if self.gains.pid.output == 'voltage':
+            return -self.v_max - self.u_op, self.v_max - self.u_op
+        return -self.i_max - self.bias, self.i_max - self.bias
 
     def set_setpoints(self, front: float, rear: float):
         """
@@ -571,8 +590,12 @@ class Controller:
             updated = self.gains.with_strategy_gains(strategy, new.__dict__)
         else:
             updated = self.gains.with_strategy_gains(strategy, gains)
+        output_changed = updated.pid.output != self.gains.pid.output
         self.gains = updated
         self.pid.set_gains([updated.pid] * 2)
+        self.pid.set_limits(*self._pid_limits())
+        if output_changed and self._strategy == 'pid':
+            self._cs[S_NEEDS_INIT] = 1.0    # restart bumplessly in the new output unit
         self.geometric.set_gains(updated.geometric)
         self.decoupling.set_gains(updated.feedback_decoupling)
         self.current_loop.set_gains(updated.current_loop)
@@ -719,7 +742,9 @@ class Controller:
             self.decoupling.initialise(voltage_deviation=voltage - self.u_op, x=x_dev,
                                        r=self.r_dev)
             return
-        if demand_dev is None:
+        if strategy == 'pid' and self.gains.pid.output == 'voltage':
+            demand_dev = voltage - self.u_op        # the PID's output is the voltage deviation
+        elif demand_dev is None:
             demand_dev = np.asarray(i, dtype=float) - self.bias
         self.current_loop.initialise(voltage=voltage, demand=self.bias + demand_dev,
                                      current=i)

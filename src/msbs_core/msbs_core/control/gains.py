@@ -15,6 +15,7 @@ import numpy as np
 
 __all__ = [
     'ANTI_WINDUP_STRATEGIES',
+    'PID_OUTPUTS',
     'ControllerGains',
     'CurrentLoopGains',
     'DecouplingGains',
@@ -26,6 +27,12 @@ __all__ = [
 
 #: Anti-windup strategies, named as in ros2_control's control_toolbox ``AntiWindupStrategy``.
 ANTI_WINDUP_STRATEGIES = ('none', 'back_calculation', 'conditional_integration')
+
+#: What the per-end PID of the ``pid`` strategy outputs (docs/control.md, "Output chain"):
+#: ``current``, a coil-current deviation demand to the inner current loop (the default, the
+#: paper's experimental chain), or ``voltage``, the coil voltage deviation from the operating
+#: point directly (the paper's linear simulation, Eq. 38/39 with u the coil voltage).
+PID_OUTPUTS = ('current', 'voltage')
 
 
 class GainError(ValueError):
@@ -65,6 +72,10 @@ class PidGains:
     tracking_time_constant : float
         T_t of ``back_calculation`` [s], >= 0; 0 selects the default sqrt(T_i T_d)
         (T_i = kp/ki, T_d = kd/kp; T_i when kd = 0), as control_toolbox does when it is 0.
+    output : str
+        One of :data:`PID_OUTPUTS`; only the ``pid`` strategy reads it. ``'current'``: the
+        gains are in A per unit of error and the output goes to the current loop;
+        ``'voltage'``: in V per unit of error, the output is the coil-voltage deviation.
 
     """
 
@@ -74,6 +85,7 @@ class PidGains:
     n: float
     anti_windup: str = 'back_calculation'
     tracking_time_constant: float = 0.0
+    output: str = 'current'
 
     def __post_init__(self):
         """Validate every gain (raise :class:`GainError`)."""
@@ -83,6 +95,8 @@ class PidGains:
         if self.anti_windup not in ANTI_WINDUP_STRATEGIES:
             raise GainError(f'pid.anti_windup must be one of {ANTI_WINDUP_STRATEGIES}, '
                             f'got {self.anti_windup!r}')
+        if self.output not in PID_OUTPUTS:
+            raise GainError(f'pid.output must be one of {PID_OUTPUTS}, got {self.output!r}')
 
     @property
     def tracking_time(self) -> float:

@@ -23,14 +23,16 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from ..jit import kernel
-from .gains import ANTI_WINDUP_STRATEGIES, PidGains
+from .gains import ANTI_WINDUP_STRATEGIES, PID_OUTPUTS, PidGains
 
-__all__ = ['Pid', 'PidOutput', 'pid_derivative', 'pid_step']
+__all__ = ['OUT_VOLTAGE', 'Pid', 'PidOutput', 'pid_derivative', 'pid_step']
 
-#: Rows of a PID's gain array (shape (6, n)): kp, ki, kd, N, tracking time T_t, anti-windup
+#: Rows of a PID's gain array (shape (7, n)): kp, ki, kd, N, tracking time T_t, anti-windup
 #: code (the index in :data:`ANTI_WINDUP_STRATEGIES`: 0 none, 1 back_calculation,
-#: 2 conditional_integration).
-G_KP, G_KI, G_KD, G_N, G_TT, G_AW = range(6)
+#: 2 conditional_integration), output code (the index in :data:`PID_OUTPUTS`: 0 current,
+#: 1 voltage; read by the ``pid`` strategy only).
+G_KP, G_KI, G_KD, G_N, G_TT, G_AW, G_OUT = range(7)
+OUT_VOLTAGE = PID_OUTPUTS.index('voltage')
 #: Rows of a PID's state array (shape (3, n)): integrator contribution I, filtered
 #: derivative D, previous measurement y_prev.
 S_I, S_D, S_Y = range(3)
@@ -70,8 +72,8 @@ def pid_step(gains, limits, state, has_prev, dt, error, y, output, unclipped, sa
 
     Parameters
     ----------
-    gains : ndarray, shape (6, n)
-        Rows ``G_KP`` .. ``G_AW``.
+    gains : ndarray, shape (7, n)
+        Rows ``G_KP`` .. ``G_OUT``.
     limits : ndarray, shape (2, n)
         Output limits, rows min and max.
     state : ndarray, shape (3, n)
@@ -165,8 +167,8 @@ class Pid:
             raise ValueError('the number of channels cannot change')
         self._gains = gains
         table = np.array([[g.kp, g.ki, g.kd, g.n, g.tracking_time,
-                           ANTI_WINDUP_STRATEGIES.index(g.anti_windup)] for g in gains],
-                         dtype=float).T
+                           ANTI_WINDUP_STRATEGIES.index(g.anti_windup),
+                           PID_OUTPUTS.index(g.output)] for g in gains], dtype=float).T
         if self._g is None:
             self._g = table
         else:

@@ -1,0 +1,86 @@
+"""
+The paper's oscillations on the documented parameter variants (docs/parameters.md, "Variants").
+
+Offline (msbs_core.simulate with the scenario's own parameter file, sensor and gains, no ROS):
+the voltage-output per-end PID on the 200 Hz variant's linear model oscillates anti-phase at
+200 +- 20 Hz; the default per-end PID on the 60 V variant's nonlinear model limit-cycles
+anti-phase near the experiment's 66.7 Hz. Frequency and phase are measured with the analysis'
+own spectrum functions, the ones that read the bags.
+"""
+
+import math
+
+from msbs_analysis.spectrum import antiphase_index, phase_difference
+from msbs_bringup.scenario import load_scenarios, resolve_params_file
+from msbs_core.control.controller import EstimatorSettings
+from msbs_core.control.gains import default_gains
+from msbs_core.params import load_params
+from msbs_core.sensor import SensorParams
+from msbs_core.simulation import simulate
+import numpy as np
+import pytest
+
+SCENARIOS = load_scenarios()
+
+
+def _offline(name, duration):
+    """Run scenario ``name``'s first segment offline with its parameters, sensor and gains."""
+    scenario = SCENARIOS[name]
+    params = load_params(resolve_params_file(scenario.params_file))
+    controller = dict(scenario.controller)
+    gains = default_gains().with_strategy_gains(
+        'pid', {k.split('.', 1)[1]: v for k, v in controller.items() if k.startswith('pid.')})
+    estimator = EstimatorSettings(
+        latency_steps=int(controller.get('estimator.latency_steps', 1)))
+    sensor = SensorParams(**{k: v for k, v in scenario.sensor.items()
+                             if k in ('sample_period', 'latency_samples', 'current_range')})
+    plant = scenario.plant
+    return params, simulate(params, strategy=scenario.segments[0].strategy, duration=duration,
+                            variant=plant.get('variant', 'nonlinear'),
+                            pitch0_deg=plant.get('initial_pitch_deg', 0.0), gains=gains,
+                            sensor_params=sensor, estimator=estimator, seed=scenario.seed)
+
+
+def test_the_200_hz_variant_runs_the_voltage_output_pid_without_any_limit_in_effect():
+    params = load_params(resolve_params_file(SCENARIOS['s6_paper_linear_200hz'].params_file))
+    assert params.coils.inductance_front / params.coils.resistance_front < 0.25e-3
+    assert SCENARIOS['s6_paper_linear_200hz'].controller['pid.output'] == 'voltage'
+    assert default_gains().pid.output == 'current'           # the default is unchanged
+
+
+def test_the_voltage_output_pid_on_the_200_hz_variant_oscillates_anti_phase_at_200_hz():
+    params, run = _offline('s6_paper_linear_200hz', 0.6)
+    tail = run.t >= 0.3
+    front, rear = run.z_true[tail].T
+    freq, phase = phase_difference(run.t[tail], front, rear)
+    assert 180.0 <= freq <= 220.0
+    assert phase >= 165.0                                     # anti-phase: the pitch mode
+    assert antiphase_index(front, rear) > 0.99
+    # not decaying: the last 0.1 s swings at least as much as 0.3-0.4 s
+    assert np.ptp(run.z_true[run.t >= 0.5, 0]) >= np.ptp(run.z_true[tail & (run.t < 0.4), 0])
+    # no limit acts: the oscillation is linear (no saturation, no stop contact)
+    assert not run.voltage_saturated.any() and not run.contact.any()
+    assert np.max(np.abs(run.voltage)) < params.coils.v_max
+
+
+def test_two_mm_at_200_hz_needs_about_320_g_and_800_n_per_end():
+    # the computation quoted in docs/parameters.md, from the default model's constants
+    params = load_params()
+    omega = 2 * math.pi * 200.0
+    acceleration = omega ** 2 * 2e-3                          # end acceleration amplitude
+    assert acceleration / 9.80665 == pytest.approx(322, abs=2)
+    half = 0.5 * params.model.magnet_length
+    moment = params.model.pitch_inertia * acceleration / half  # anti-phase = pure pitch
+    force = moment / (2 * half)                               # +F front, -F rear
+    assert force == pytest.approx(800, rel=0.01)
+    assert force / (0.5 * params.model.mass * params.gravity) == pytest.approx(136, abs=1)
+
+
+def test_the_60_v_variant_limit_cycles_anti_phase_near_the_experiments_66_7_hz():
+    _, run = _offline('s7_experiment_60v_pid', 2.0)
+    tail = run.t >= 1.0
+    front, rear = run.z_true[tail].T
+    freq, phase = phase_difference(run.t[tail], front, rear)
+    assert abs(freq - 66.7) <= 0.15 * 66.7                   # 72 Hz measured
+    assert phase >= 165.0
+    assert np.ptp(front) > 1e-4 and not run.contact[tail].any()
