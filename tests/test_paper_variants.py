@@ -1,16 +1,17 @@
 """
-The paper's oscillations on the documented parameter variants (docs/parameters.md, "Variants").
+The paper's oscillations: documented parameter variants (docs/parameters.md, "Variants"), Fig. 8.
 
 Offline (msbs_core.simulate with the scenario's own parameter file, sensor and gains, no ROS):
 the voltage-output per-end PID on the 200 Hz variant's linear model oscillates anti-phase at
 200 +- 20 Hz; the default per-end PID on the 60 V variant's nonlinear model limit-cycles
-anti-phase near the experiment's 66.7 Hz. Frequency and phase are measured with the analysis'
-own spectrum functions, the ones that read the bags.
+anti-phase near the experiment's 66.7 Hz; feedback decoupling with a 16x over-estimated coil
+inductance oscillates sustained, low-amplitude and asymmetric (Fig. 8). Frequency and phase are
+measured with the analysis' own spectrum functions, the ones that read the bags.
 """
 
 import math
 
-from msbs_analysis.spectrum import antiphase_index, phase_difference
+from msbs_analysis.spectrum import antiphase_index, dominant_vibration, phase_difference
 from msbs_bringup.scenario import load_scenarios, resolve_params_file
 from msbs_core.control.controller import EstimatorSettings
 from msbs_core.control.gains import default_gains
@@ -84,3 +85,40 @@ def test_the_60_v_variant_limit_cycles_anti_phase_near_the_experiments_66_7_hz()
     assert abs(freq - 66.7) <= 0.15 * 66.7                   # 72 Hz measured
     assert phase >= 165.0
     assert np.ptp(front) > 1e-4 and not run.contact[tail].any()
+
+
+def _decoupling_run(inductance_factor):
+    params = load_params()
+    return simulate(params, strategy='feedback_decoupling', duration=3.0, pitch0_deg=0.57,
+                    controller_params=params.mismatched(inductance=inductance_factor), seed=1)
+
+
+def test_an_over_estimated_coil_inductance_gives_fig_8s_sustained_asymmetric_oscillation():
+    segment = SCENARIOS['s3b_feedback_decoupling_sustained_oscillation'].segments[1]
+    factor = segment.controller['model_mismatch.inductance']
+    run = _decoupling_run(factor)
+    late, mid = run.t >= 2.5, (run.t >= 1.5) & (run.t < 2.0)
+    tail = run.t >= 2.0
+    for end in (0, 1):
+        z = run.z_true[:, end]
+        line = dominant_vibration(run.t[tail], z[tail], threshold=1e-6, f_min=50.0)
+        assert line.amplitude > 5e-6                          # a coherent line, microns
+        assert 120.0 < line.frequency < 190.0
+        assert np.ptp(z[late]) >= 0.6 * np.ptp(z[mid])        # sustained
+        assert np.ptp(z[late]) < 2e-4                         # low amplitude: well below 1 mm
+    # asymmetric: the ends sit apart by more than one effective pixel (14 um)
+    mean_front, mean_rear = run.z_true[tail].mean(axis=0)
+    assert abs(mean_front - mean_rear) > 14e-6
+    # bounded by the amplifier, not by the stops
+    assert run.voltage_saturated[tail].mean() > 0.3 and not run.contact.any()
+
+
+@pytest.mark.parametrize('factor', [1.0, 8.0])
+def test_feedback_decoupling_settles_without_a_line_at_smaller_inductance_errors(factor):
+    run = _decoupling_run(factor)
+    tail = run.t >= 2.0
+    for end in (0, 1):
+        line = dominant_vibration(run.t[tail], run.z_true[tail, end], threshold=1e-5,
+                                  f_min=50.0)
+        assert line.amplitude < 1e-6
+    assert not run.voltage_saturated[tail].any()

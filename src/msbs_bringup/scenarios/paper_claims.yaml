@@ -181,3 +181,54 @@ claims:
     scenario: s3_nonlinear_feedback_decoupling_mismatch
     segment: 1
     metric: rms_error_front
+  - id: s42_fd_inductance_oscillation
+    source: Section 4.2, Fig. 8
+    claim: feedback decoupling, model inductance 16x the plant's - sustained low-amplitude
+      oscillation (spectral amplitude of the front end, last second)
+    paper: sustained low-amplitude oscillation
+    unit: m
+    scenario: s3b_feedback_decoupling_sustained_oscillation
+    segment: 1
+    metric: vibration_amplitude_front
+    min: 5.0e-6
+    max: 1.0e-4
+    note: >-
+      Moderate mismatches (10-20 % in every factor) only slow the transient (s3); the
+      oscillation needs the decoupling law's coil inversion to be far too stiff, bounded by the
+      20 V amplifier (docs/control.md, "Fig. 8").
+  # --- Section 4.1, Fig. 6 on the 200 Hz variant (scenario s6) ---------------------------------
+  - id: f6_freq_pid_variant
+    source: Table 2, Fig. 6
+    claim: vibration frequency of x1 without decoupling, voltage-output PID, fast coil, no limits
+    paper: 200
+    unit: Hz
+    scenario: s6_paper_linear_200hz
+    strategy: pid
+    metric: vibration_frequency_front
+    min: 180
+    max: 220
+    note: variant msbs_params_paper_200hz.yaml (docs/parameters.md, "Variants")
+  - id: f6_phase_pid_variant
+    source: Fig. 6
+    claim: phase between the front and rear ends (anti-phase)
+    paper: 180
+    unit: deg
+    scenario: s6_paper_linear_200hz
+    strategy: pid
+    metric: phase_difference
+    min: 165
+    max: 180
+  # --- Section 4.3, Fig. 12 with a 60 V amplifier (scenario s7) ----------------------------------
+  - id: f12_freq_pid_60v
+    source: Section 4.3, Fig. 12
+    claim: vibration frequency of the independent-PID oscillation in the experiment
+    paper: 66.7
+    unit: Hz
+    scenario: s7_experiment_60v_pid
+    strategy: pid
+    metric: phase_frequency
+    min: 56.7
+    max: 76.7
+    note: >-
+      variant msbs_params_60v.yaml; the limit cycle of a saturating amplifier, 72 Hz here (the
+      amplitude, 0.5 mm peak-to-peak, is set by this model's coil and current limit)

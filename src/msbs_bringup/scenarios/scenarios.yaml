@@ -53,6 +53,25 @@ scenarios:
           model_mismatch.inertia: 0.85
           model_mismatch.stiffness: 1.2
 
+  s3b_feedback_decoupling_sustained_oscillation:
+    title: "Nonlinear model: feedback decoupling, exact vs an over-estimated coil inductance (sustained oscillation)"
+    paper: "Section 4.2, Fig. 8 (sustained low-amplitude, asymmetric oscillation)"
+    # The mismatch that makes feedback decoupling oscillate without diverging (docs/control.md,
+    # "Fig. 8"): the model's coil inductance 16 x the plant's; the decoupling law's coil
+    # inversion is then 16 x too stiff, goes unstable near 155 Hz and the 20 V amplifier
+    # bounds it. Mismatches of 10-20 % in every factor only slow the transient (s3).
+    plant:
+      variant: nonlinear
+      initial_pitch_deg: 0.57
+    segments:
+      - {strategy: feedback_decoupling, duration: 2.0, label: feedback_decoupling_exact}
+      - strategy: feedback_decoupling
+        duration: 3.0
+        reset: true
+        label: feedback_decoupling_inductance_x16
+        controller:
+          model_mismatch.inductance: 16.0
+
   s4_live_switch_pid_to_geometric:
     title: "Live switch pid -> geometric through the parameter service"
     paper: "Section 4.2 (switching is this project's addition)"

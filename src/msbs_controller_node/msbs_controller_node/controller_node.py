@@ -89,7 +89,7 @@ class ControllerNode(Node):
             description='control strategy: ' + ' | '.join(STRATEGIES)))
         for name in MISMATCH_NAMES:
             self.declare_parameter(f'model_mismatch.{name}', 1.0, _float_descriptor(
-                f'factor on the controller model {name} (1 = the plant value)', 0.1, 10.0,
+                f'factor on the controller model {name} (1 = the plant value)', 0.01, 100.0,
                 read_only=True))
         settings = EstimatorSettings()
         self.declare_parameter('estimator.latency_steps', settings.latency_steps,
