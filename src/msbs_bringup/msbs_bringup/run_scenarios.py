@@ -32,8 +32,10 @@ from msbs_bringup.processes import install_base, NodeProcess, ros_environment, s
 from msbs_bringup.provenance import git_commit_of
 from msbs_bringup.scenario import load_scenarios, resolve_params_file, Scenario
 
-__all__ = ['RunResult', 'ScenarioRunner', 'main', 'run_scenario']
+__all__ = ['REFERENCE_PERIOD', 'RunResult', 'ScenarioRunner', 'main', 'run_scenario']
 
+#: Control period the wait budgets are stated for [s] (the default parameter set's, 0.5 ms).
+REFERENCE_PERIOD = 0.5e-3
 #: Node names: the executables' own defaults, so ``ros2 param set /controller_node strategy ...``
 #: addresses a node of a scenario run exactly as one started with ``ros2 run``.
 NODE_NAMES = {'plant': 'plant_node', 'sensor': 'sensor_node', 'controller': 'controller_node',
@@ -201,7 +203,9 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
     progress : callable, optional
         Called with a one-line progress message.
     timeout_factor : float
-        Wall seconds allowed per simulated second before a wait fails.
+        Wall seconds allowed per simulated second before a wait fails; with a control period
+        shorter than :data:`REFERENCE_PERIOD`, per ``1 / REFERENCE_PERIOD`` steps (the graph's
+        cost is per step).
 
     """
     from msbs_core.params import default_params_path
@@ -270,7 +274,7 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
             if kind == 'end':
                 break
             next_pause = points[index + 1][0]
-            budget = 30.0 + timeout_factor * (next_pause - step) * dt
+            budget = 30.0 + timeout_factor * (next_pause - step) * max(dt, REFERENCE_PERIOD)
             if kind == 'segment' and (index == 0 or item.reset):
                 if index:
                     stop_loop_nodes()

@@ -68,7 +68,8 @@ claims:
     note: >-
       The frequency of the pitch limit cycle depends on the unstated coil, amplifier and gain
       values; on this parameter set the pitch loop of the per-end PID goes unstable near 74 Hz and
-      saturates into a lower-frequency limit cycle (docs/control.md).
+      saturates into a lower-frequency limit cycle (docs/control.md). The 200 Hz variant of
+      scenario s6 (voltage-output PID, fast coil, no limits) reproduces it (f6_freq_pid_variant).
   - id: t2_x1_freq_fd
     source: Table 2
     claim: vibration frequency of x1 with feedback decoupling (none)

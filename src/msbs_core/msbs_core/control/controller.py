@@ -154,7 +154,7 @@ def run_strategy(strategy, cfg, cs, pid, geometric, current_loop, decoupling, z,
         for c in range(2):
             v = cfg[C_U_OP + c] + demand_dev[c]
             voltage[c] = min(max(v, -v_max), v_max)
-            saturated[c] = voltage[c] != v
+            saturated[c] = clipped[c] or voltage[c] != v     # the PID's limit is +-v_max
         demand[:] = np.nan
         return
     for c in range(2):
