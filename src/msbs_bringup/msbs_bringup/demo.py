@@ -109,7 +109,7 @@ def main(argv=None) -> int:
               f'({scenario.duration:.1f} s simulated) ...', flush=True)
         try:
             result = run_scenario(scenario, out_dir=bags_dir, domain_id=domain_id,
-                                  params_file=params_file)
+                                  params_file=params_file)   # a scenario's own variant wins
         except DomainInUseError as error:
             print(f'demo: error: {error}', file=sys.stderr)
             return 2

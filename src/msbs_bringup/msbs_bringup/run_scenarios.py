@@ -41,11 +41,13 @@ from msbs_bringup.domain import (
 )
 from msbs_bringup.processes import install_base, NodeProcess, ros_environment, start_node
 from msbs_bringup.provenance import git_commit_of
-from msbs_bringup.scenario import load_scenarios, Scenario
+from msbs_bringup.scenario import load_scenarios, resolve_params_file, Scenario
 
-__all__ = ['RunResult', 'ScenarioRunError', 'ScenarioRunner', 'main', 'resolve_domain',
-           'run_scenario']
+__all__ = ['REFERENCE_PERIOD', 'RunResult', 'ScenarioRunError', 'ScenarioRunner', 'main',
+           'resolve_domain', 'run_scenario']
 
+#: Control period the wait budgets are stated for [s] (the default parameter set's, 0.5 ms).
+REFERENCE_PERIOD = 0.5e-3
 #: Node names: the executables' own defaults, so ``ros2 param set /controller_node strategy ...``
 #: addresses a node of a scenario run exactly as one started with ``ros2 run``.
 NODE_NAMES = {'plant': 'plant_node', 'sensor': 'sensor_node', 'controller': 'controller_node',
@@ -206,17 +208,22 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
     domain_id : int
         ROS domain of this run (discovery is confined to this host).
     params_file : str, optional
-        Physical parameter YAML (default: msbs_core's).
+        Physical parameter YAML for a scenario without its own ``params_file`` (default:
+        msbs_core's default set); a scenario's own variant always applies.
     log_dir : Path, optional
         Where the node logs go (default ``out_dir/<name>.logs``).
     progress : callable, optional
         Called with a one-line progress message.
     timeout_factor : float
-        Wall seconds allowed per simulated second before a wait fails.
+        Wall seconds allowed per simulated second before a wait fails; with a control period
+        shorter than :data:`REFERENCE_PERIOD`, per ``1 / REFERENCE_PERIOD`` steps (the graph's
+        cost is per step).
 
     """
     from msbs_core.params import default_params_path
     say = progress or (lambda line: None)
+    if scenario.params_file is not None:
+        params_file = str(resolve_params_file(scenario.params_file))
     params_file = str(params_file or default_params_path())
     dt = _control_period(params_file)
     out_dir = Path(out_dir)
@@ -285,7 +292,7 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
             if kind == 'end':
                 break
             next_pause = points[index + 1][0]
-            budget = 30.0 + timeout_factor * (next_pause - step) * dt
+            budget = 30.0 + timeout_factor * (next_pause - step) * max(dt, REFERENCE_PERIOD)
             if kind == 'segment' and (index == 0 or item.reset):
                 if index:
                     stop_loop_nodes()
@@ -342,7 +349,8 @@ def main(argv=None) -> int:
     parser.add_argument('--scenarios', type=Path, default=None, help='scenario YAML file')
     parser.add_argument('--only', nargs='*', default=None, help='scenario names to run')
     parser.add_argument('--out', type=Path, default=Path('results/bags'), help='bag directory')
-    parser.add_argument('--params-file', default=None, help='physical parameter YAML')
+    parser.add_argument('--params-file', default=None,
+                        help='physical parameter YAML of scenarios without their own params_file')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS domain of the run (default: MSBS_ROS_DOMAIN_ID, else a free '
                              'private one)')
