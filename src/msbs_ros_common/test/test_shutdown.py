@@ -1,4 +1,4 @@
-"""StopRequest: a stop signal is recorded, never raised; repeats are counted; ignored at the end."""
+"""StopRequest: a stop signal is recorded, never raised; repeats counted; ignored at the end."""
 
 import signal
 
