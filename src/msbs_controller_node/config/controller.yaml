@@ -14,21 +14,24 @@ controller_node:
     model_mismatch.current_gain: 1.0
     model_mismatch.resistance: 1.0
     model_mismatch.inductance: 1.0
-    pid.kp: 5760.0
-    pid.ki: 37440.0
-    pid.kd: 132.9
+    pid.kp: 5598.0
+    pid.ki: 35270.0
+    pid.kd: 133.3
     pid.n: 800.0
     pid.anti_windup: back_calculation
     pid.tracking_time_constant: 0.0
-    geometric.kp_z: 1278.0
-    geometric.ki_z: 6390.0
-    geometric.kd_z: 51.1
+    pid.setpoint_weight: 1.0
+    geometric.kp_z: 3033.0
+    geometric.ki_z: 5481.0
+    geometric.kd_z: 57.37
     geometric.n_z: 800.0
-    geometric.kp_theta: 107.9
-    geometric.ki_theta: 53.95
-    geometric.kd_theta: 4.313
+    geometric.kp_theta: 275.4
+    geometric.ki_theta: 460.1
+    geometric.kd_theta: 4.866
     geometric.n_theta: 800.0
     geometric.anti_windup: back_calculation
+    geometric.b_z: 0.963
+    geometric.b_theta: 0.9657
     feedback_decoupling.ki: 432000.0
     feedback_decoupling.kp: 237600.0
     feedback_decoupling.kd: 11160.0

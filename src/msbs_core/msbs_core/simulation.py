@@ -79,6 +79,7 @@ def simulate(params: MsbsParams, *, strategy: str = 'pid', duration: float = 1.0
              switch_at: Optional[Sequence[Tuple[float, str]]] = None,
              gains: Optional[ControllerGains] = None,
              setpoints: Tuple[float, float] = (0.0, 0.0),
+             setpoint_at: Optional[Sequence[Tuple[float, Tuple[float, float]]]] = None,
              max_measurement_age: float = 0.005,
              estimator: Optional[EstimatorSettings] = None,
              engine: str = 'auto') -> SimulationResult:
@@ -111,7 +112,11 @@ def simulate(params: MsbsParams, *, strategy: str = 'pid', duration: float = 1.0
     gains : ControllerGains, optional
         Controller gains (default gains otherwise).
     setpoints : tuple of float
-        Target heights (front, rear) [m].
+        Target heights (front, rear) [m] at the start.
+    setpoint_at : sequence of (float, (float, float)), optional
+        Set-point changes (time [s], (front, rear) [m]), applied like ``switch_at`` at the
+        first step with t >= time, before the controller answers that step
+        (:meth:`Controller.set_setpoints`).
     max_measurement_age : float
         Controller fail-safe threshold [s].
     estimator : EstimatorSettings, optional
@@ -138,7 +143,9 @@ def simulate(params: MsbsParams, *, strategy: str = 'pid', duration: float = 1.0
     controller = Controller(params if controller_params is None else controller_params,
                             strategy=strategy, gains=gains, setpoints=setpoints,
                             max_measurement_age=max_measurement_age, estimator=estimator)
-    pending = sorted(switch_at or [], key=lambda item: item[0])
+    pending = sorted([(float(t), ('switch', s)) for t, s in (switch_at or [])]
+                     + [(float(t), ('setpoint', tuple(sp))) for t, sp in (setpoint_at or [])],
+                     key=lambda item: item[0])
     if engine == 'compiled' or (engine == 'auto' and variant == 'nonlinear' and jit.ENABLED):
         return _simulate_compiled(plant, sensor_params.replace(seed=int(seed)), controller,
                                   n, pending)
@@ -150,8 +157,7 @@ def simulate(params: MsbsParams, *, strategy: str = 'pid', duration: float = 1.0
         t = sample.time
         reading = sensor.sample(k, t, sample.z_front, sample.z_rear, sample.current_front,
                                 sample.current_rear)
-        while pending and _switch_due(t, pending[0][0]):
-            controller.switch(pending.pop(0)[1], t)
+        _apply_due(controller, pending, t)
         valid = (reading.z_front_valid, reading.z_rear_valid, reading.current_front_valid,
                  reading.current_rear_valid)
         command = controller.update(k, t, (reading.z_front, reading.z_rear),
@@ -184,6 +190,16 @@ def simulate(params: MsbsParams, *, strategy: str = 'pid', duration: float = 1.0
 def _switch_due(t: float, time: float) -> bool:
     """Return whether a switch requested for ``time`` applies at a step of time ``t`` [s]."""
     return t >= time - 1e-12
+
+
+def _apply_due(controller, pending, t):
+    """Apply the requests of ``pending`` (sorted (time, (kind, value))) due at ``t``."""
+    while pending and _switch_due(t, pending[0][0]):
+        kind, value = pending.pop(0)[1]
+        if kind == 'switch':
+            controller.switch(value, t)
+        else:
+            controller.set_setpoints(*value)
 
 
 def _switch_steps(pending, n, dt):
@@ -227,8 +243,7 @@ def _simulate_compiled(plant: Plant, sensor_params: SensorParams, controller: Co
         if k < 0:
             raise PlantDivergedError(f'non-finite plant state at step {DIVERGED - k + 1}')
         t = k * dt
-        while pending and _switch_due(t, pending[0][0]):
-            controller.switch(pending.pop(0)[1], t)
+        _apply_due(controller, pending, t)
         controller.resume_at(k)
         command = controller.update(k, t, measured[k, :2], measured[k, 2:], valid[k])
         voltage[k], demand[k] = command.voltage, command.current_demand

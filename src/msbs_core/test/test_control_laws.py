@@ -12,7 +12,6 @@ from msbs_core.control.gains import (
 from msbs_core.control.geometric import feature_matrix, geometric_features, \
     GeometricController
 from msbs_core.control.pid import Pid
-from msbs_core.linearization import analytic_linear_model
 from msbs_core.params import load_params
 
 DT = 5e-4
@@ -118,17 +117,27 @@ def test_geometric_allocation_is_differential():
     assert np.allclose(GeometricController.deallocate(alloc), [1.0, 0.25])
 
 
-def test_default_theta_gains_give_the_pitch_loop_the_heave_loop_shape():
+def test_default_geometric_gains_are_the_design_for_the_stated_poles():
+    from msbs_core.control.design import closed_loop_poles, design_geometric, mode_plant
+    from msbs_core.control.gains import GEOMETRIC_DESIGN
     params = load_params()
-    lin = analytic_linear_model(params)
-    heave_gain = lin.A[1, 2] + lin.A[1, 5]          # per-end current -> z_c acceleration
-    pitch_gain = lin.A[1, 2] - lin.A[1, 5]          # differential current -> (z1 - z5)/2
-    scale = 0.5 * params.model.magnet_length * heave_gain / pitch_gain
+    bandwidth = default_gains().current_loop.bandwidth
+    designed = design_geometric(params, current_bandwidth=bandwidth, **GEOMETRIC_DESIGN)
     geo = default_gains().geometric
     assert isinstance(geo, GeometricGains)
-    for name in ('kp', 'kd'):
-        ratio = getattr(geo, name + '_theta') / getattr(geo, name + '_z')
-        assert ratio == pytest.approx(scale, rel=0.01), name
-    assert geo.n_theta == geo.n_z
-    # the pitch integrator is deliberately slow (zero at 0.5 rad/s): overshoot < 2 %
-    assert geo.ki_theta / geo.kp_theta == pytest.approx(0.5)
+    for name in ('kp_z', 'ki_z', 'kd_z', 'b_z', 'kp_theta', 'ki_theta', 'kd_theta', 'b_theta'):
+        assert getattr(geo, name) == pytest.approx(getattr(designed, name), rel=5e-4), name
+    # independent check: eigenvalues of the closed discrete loop of each mode contain the
+    # stated poles (pair 120 rad/s, damping 0.9; integral pole 2 rad/s), the rest inside
+    w, zeta = GEOMETRIC_DESIGN['bandwidth'], GEOMETRIC_DESIGN['damping']
+    wanted = np.exp(np.array([complex(-zeta * w, w * math.sqrt(1 - zeta ** 2)),
+                              -GEOMETRIC_DESIGN['integral_pole']]) * params.timing.control_period)
+    half = 0.5 * params.model.magnet_length
+    for mode, (kp, ki, kd), scale in (
+            ('heave', (geo.kp_z, geo.ki_z, geo.kd_z), 1.0),
+            ('pitch', (geo.kp_theta, geo.ki_theta, geo.kd_theta), half)):
+        eig = closed_loop_poles(mode_plant(params, mode, bandwidth), kp / scale, ki / scale,
+                                kd / scale, geo.n_z)
+        assert np.all(np.abs(eig) < 1.0)
+        for z in wanted:
+            assert np.min(np.abs(eig - z)) < 2e-3 * abs(z), (mode, z)

@@ -46,23 +46,27 @@ __all__ = [
     'EstimatorSettings',
     'SetpointError',
     'SwitchRecord',
-    'TRANSFER_FADE_TIME',
+    'LOAD_OBSERVER_TIME',
     'TRANSFER_INTEGRAL_LIMIT',
     'UnknownStrategyError',
     'controller_step',
+    'load_observer_step',
     'measurement_age',
     'run_strategy',
 ]
 
-#: Bumpless transfer into pid or geometric (docs/control.md, "Switching out of a limit cycle"):
-#: the incoming integrators take over at most TRANSFER_INTEGRAL_LIMIT per channel [A of
-#: current-deviation demand]; the rest of the difference between the outgoing command and the
-#: incoming strategy's own output is added to the demand and fades with TRANSFER_FADE_TIME [s].
-#: The switch is exact at its step either way; out of the pid limit cycle, where the
-#: instantaneous command is an extreme of the oscillation, the excess no longer sits in the slow
-#: geometric pitch integrator for seconds.
+#: Transfer at a strategy switch (docs/control.md, "Switching"): the incoming law starts
+#: from the measured state, its integrators holding the load estimated by the load observer;
+#: of the difference between the outgoing command and that start, at most
+#: TRANSFER_INTEGRAL_LIMIT per channel [A of current demand; R_model * it in volts for
+#: feedback_decoupling and the current loop] is absorbed to make the switch exact (at a
+#: steady state the difference is below it and the switch is bumpless), the rest is dropped.
+#: Nothing of an outgoing law's instantaneous command (an extreme of the pid limit cycle) is
+#: inherited.
 TRANSFER_INTEGRAL_LIMIT = 0.1
-TRANSFER_FADE_TIME = 0.05
+#: Time constant of the load observer [s]: first-order low-pass of the estimated state, from
+#: which the load (the current deviation that holds the model at its setpoints) follows.
+LOAD_OBSERVER_TIME = 0.05
 
 
 #: Strategy codes of the kernels: the index in :data:`msbs_core.control.STRATEGIES`.
@@ -70,7 +74,7 @@ PID, FEEDBACK_DECOUPLING, GEOMETRIC = (STRATEGIES.index(name) for name in
                                        ('pid', 'feedback_decoupling', 'geometric'))
 
 #: Layout of a controller's configuration vector (float64), see :attr:`Controller.arrays`.
-C_DT, C_V_MAX, C_FADE_GAIN, C_MAX_AGE = range(4)
+C_DT, C_V_MAX, C_LOAD_GAIN, C_MAX_AGE = range(4)
 C_PLAUSIBLE = 4            # 4 entries: bound on |reading| per channel
 C_U_OP = 8                 # 2 entries: operating-point voltages [V]
 C_BIAS = 10                # 2 entries: bias currents [A]
@@ -80,14 +84,21 @@ C_SIZE = 16
 
 #: Layout of a controller's state vector (float64, updated in place by the kernels).
 S_T_VALID = 0              # time of the last valid pair of positions [s] (NaN: none yet)
-S_FADE = 1                 # 2 entries: transfer fade added to the demand [A]
-S_FADE_ON = 3              # the fade is active (0/1)
-S_FAILSAFE = 4             # the fail-safe output is active (0/1)
-S_NEEDS_INIT = 5           # the strategy restarts bumplessly at the next fresh step (0/1)
-S_INVALID = 6              # steps with an unused channel
-S_STALE = 7                # stale steps
-S_LAST_VOLTAGE = 8         # 2 entries: last voltage output [V]
-S_SIZE = 10
+S_FAILSAFE = 1             # the fail-safe output is active (0/1)
+S_NEEDS_INIT = 2           # the strategy restarts from the measured state at the next fresh step
+S_INVALID = 3              # steps with an unused channel
+S_STALE = 4                # stale steps
+S_LAST_VOLTAGE = 5         # 2 entries: last voltage output [V]
+S_LOAD_LP = 7              # 6 entries: load observer, low-passed estimated X_v deviation
+S_SIZE = 13
+
+
+@kernel
+def load_observer_step(cfg, cs, x_dev):
+    """Advance the load observer's low-pass of the estimated state deviation, in place."""
+    gain = cfg[C_LOAD_GAIN]
+    for c in range(6):
+        cs[S_LOAD_LP + c] = cs[S_LOAD_LP + c] + gain * (x_dev[c] - cs[S_LOAD_LP + c])
 
 
 @kernel
@@ -137,14 +148,6 @@ def run_strategy(strategy, cfg, cs, pid, geometric, current_loop, decoupling, z,
         geometric_step(geometric[0], geometric[1], geometric[2], geometric[3], geometric[4],
                        geometric[5], dt, z, setpoint, demand_dev, feature_demand, errors,
                        features)                                       # Eq. 30-37
-    if cs[S_FADE_ON] != 0.0:
-        small = True
-        for c in range(2):
-            demand_dev[c] = demand_dev[c] + cs[S_FADE + c]
-            cs[S_FADE + c] = cs[S_FADE + c] * cfg[C_FADE_GAIN]
-            small = small and abs(cs[S_FADE + c]) < 1e-9
-        if small:
-            cs[S_FADE_ON] = 0.0
     for c in range(2):
         demand[c] = cfg[C_BIAS + c] + demand_dev[c]
     pid_step(current_loop[0], current_loop[1], current_loop[2], current_loop[3], dt,
@@ -234,6 +237,7 @@ def controller_step(strategy, cfg, cs, estimator, pid, geometric, current_loop, 
         cs[S_INVALID] += 1.0
     x_op = estimator[3]
     x = estimator[5]
+    load_observer_step(cfg, cs, x)
     z_use = np.empty(2)
     i_use = np.empty(2)
     for c in range(2):
@@ -377,7 +381,7 @@ class Controller:
         self._cfg = np.zeros(C_SIZE)
         self._cfg[C_DT] = self.dt
         self._cfg[C_V_MAX] = self.v_max
-        self._cfg[C_FADE_GAIN] = math.exp(-self.dt / TRANSFER_FADE_TIME)
+        self._cfg[C_LOAD_GAIN] = -math.expm1(-self.dt / LOAD_OBSERVER_TIME)
         self._cfg[C_MAX_AGE] = self.max_measurement_age
         self._cfg[C_PLAUSIBLE:C_PLAUSIBLE + 4] = (travel, travel, 2.0 * self.i_max,
                                                   2.0 * self.i_max)
@@ -652,6 +656,7 @@ class Controller:
         ok = np.empty(4, dtype=bool)
         t_valid, age = measurement_age(self._cfg, cs, t, clock, y, valid, ok)
         est = self.estimator.update(y, ok, steps=gap)
+        load_observer_step(self._cfg, cs, self.estimator.arrays[5])
         used = est.used
         if not np.all(used):
             cs[S_INVALID] += 1
@@ -669,8 +674,8 @@ class Controller:
                 out = self._apply_switch(step, z_use, i_use, rate, est.deviation)
             else:
                 if cs[S_NEEDS_INIT]:
-                    self._initialise(self._strategy, self._last_voltage, None, z_use, i_use,
-                                     rate, est.deviation)
+                    self._start(self._strategy, self._last_voltage, None, z_use, i_use,
+                                rate, est.deviation, restart_current_loop=True)
                     cs[S_NEEDS_INIT] = 0.0
                 out = self._run(self._strategy, z_use, i_use, est.deviation)
             if not np.all(np.isfinite(out[0])):
@@ -698,11 +703,13 @@ class Controller:
         old = self._strategy
         self._pending = None
         if self._cs[S_NEEDS_INIT]:
-            self._initialise(old, self._last_voltage, None, z, i, rate, x_dev)
+            self._start(old, self._last_voltage, None, z, i, rate, x_dev,
+                        restart_current_loop=True)
             self._cs[S_NEEDS_INIT] = 0.0
         outgoing = self._run(old, z, i, x_dev)
         demand_dev = None if old == 'feedback_decoupling' else outgoing[1] - self.bias
-        self._initialise(new, outgoing[0], demand_dev, z, i, rate, x_dev)
+        self._start(new, outgoing[0], demand_dev, z, i, rate, x_dev,
+                    restart_current_loop=old == 'feedback_decoupling')
         self._strategy = new
         incoming = self._run(new, z, i, x_dev)
         self._previous = old
@@ -711,29 +718,122 @@ class Controller:
                                            incoming[0] - outgoing[0]))
         return incoming
 
-    def _initialise(self, strategy, voltage, demand_dev, z, i, rate, x_dev):
-        """Initialise ``strategy`` so that it continues from ``voltage`` (bumpless)."""
+    def load_current(self, x_dev=None) -> np.ndarray:
+        """
+        Return the load observer's current deviation that holds the model at its setpoints.
+
+        With the linear model's end accelerations a = A_z z + A_I I + d (rows 2 and 5 of
+        Eq. 22 plus an unknown load d) and the low-passed estimated state x_lp (time constant
+        :data:`LOAD_OBSERVER_TIME`), the load is d = a_lp - A_z z_lp - A_I I_lp, where a_lp
+        is the low-pass of the acceleration, the rate of change of the low-passed velocity;
+        the current that balances it at the setpoints is I_load = A_I^-1 (A_z r - d), r the
+        setpoints as deviations. Exact for a constant load on the linear model once the
+        low-pass has settled; out of the pid limit cycle its ripple is a few 0.1 A.
+
+        Parameters
+        ----------
+        x_dev : array_like, shape (6,), optional
+            Estimated state deviation now (default: the estimator's).
+
+        Returns
+        -------
+        numpy.ndarray, shape (2,)
+            [front, rear] current deviation from the bias [A].
+
+        """
+        x = self.estimator.arrays[5] if x_dev is None else np.asarray(x_dev, dtype=float)
+        lp = self._cs[S_LOAD_LP:S_LOAD_LP + 6]
+        gain = self._cfg[C_LOAD_GAIN]
+        a = self.linear_model.A
+        rows, pos, cur = [1, 4], [0, 3], [2, 5]
+        acc = gain / (1.0 - gain) * (x[[1, 4]] - lp[[1, 4]]) / self.dt
+        a_z = a[np.ix_(rows, pos)]
+        a_i = a[np.ix_(rows, cur)]
+        load = acc - a_z @ lp[pos] - a_i @ lp[cur]
+        return np.linalg.solve(a_i, -a_z @ self.r_dev - load)
+
+    def _start(self, strategy, voltage, demand_dev, z, i, rate, x_dev, *,
+               restart_current_loop):
+        """
+        Start ``strategy`` from the measured state (switch, restart after the fail-safe).
+
+        The integrators take the load (:meth:`load_current`), the derivative filters their
+        steady state for the estimated rates, the proportional terms act on the measured
+        errors. Then the part of the difference to the outgoing command (``voltage``
+        [V]; ``demand_dev`` [A], the outgoing current-deviation demand, None when there is
+        none) within :data:`TRANSFER_INTEGRAL_LIMIT` is absorbed by the integrators, so a
+        switch at a steady state is exact, and the rest is dropped. The current loop keeps
+        running between pid and geometric; restarted, its integrator takes the coil's
+        steady voltage R_model * I plus the same bounded share of the voltage difference.
+        """
+        z = np.asarray(z, dtype=float)
+        i = np.asarray(i, dtype=float)
         voltage = np.asarray(voltage, dtype=float)
+        load = self.load_current(x_dev)
+        limit = TRANSFER_INTEGRAL_LIMIT
+        resistance = self.current_loop._resistance
         if strategy == 'feedback_decoupling':
-            self._cs[S_FADE_ON] = 0.0
-            self.decoupling.initialise(voltage_deviation=voltage - self.u_op, x=x_dev,
-                                       r=self.r_dev)
+            steady = np.zeros(6)
+            steady[[0, 3]] = self.r_dev
+            steady[[2, 5]] = load
+            law = self.decoupling
+            law.start(steady_state=steady, r=self.r_dev)
+            law.absorb_transient(x=x_dev, r=self.r_dev)
+            own = law.preview(x_dev, self.r_dev)
+            excess = np.clip(voltage - self.u_op - own, -resistance * limit,
+                             resistance * limit)
+            law.absorb(voltage_deviation=excess)
             return
-        if demand_dev is None:
-            demand_dev = np.asarray(i, dtype=float) - self.bias
-        self.current_loop.initialise(voltage=voltage, demand=self.bias + demand_dev,
-                                     current=i)
         if strategy == 'pid':
-            self.pid.initialise(output=demand_dev, error=self.setpoints - z, measurement=z,
-                                rate=rate, integral_limit=TRANSFER_INTEGRAL_LIMIT)
+            self.pid.start(integral=load, measurement=z, rate=rate)
             own = self.pid.preview(self.setpoints - z, z)
         else:
-            self.geometric.initialise(current_deviation=demand_dev, z=z,
-                                      reference=self.setpoints, rate=rate,
-                                      integral_limit=TRANSFER_INTEGRAL_LIMIT)
+            load = load - self._geometric_transient_integral(z, rate)
+            self.geometric.start(current_deviation=load, z=z, rate=rate)
             own = self.geometric.preview(z, self.setpoints)
-        self._cs[S_FADE:S_FADE + 2] = np.asarray(demand_dev, dtype=float) - own
-        self._cs[S_FADE_ON] = 1.0
+        if demand_dev is None:
+            demand_dev = own
+        excess = np.clip(np.asarray(demand_dev, dtype=float) - own, -limit, limit)
+        if strategy == 'pid':
+            self.pid.start(integral=load + excess, measurement=z, rate=rate)
+        else:
+            self.geometric.start(current_deviation=load + excess, z=z, rate=rate)
+        if restart_current_loop:
+            demand = self.bias + own + excess
+            kp = self.current_loop.pi_gains[0]
+            held = voltage - kp * (demand - i)
+            steady = resistance * i
+            self.current_loop.set_integral(np.clip(held, steady - resistance * limit,
+                                                   steady + resistance * limit))
+
+    def _geometric_transient_integral(self, z, rate):
+        """
+        Return what the geometric integrators will gather while the start transient decays.
+
+        Per feature, the loop's fast part on the linear mode y'' = a y + b u is
+        e'' + b kd e' + (b kp - a) e = 0 (e = r - y), whose error integrates to
+        (b kd e_0 + e'_0) / (b kp - a). Starting each integrator that much (times ki) below
+        the load leaves it at the load once the transient is over, so the slow integral
+        pole is not excited by the state the switch starts from. [front, rear] [A].
+        """
+        a = self.linear_model.A
+        half = 0.5 * self.length
+        modes = ((a[1, 0] + a[1, 3], a[1, 2] + a[1, 5], 1.0),       # heave, z_c [m]
+                 (a[1, 0] - a[1, 3], a[1, 2] - a[1, 5], half))      # pitch, theta [rad]
+        features = geometric_features(z[0], z[1], self.length)
+        reference = geometric_features(self.setpoints[0], self.setpoints[1], self.length)
+        rates = np.array([0.5 * (rate[0] + rate[1]), (rate[0] - rate[1]) / self.length])
+        gains = self.geometric.gains
+        channels = ((gains.kp_z, gains.ki_z, gains.kd_z), (gains.kp_theta, gains.ki_theta,
+                                                           gains.kd_theta))
+        gathered = np.zeros(2)
+        for c, ((stiffness, gain, scale), (kp, ki, kd)) in enumerate(zip(modes, channels)):
+            stiff = gain * kp / scale - stiffness
+            if stiff <= 0.0:
+                continue
+            e0 = reference[c] - features[c]
+            gathered[c] = ki * (gain * kd / scale * e0 - rates[c]) / stiff
+        return self.geometric.allocate(gathered)
 
     def _run(self, strategy, z, i, x_dev):
         """Advance ``strategy`` one step (:func:`run_strategy`): (voltage, demand, sat, err)."""

@@ -103,6 +103,11 @@ class CurrentLoop:
         self._pi.initialise(output=voltage, error=error, measurement=np.zeros(2),
                             rate=np.zeros(2))
 
+    def set_integral(self, voltage):
+        """Set the integrator (the voltage held at zero current error) [V], shape (2,)."""
+        self._pi.start(integral=np.asarray(voltage, dtype=float).reshape(2),
+                       measurement=np.zeros(2), rate=np.zeros(2))
+
     def preview(self, demand, current) -> np.ndarray:
         """Return the unclipped voltage update() would give, without changing the state."""
         error = np.asarray(demand, dtype=float) - np.asarray(current, dtype=float)

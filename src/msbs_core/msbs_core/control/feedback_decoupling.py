@@ -338,6 +338,51 @@ class FeedbackDecouplingController:
         v_zero = self._evaluate(x, r, integral=np.zeros_like(self._integral))[1]
         self._integral[:] = (v_zero - v_needed) / k.ki
 
+    def start(self, *, steady_state, r):
+        """
+        Set the integrators to the values that hold the state ``steady_state`` at rest.
+
+        At a steady state the new input v of Eq. 27 is zero (the outputs do not move), so
+        the integral is the one for which the nominal law gives v = 0 there:
+        I = v_0 / ki, v_0 the law's v at ``steady_state`` with I = 0. The controller passes
+        the setpoints with the load current (``Controller.load_current``). With ki = 0 the
+        integrators stay at zero.
+
+        Parameters
+        ----------
+        steady_state : array_like, shape (n,)
+            State deviation X_v - x_op at rest.
+        r : array_like, shape (p,)
+            Output references as deviations [m].
+
+        """
+        if self.gains.ki <= 0.0:
+            self._integral[:] = 0.0
+            return
+        v_zero = self._evaluate(steady_state, r, integral=np.zeros_like(self._integral))[1]
+        self._integral[:] = v_zero / self.gains.ki
+
+    def absorb_transient(self, *, x, r):
+        """
+        Lower the integrators by what they will gather while the start transient decays.
+
+        Without the integral, each decoupled channel is e''' + kdd e'' + kd e' + kp e = 0
+        (e = y - r), whose error integrates to (kd e_0 + kdd e'_0 + e''_0) / kp; started
+        that much below their steady value, the integrators end at it, and the slow integral
+        pole is not excited by the state a switch starts from.
+        """
+        d = self.output_derivatives(x)
+        e0 = d[:, 0] - np.asarray(r, dtype=float)
+        k = self.gains
+        self._integral[:] = self._integral - (k.kd * e0 + k.kdd * d[:, 1] + d[:, 2]) / k.kp
+
+    def absorb(self, *, voltage_deviation):
+        """Change the integrators so that the output moves by ``voltage_deviation`` [V]."""
+        if self.gains.ki <= 0.0:
+            return
+        dv = self.law.E @ np.asarray(voltage_deviation, dtype=float)
+        self._integral[:] = self._integral - dv / self.gains.ki
+
     def update(self, x, r, *, integrate: bool = True) -> FeedbackDecouplingOutput:
         """
         Advance one control period.

@@ -65,6 +65,9 @@ class PidGains:
     tracking_time_constant : float
         T_t of ``back_calculation`` [s], >= 0; 0 selects the default sqrt(T_i T_d)
         (T_i = kp/ki, T_d = kd/kp; T_i when kd = 0), as control_toolbox does when it is 0.
+    setpoint_weight : float
+        b of the proportional term kp (b r - y) [-], >= 0; 1 is proportional action on the
+        error (:mod:`msbs_core.control.pid`).
 
     """
 
@@ -74,10 +77,11 @@ class PidGains:
     n: float
     anti_windup: str = 'back_calculation'
     tracking_time_constant: float = 0.0
+    setpoint_weight: float = 1.0
 
     def __post_init__(self):
         """Validate every gain (raise :class:`GainError`)."""
-        for name in ('kp', 'ki', 'kd', 'tracking_time_constant'):
+        for name in ('kp', 'ki', 'kd', 'tracking_time_constant', 'setpoint_weight'):
             object.__setattr__(self, name, _number('pid', name, getattr(self, name)))
         object.__setattr__(self, 'n', _number('pid', 'n', self.n, positive=True))
         if self.anti_windup not in ANTI_WINDUP_STRATEGIES:
@@ -161,6 +165,9 @@ class GeometricGains:
     kd_theta: float
     n_theta: float
     anti_windup: str = 'back_calculation'
+    #: Setpoint weights b of the proportional terms [-] (:class:`PidGains`).
+    b_z: float = 1.0
+    b_theta: float = 1.0
 
     def __post_init__(self):
         """Validate by building both channel PIDs (raise :class:`GainError`)."""
@@ -169,12 +176,13 @@ class GeometricGains:
 
     def z_channel(self) -> PidGains:
         """Return the z_c channel's PID gains (Eq. 35)."""
-        return PidGains(self.kp_z, self.ki_z, self.kd_z, self.n_z, self.anti_windup)
+        return PidGains(self.kp_z, self.ki_z, self.kd_z, self.n_z, self.anti_windup,
+                        setpoint_weight=self.b_z)
 
     def theta_channel(self) -> PidGains:
         """Return the theta channel's PID gains (Eq. 36)."""
         return PidGains(self.kp_theta, self.ki_theta, self.kd_theta, self.n_theta,
-                        self.anti_windup)
+                        self.anti_windup, setpoint_weight=self.b_theta)
 
 
 @dataclass(frozen=True)
@@ -300,14 +308,21 @@ class ControllerGains:
         return flat
 
 
-# Default gains (design in docs/control.md, "Default gains"). Per-end PID: the stiffest heave
-# loop with the textbook minimum margins (PM >= 30 deg, GM >= 6 dB), tuned on the heave mode
-# alone. Geometric: a well-damped heave design (PM 56 deg, GM 15.6 dB) on z_c; the theta
-# channel's kp, kd are the z_c ones scaled by the mode-gain ratio (its own plant gain) so the
-# pitch loop has the same shape; its integrator is slow (ki/kp = 0.5 1/s) for < 2 % overshoot.
-_PID = dict(kp=5760.0, ki=37440.0, kd=132.9, n=800.0)
-_GEOMETRIC_Z = dict(kp_z=1278.0, ki_z=6390.0, kd_z=51.1, n_z=800.0)
-_GEOMETRIC_THETA = dict(kp_theta=107.9, ki_theta=53.95, kd_theta=4.313, n_theta=800.0)
+# Default gains: the output of msbs_core.control.design for the stated specifications below,
+# rounded to 4 significant digits (test_control_design.py recomputes them from the specs;
+# reasoning in docs/control.md, "Default gains").
+#: Per-end PID (the paper's independent controllers), loop-shaped on the heave mode alone:
+#: crossover 252 rad/s, PD zero at crossover/6, integral zero at crossover/40, N = 800 rad/s
+#: (the paper's experimental N); PM 32 deg, GM 6.7 dB on heave, unstable pitch mode.
+PID_DESIGN = dict(crossover=252.0, derivative_ratio=6.0, integral_ratio=40.0, n=800.0)
+#: Geometric: the same three closed-loop poles in the z_c and theta channels, a pair at
+#: 120 rad/s with damping 0.9 and an integral pole at 2 rad/s (slow: < 2 % overshoot from
+#: an initial offset), setpoint weights that cancel the integral pole in the reference path.
+GEOMETRIC_DESIGN = dict(bandwidth=120.0, damping=0.9, integral_pole=2.0, n=800.0)
+_PID = dict(kp=5598.0, ki=35270.0, kd=133.3, n=800.0)
+_GEOMETRIC_Z = dict(kp_z=3033.0, ki_z=5481.0, kd_z=57.37, n_z=800.0, b_z=0.963)
+_GEOMETRIC_THETA = dict(kp_theta=275.4, ki_theta=460.1, kd_theta=4.866, n_theta=800.0,
+                        b_theta=0.9657)
 _DECOUPLING_POLES = dict(pole=60.0, integral_pole=2.0)
 _CURRENT_LOOP_BANDWIDTH = 80.0
 

@@ -183,6 +183,28 @@ class GeometricController:
                              measurement=features, rate=feature_rate,
                              integral_limit=integral_limit)
 
+    def start(self, *, current_deviation, z, rate):
+        """
+        Start from a measured state (:meth:`Pid.start` per feature).
+
+        Parameters
+        ----------
+        current_deviation : array_like, shape (2,)
+            [front, rear] current deviation the integrators hold [A] (deallocated).
+        z : array_like, shape (2,)
+            Measured end heights [m].
+        rate : array_like, shape (2,)
+            Estimated end velocities [m/s].
+
+        """
+        z = np.asarray(z, dtype=float)
+        features = geometric_features(z[0], z[1], self.magnet_length)
+        rate = np.asarray(rate, dtype=float)
+        feature_rate = np.array([0.5 * (rate[0] + rate[1]),
+                                 (rate[0] - rate[1]) / self.magnet_length])
+        self._pid.start(integral=self.deallocate(current_deviation), measurement=features,
+                        rate=feature_rate)
+
     def preview(self, z, reference) -> np.ndarray:
         """Return the allocated demand update() would give, without changing the state."""
         features, error = self._errors(np.asarray(z, dtype=float),

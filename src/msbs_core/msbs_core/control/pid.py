@@ -10,7 +10,11 @@ setpoint). Discretised at the control period T:
   D_k = (D_{k-1} - kd N (y_k - y_{k-1})) / (1 + N T);
 * integrator, forward Euler, stored as its contribution to the output (a change of ki never
   kicks the output): I_{k+1} = I_k + T ki e_k + anti-windup term;
-* output u_k = clip(kp e_k + I_k + D_k, u_min, u_max).
+* output u_k = clip(kp (b r_k - y_k) + I_k + D_k, u_min, u_max), r_k = e_k + y_k: the
+  setpoint weight b (ISA two-degree-of-freedom PID, Astrom and Hagglund) scales the
+  reference in the proportional term only; b = 1 (the default) is kp e_k. The integrator
+  always acts on the full error, so the steady state is the same for every b, and so is
+  the response to loads and initial offsets; b only shapes the reference response.
 
 Anti-windup strategies (names of ros2_control control_toolbox ``AntiWindupStrategy``):
 ``back_calculation`` adds T (u_k - v_k) / T_t to the integrator (v_k the unclipped output,
@@ -27,10 +31,10 @@ from .gains import ANTI_WINDUP_STRATEGIES, PidGains
 
 __all__ = ['Pid', 'PidOutput', 'pid_derivative', 'pid_step']
 
-#: Rows of a PID's gain array (shape (6, n)): kp, ki, kd, N, tracking time T_t, anti-windup
+#: Rows of a PID's gain array (shape (7, n)): kp, ki, kd, N, tracking time T_t, anti-windup
 #: code (the index in :data:`ANTI_WINDUP_STRATEGIES`: 0 none, 1 back_calculation,
-#: 2 conditional_integration).
-G_KP, G_KI, G_KD, G_N, G_TT, G_AW = range(6)
+#: 2 conditional_integration), setpoint weight b.
+G_KP, G_KI, G_KD, G_N, G_TT, G_AW, G_B = range(7)
 #: Rows of a PID's state array (shape (3, n)): integrator contribution I, filtered
 #: derivative D, previous measurement y_prev.
 S_I, S_D, S_Y = range(3)
@@ -64,6 +68,15 @@ def pid_derivative(gains, state, has_prev, dt, k, y):
 
 
 @kernel
+def pid_proportional(gains, k, error, y):
+    """Return the proportional term kp (b r - y) of channel ``k`` (r = error + y)."""
+    b = gains[G_B, k]
+    if b == 1.0:
+        return gains[G_KP, k] * error
+    return gains[G_KP, k] * (b * (error + y) - y)
+
+
+@kernel
 def pid_step(gains, limits, state, has_prev, dt, error, y, output, unclipped, saturated):
     """
     Advance a multi-channel PID one control period, in place (Eq. 38/39).
@@ -93,7 +106,7 @@ def pid_step(gains, limits, state, has_prev, dt, error, y, output, unclipped, sa
         d = pid_derivative(gains, state, has_prev, dt, k, y[k])
         state[S_D, k] = d
         state[S_Y, k] = y[k]
-        u = gains[G_KP, k] * error[k] + state[S_I, k] + d
+        u = pid_proportional(gains, k, error[k], y[k]) + state[S_I, k] + d
         lo = limits[0, k]
         hi = limits[1, k]
         o = u
@@ -165,7 +178,8 @@ class Pid:
             raise ValueError('the number of channels cannot change')
         self._gains = gains
         table = np.array([[g.kp, g.ki, g.kd, g.n, g.tracking_time,
-                           ANTI_WINDUP_STRATEGIES.index(g.anti_windup)] for g in gains],
+                           ANTI_WINDUP_STRATEGIES.index(g.anti_windup), g.setpoint_weight]
+                          for g in gains],
                          dtype=float).T
         if self._g is None:
             self._g = table
@@ -228,10 +242,39 @@ class Pid:
         self._state[S_D] = d_now * (1.0 + g[G_N] * self.dt)
         self._state[S_Y] = np.asarray(measurement, dtype=float)
         self._has_prev[0] = True
-        integral = output - g[G_KP] * error - d_now
+        y = np.asarray(measurement, dtype=float)
+        proportional = np.array([pid_proportional(g, k, float(error[k]), float(y[k]))
+                                 for k in range(self.n_channels)])
+        integral = output - proportional - d_now
         if integral_limit is not None:
             integral = np.clip(integral, -float(integral_limit), float(integral_limit))
         self._state[S_I] = integral
+
+    def start(self, *, integral, measurement, rate):
+        """
+        Start from a measured state: integrator = ``integral``, derivative filter settled.
+
+        Used by the controller's transfer (``docs/control.md``, "Switching"): the integrator
+        takes the load the loop must hold at its setpoint, the derivative filter its steady
+        state for the estimated rate, D = -kd * rate, and the proportional term acts on the
+        measured error; nothing of another law's instantaneous output is inherited.
+
+        Parameters
+        ----------
+        integral : array_like, shape (n,)
+            Integrator contribution to the output [output unit].
+        measurement : array_like, shape (n,)
+            Measurement y now.
+        rate : array_like, shape (n,)
+            Estimated dy/dt now [unit/s].
+
+        """
+        g = self._g
+        d_now = -g[G_KD] * np.asarray(rate, dtype=float)
+        self._state[S_D] = d_now * (1.0 + g[G_N] * self.dt)
+        self._state[S_Y] = np.asarray(measurement, dtype=float)
+        self._has_prev[0] = True
+        self._state[S_I] = np.asarray(integral, dtype=float)
 
     def preview(self, error, measurement) -> np.ndarray:
         """Return the unclipped output update() would give, without changing the state."""
@@ -239,7 +282,9 @@ class Pid:
         y = np.asarray(measurement, dtype=float)
         d = np.array([pid_derivative(self._g, self._state, self._has_prev, self.dt, k,
                                      float(y[k])) for k in range(self.n_channels)])
-        return self._g[G_KP] * error + self._state[S_I] + d
+        p = np.array([pid_proportional(self._g, k, float(error[k]), float(y[k]))
+                      for k in range(self.n_channels)])
+        return p + self._state[S_I] + d
 
     def update(self, error, measurement) -> PidOutput:
         """
