@@ -1,13 +1,16 @@
 """
-How geometric recovers when switched in live out of the pid limit cycle (scenario 4's case).
+Live switches out of the pid limit cycle into geometric and feedback_decoupling (scenario 4).
 
 Offline core (same plant, sensor and controller modules as the graph): pid from 0.57 deg for
-2 s (a sustained anti-phase limit cycle), then a live switch to geometric at several phases of
-the cycle; prints, per switch time, the largest |pitch| after the switch, |pitch| 0.5 s and
-1.5 s after it, whether an end touched a stop, and the voltage step at the switch.
+2 s (a sustained anti-phase limit cycle), then a switch request at every STEP over one period
+of the cycle; prints, per request time and target, how long the switch waited for a braking
+phase, the largest |pitch| after the request, whether an end touched a stop, the time until
+both ends stay within 50 um of their setpoints and the voltage step at the switch.
 
-    PYTHONPATH=src/msbs_core python benchmarks/switch_recovery.py
+    PYTHONPATH=src/msbs_core python benchmarks/switch_recovery.py [STEP_S]
 """
+
+import sys
 
 import numpy as np
 
@@ -15,24 +18,31 @@ from msbs_core.params import load_params
 from msbs_core.simulation import simulate
 
 
-def main():
+def main(step=0.002):
     """Print the recovery table."""
     params = load_params()
-    print('switch [s] | max |pitch| after [deg] | |pitch| +0.5 s | |pitch| +1.5 s | contact '
-          '| voltage step [V]')
-    for t_switch in (2.0, 2.004, 2.007, 2.0123, 2.02):
-        run = simulate(params, strategy='pid', duration=t_switch + 1.6, variant='nonlinear',
-                       pitch0_deg=0.57, seed=1, switch_at=[(t_switch, 'geometric')])
-        t = run.t
-        k = int(np.searchsorted(t, t_switch))
-        pitch = np.degrees(np.abs(run.pitch))
-        after = t >= t_switch
-        at = [int(np.searchsorted(t, t_switch + d)) for d in (0.5, 1.5)]
-        contact = bool(np.any(run.contact[after]))
-        step = float(np.max(np.abs(run.voltage[k + 1] - run.voltage[k])))
-        print(f'{t_switch:10.4f} | {pitch[after].max():22.3f} | {pitch[at[0]]:14.3f} | '
-              f'{pitch[at[1]]:14.3f} | {str(contact):7s} | {step:.2f}')
+    dt = params.timing.control_period
+    print('target | request [s] | waited [ms] | max |pitch| after [deg] | contact | '
+          'within 50 um after [s] | voltage step [V]')
+    print('|'.join(['---'] * 7))
+    for target in ('geometric', 'feedback_decoupling'):
+        worst = [0.0, 0.0]
+        for t_switch in np.arange(2.0, 2.028 + 1e-9, step):
+            run = simulate(params, strategy='pid', duration=t_switch + 0.5, seed=1,
+                           pitch0_deg=0.57, switch_at=[(t_switch, target)])
+            k = int(np.searchsorted(run.t, t_switch - 1e-12))
+            first = run.switches[0].step
+            pitch = np.degrees(np.abs(run.pitch[k:]))
+            err = np.max(np.abs(run.z_true[k:]), axis=1)
+            outside = np.nonzero(err > 50e-6)[0]
+            settle = 0.0 if outside.size == 0 else (outside[-1] + 1) * dt
+            jump = float(np.max(np.abs(run.voltage[first] - run.voltage[first - 1])))
+            worst = [max(worst[0], pitch.max()), max(worst[1], settle)]
+            print(f'{target} | {t_switch:.3f} | {(first - k) * dt * 1e3:.1f} | '
+                  f'{pitch.max():.3f} | {bool(run.contact[k:].any())} | {settle:.3f} | '
+                  f'{jump:.1f}')
+        print(f'{target} | worst | | {worst[0]:.3f} | | {worst[1]:.3f} |')
 
 
 if __name__ == '__main__':
-    main()
+    main(float(sys.argv[1]) if len(sys.argv) > 1 else 0.002)

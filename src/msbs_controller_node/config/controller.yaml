@@ -21,17 +21,17 @@ controller_node:
     pid.anti_windup: back_calculation
     pid.tracking_time_constant: 0.0
     pid.setpoint_weight: 1.0
-    geometric.kp_z: 3033.0
-    geometric.ki_z: 5481.0
-    geometric.kd_z: 57.37
+    geometric.kp_z: 3178.0
+    geometric.ki_z: 15990.0
+    geometric.kd_z: 57.89
     geometric.n_z: 800.0
-    geometric.kp_theta: 275.4
-    geometric.ki_theta: 460.1
-    geometric.kd_theta: 4.866
+    geometric.kp_theta: 287.6
+    geometric.ki_theta: 1342.0
+    geometric.kd_theta: 4.909
     geometric.n_theta: 800.0
     geometric.anti_windup: back_calculation
-    geometric.b_z: 0.963
-    geometric.b_theta: 0.9657
+    geometric.b_z: 0.8961
+    geometric.b_theta: 0.9034
     feedback_decoupling.ki: 432000.0
     feedback_decoupling.kp: 237600.0
     feedback_decoupling.kd: 11160.0

@@ -47,6 +47,8 @@ from .params import load_params, MsbsParams
 __all__ = [
     'PERTURBED_PARAMETERS',
     'RunRecord',
+    'SwitchRecord',
+    'SwitchSweepResult',
     'StabilityCriteria',
     'StrategySummary',
     'SweepError',
@@ -56,6 +58,7 @@ __all__ = [
     'format_table',
     'main',
     'run_sweep',
+    'run_switch_sweep',
 ]
 
 #: The factors of :meth:`MsbsParams.mismatched` a sweep may perturb.
@@ -391,6 +394,19 @@ def run_sweep(*, strategies: Sequence[str] = STRATEGIES, n_runs: int = 20,
                  pitch0_deg=float(pitch0_deg), z_cm0=float(z_cm0), criteria=criteria)
             for s in strategies for i, f in enumerate(draws)]
     started = time.perf_counter()
+    rows, workers, startup, tasks = _map_jobs(jobs, _run_chunk, client, scheduler_address,
+                                              n_workers, tasks_per_worker)
+    order = {s: k for k, s in enumerate(strategies)}
+    records = tuple(sorted((RunRecord(**row) for row in rows),
+                           key=lambda r: (order[r.strategy], r.index)))
+    return SweepResult(runs=records, summary=_summaries(records, strategies),
+                       wall_seconds=time.perf_counter() - started, workers=workers,
+                       startup_seconds=startup, tasks=tasks)
+
+
+def _map_jobs(jobs, chunk_fn, client, scheduler_address, n_workers, tasks_per_worker):
+    """Run ``chunk_fn`` over chunks of ``jobs`` on Dask; return (rows, workers, startup, tasks)."""
+    started = time.perf_counter()
     owned = []
     try:
         if client is None:
@@ -406,17 +422,110 @@ def run_sweep(*, strategies: Sequence[str] = STRATEGIES, n_runs: int = 20,
         startup = time.perf_counter() - started
         workers = len(client.scheduler_info().get('workers', {})) or 1
         chunks = _chunks(jobs, workers, tasks_per_worker)
-        futures = client.map(_run_chunk, chunks, pure=False)
+        futures = client.map(chunk_fn, chunks, pure=False)
         rows = [row for chunk in client.gather(futures) for row in chunk]
     finally:
         for item in owned:
             item.close()
-    order = {s: k for k, s in enumerate(strategies)}
-    records = tuple(sorted((RunRecord(**row) for row in rows),
-                           key=lambda r: (order[r.strategy], r.index)))
-    return SweepResult(runs=records, summary=_summaries(records, strategies),
-                       wall_seconds=time.perf_counter() - started, workers=workers,
-                       startup_seconds=startup, tasks=len(chunks))
+    return rows, workers, startup, len(chunks)
+
+
+@dataclasses.dataclass(frozen=True)
+class SwitchRecord:
+    """Outcome of one live switch out of the pid limit cycle (:func:`run_switch_sweep`)."""
+
+    index: int
+    #: Strategy switched to.
+    target: str
+    #: Time of the switch request [s].
+    t_switch: float
+    #: Largest |pitch| over the 0.1 s before the request [rad] (the limit cycle ran).
+    pitch_before: float
+    #: An end touched a stop after the request.
+    contact: bool
+    #: Largest |pitch| after the request [rad].
+    max_pitch_after: float
+    #: Time from the request until both ends stay within ``band`` of the setpoint [s]
+    #: (inf: not by the end of the run).
+    settling_time: float
+    #: Strategy running at the end of the run.
+    final_strategy: str
+
+
+class SwitchSweepResult(NamedTuple):
+    """Records of a switch sweep and its wall time."""
+
+    runs: Tuple[SwitchRecord, ...]
+    wall_seconds: float
+    workers: int
+
+
+def _run_switch_one(job):
+    from .simulation import simulate
+    t_switch = job['t_switch']
+    result = simulate(job['params'], strategy='pid', duration=t_switch + job['after'],
+                      pitch0_deg=job['pitch0_deg'], seed=job['seed'],
+                      switch_at=[(t_switch, job['target'])])
+    k = int(np.searchsorted(result.t, t_switch - 1e-12))
+    pitch = np.abs(result.truth[:, 1])
+    err = np.max(np.abs(result.z_true - np.asarray(job['setpoints'])), axis=1)
+    outside = np.nonzero(err[k:] > job['band'])[0]
+    if outside.size == 0:
+        settling = 0.0
+    elif outside[-1] == err.size - k - 1:
+        settling = math.inf
+    else:
+        settling = float(result.t[k + outside[-1] + 1] - t_switch)
+    before = pitch[max(0, k - int(round(0.1 / (result.t[1] - result.t[0])))):k]
+    return dict(index=job['index'], target=job['target'], t_switch=t_switch,
+                pitch_before=float(before.max()) if before.size else 0.0,
+                contact=bool(result.contact[k:].any()),
+                max_pitch_after=float(pitch[k:].max()), settling_time=settling,
+                final_strategy=str(result.strategy[-1]))
+
+
+def _run_switch_chunk(jobs):
+    return [_run_switch_one(job) for job in jobs]
+
+
+def run_switch_sweep(*, n_runs: int = 200, targets: Sequence[str] = ('geometric',
+                                                                     'feedback_decoupling'),
+                     window: Tuple[float, float] = (1.0, 2.0), after: float = 0.4,
+                     pitch0_deg: float = 0.57, seed: int = 0, band: float = 5e-5,
+                     params: Optional[MsbsParams] = None, client=None,
+                     scheduler_address: Optional[str] = None, n_workers: int = 2,
+                     tasks_per_worker: int = 4) -> SwitchSweepResult:
+    """
+    Switch live out of the pid limit cycle at random instants: ``n_runs`` runs in all.
+
+    Each run starts pid from ``pitch0_deg`` (the anti-phase limit cycle establishes itself
+    within the first second), requests a switch to one of ``targets`` (alternating) at a time
+    drawn uniformly from ``window`` [s] with ``seed``, and runs ``after`` seconds more.
+
+    Returns
+    -------
+    SwitchSweepResult
+        One :class:`SwitchRecord` per run, sorted by index.
+
+    """
+    targets = tuple(targets)
+    bad = [s for s in targets if s not in STRATEGIES]
+    if bad or not targets:
+        raise SweepError(f'unknown strategies {bad}; allowed: {", ".join(STRATEGIES)}')
+    if int(n_runs) < 1:
+        raise SweepError(f'n_runs must be >= 1, got {n_runs!r}')
+    params = load_params() if params is None else params
+    rng = np.random.default_rng(int(seed))
+    times = rng.uniform(float(window[0]), float(window[1]), int(n_runs))
+    jobs = [dict(index=i, target=targets[i % len(targets)], t_switch=float(t),
+                 params=params, after=float(after), pitch0_deg=float(pitch0_deg),
+                 seed=int(seed) + i, band=float(band), setpoints=(0.0, 0.0))
+            for i, t in enumerate(times)]
+    started = time.perf_counter()
+    rows, workers, _, _ = _map_jobs(jobs, _run_switch_chunk, client, scheduler_address,
+                                    n_workers, tasks_per_worker)
+    records = tuple(sorted((SwitchRecord(**row) for row in rows), key=lambda r: r.index))
+    return SwitchSweepResult(records, time.perf_counter() - started, workers)
 
 
 def _fmt(value: float, scale: float = 1.0, digits: int = 3) -> str:

@@ -128,7 +128,7 @@ def test_default_geometric_gains_are_the_design_for_the_stated_poles():
     for name in ('kp_z', 'ki_z', 'kd_z', 'b_z', 'kp_theta', 'ki_theta', 'kd_theta', 'b_theta'):
         assert getattr(geo, name) == pytest.approx(getattr(designed, name), rel=5e-4), name
     # independent check: eigenvalues of the closed discrete loop of each mode contain the
-    # stated poles (pair 120 rad/s, damping 0.9; integral pole 2 rad/s), the rest inside
+    # stated poles (pair 120 rad/s, damping 0.9; the integral pole), the rest inside
     w, zeta = GEOMETRIC_DESIGN['bandwidth'], GEOMETRIC_DESIGN['damping']
     wanted = np.exp(np.array([complex(-zeta * w, w * math.sqrt(1 - zeta ** 2)),
                               -GEOMETRIC_DESIGN['integral_pole']]) * params.timing.control_period)

@@ -46,7 +46,16 @@ __all__ = [
     'EstimatorSettings',
     'SetpointError',
     'SwitchRecord',
+    'CAPTURE_BAND',
+    'CAPTURE_MAX_TIME',
+    'CAPTURE_MIN_TIME',
+    'CAPTURE_RATE',
     'LOAD_OBSERVER_TIME',
+    'SWITCH_BRAKE',
+    'SWITCH_MAX_DELAY',
+    'SWITCH_QUIET_CURRENT',
+    'SWITCH_QUIET_RATE',
+    'SWITCH_RATE_LIMIT',
     'TRANSFER_INTEGRAL_LIMIT',
     'UnknownStrategyError',
     'controller_step',
@@ -64,6 +73,31 @@ __all__ = [
 #: Nothing of an outgoing law's instantaneous command (an extreme of the pid limit cycle) is
 #: inherited.
 TRANSFER_INTEGRAL_LIMIT = 0.1
+#: Switch instant (docs/control.md, "Switching"): a requested switch applies at once from a
+#: quiet state (pitch rate within SWITCH_QUIET_RATE [rad/s], front-minus-rear current
+#: within SWITCH_QUIET_CURRENT [A]); otherwise it waits until the coil currents brake the
+#: pitch motion (pitch rate times front-minus-rear current below -SWITCH_BRAKE [rad A/s])
+#: while the pitch rate is within SWITCH_RATE_LIMIT [rad/s], at most SWITCH_MAX_DELAY [s]
+#: (a little over half a period of the pid limit cycle). Measured out of the pid limit
+#: cycle: the currents cannot reverse faster than V_max / L, so a switch while they push the
+#: motion on, or at a turning point where they accelerate it back, lets the pitch run to
+#: 0.57 deg; one while they brake it stops near the present extreme.
+SWITCH_QUIET_RATE = 0.05
+SWITCH_QUIET_CURRENT = 2.0
+SWITCH_BRAKE = 3.0
+SWITCH_RATE_LIMIT = 0.6
+SWITCH_MAX_DELAY = 0.02
+#: Staged switch into feedback_decoupling (docs/control.md, "Switching"): out of a state that
+#: is not settled (an end farther than CAPTURE_BAND [m] from its setpoint or moving faster
+#: than CAPTURE_RATE [m/s]) geometric captures the model first and hands over once it is
+#: settled, at least CAPTURE_MIN_TIME [s] after the capture (three load-observer time
+#: constants) and at most CAPTURE_MAX_TIME [s]. The decoupling law's integral pole is slow
+#: (2 rad/s) and its triple pole at 60 rad/s cannot stop the limit cycle's motion before
+#: the pitch passes 0.57 deg; started from a settled state it is exact.
+CAPTURE_BAND = 5e-5
+CAPTURE_RATE = 5e-3
+CAPTURE_MIN_TIME = 0.15
+CAPTURE_MAX_TIME = 0.5
 #: Time constant of the load observer [s]: first-order low-pass of the estimated state, from
 #: which the load (the current deviation that holds the model at its setpoints) follows.
 LOAD_OBSERVER_TIME = 0.05
@@ -90,7 +124,8 @@ S_INVALID = 3              # steps with an unused channel
 S_STALE = 4                # stale steps
 S_LAST_VOLTAGE = 5         # 2 entries: last voltage output [V]
 S_LOAD_LP = 7              # 6 entries: load observer, low-passed estimated X_v deviation
-S_SIZE = 13
+S_PENDING = 13             # a switch is pending: every step goes to the general path (0/1)
+S_SIZE = 14
 
 
 @kernel
@@ -228,7 +263,7 @@ def controller_step(strategy, cfg, cs, estimator, pid, geometric, current_loop, 
     """
     ok = np.empty(4, dtype=np.bool_)
     t_valid, age = measurement_age(cfg, cs, t, now, y, valid, ok)
-    if age > cfg[C_MAX_AGE] or cs[S_NEEDS_INIT] != 0.0:
+    if age > cfg[C_MAX_AGE] or cs[S_NEEDS_INIT] != 0.0 or cs[S_PENDING] != 0.0:
         return 1
     cs[S_T_VALID] = t_valid
     kalman_update(estimator[0], estimator[1], estimator[2], estimator[3], estimator[4],
@@ -392,6 +427,7 @@ class Controller:
         self._switch_time = 0.0
         self._switches = []
         self._pending = None
+        self._staged = None
         self._last_step = None
         self._last_output = None
         self.current_loop = CurrentLoop(
@@ -515,7 +551,9 @@ class Controller:
     @property
     def strategy(self) -> str:
         """Return the active strategy name; a pending switch already counts."""
-        return self._pending[0] if self._pending else self._strategy
+        if self._pending:
+            return self._pending[0]
+        return self._staged[0] if self._staged else self._strategy
 
     @property
     def switches(self) -> list:
@@ -547,10 +585,13 @@ class Controller:
         self._check_strategy(strategy)
         if strategy == self.strategy:
             return False
+        self._staged = None
         if strategy == self._strategy:
             self._pending = None
+            self._cs[S_PENDING] = 0.0
             return True
         self._pending = (strategy, float(t))
+        self._cs[S_PENDING] = 1.0
         return True
 
     def set_gains(self, strategy: str, **gains):
@@ -670,8 +711,11 @@ class Controller:
             cs[S_STALE] += 1
             out = self._failsafe_output()
         else:
-            if self._pending is not None:
-                out = self._apply_switch(step, z_use, i_use, rate, est.deviation)
+            if self._staged is not None and self._capture_done(t, z_use, rate):
+                self._pending = self._staged[:2]
+                self._staged = None
+            if self._pending is not None and self._switch_ready(t, i_use, rate):
+                out = self._apply_switch(step, t, z_use, i_use, rate, est.deviation)
             else:
                 if cs[S_NEEDS_INIT]:
                     self._start(self._strategy, self._last_voltage, None, z_use, i_use,
@@ -698,10 +742,25 @@ class Controller:
         return (voltage.copy(), np.full(2, np.nan), np.zeros(2, dtype=bool),
                 np.full(len(names), np.nan))
 
-    def _apply_switch(self, step, z, i, rate, x_dev):
+    def _settled(self, z, rate) -> bool:
+        """Return whether both ends are within CAPTURE_BAND and CAPTURE_RATE."""
+        return bool(np.max(np.abs(np.asarray(z) - self.setpoints)) <= CAPTURE_BAND
+                    and np.max(np.abs(rate)) <= CAPTURE_RATE)
+
+    def _capture_done(self, t, z, rate) -> bool:
+        """Return whether the capture stage of a staged switch may hand over now."""
+        elapsed = t - self._staged[2]
+        return elapsed >= CAPTURE_MAX_TIME - 1e-12 or (
+            elapsed >= CAPTURE_MIN_TIME - 1e-12 and self._settled(z, rate))
+
+    def _apply_switch(self, step, t, z, i, rate, x_dev):
         new, t_request = self._pending
         old = self._strategy
         self._pending = None
+        if new == 'feedback_decoupling' and old != 'geometric' and not self._settled(z, rate):
+            self._staged = (new, t_request, t)          # capture with geometric first
+            new = 'geometric'
+        self._cs[S_PENDING] = 0.0 if self._staged is None else 1.0
         if self._cs[S_NEEDS_INIT]:
             self._start(old, self._last_voltage, None, z, i, rate, x_dev,
                         restart_current_loop=True)
@@ -717,6 +776,17 @@ class Controller:
         self._switches.append(SwitchRecord(t_request, old, new, step,
                                            incoming[0] - outgoing[0]))
         return incoming
+
+    def _switch_ready(self, t, i, rate) -> bool:
+        """Return whether the pending switch may apply now (:data:`SWITCH_BRAKE`)."""
+        if t - self._pending[1] >= SWITCH_MAX_DELAY - 1e-12:
+            return True
+        pitch_rate = (rate[0] - rate[1]) / self.length
+        differential = i[0] - i[1]
+        if abs(pitch_rate) <= SWITCH_QUIET_RATE and abs(differential) <= SWITCH_QUIET_CURRENT:
+            return True
+        return pitch_rate * differential <= -SWITCH_BRAKE and \
+            abs(pitch_rate) <= SWITCH_RATE_LIMIT
 
     def load_current(self, x_dev=None) -> np.ndarray:
         """

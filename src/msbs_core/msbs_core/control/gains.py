@@ -316,13 +316,14 @@ class ControllerGains:
 #: (the paper's experimental N); PM 32 deg, GM 6.7 dB on heave, unstable pitch mode.
 PID_DESIGN = dict(crossover=252.0, derivative_ratio=6.0, integral_ratio=40.0, n=800.0)
 #: Geometric: the same three closed-loop poles in the z_c and theta channels, a pair at
-#: 120 rad/s with damping 0.9 and an integral pole at 2 rad/s (slow: < 2 % overshoot from
-#: an initial offset), setpoint weights that cancel the integral pole in the reference path.
-GEOMETRIC_DESIGN = dict(bandwidth=120.0, damping=0.9, integral_pole=2.0, n=800.0)
+#: 120 rad/s with damping 0.9 and an integral pole at 6 rad/s (slow enough for < 2 %
+#: overshoot from an initial offset, fast enough to settle a switch within 0.3 s), setpoint
+#: weights that cancel the integral pole in the reference path.
+GEOMETRIC_DESIGN = dict(bandwidth=120.0, damping=0.9, integral_pole=6.0, n=800.0)
 _PID = dict(kp=5598.0, ki=35270.0, kd=133.3, n=800.0)
-_GEOMETRIC_Z = dict(kp_z=3033.0, ki_z=5481.0, kd_z=57.37, n_z=800.0, b_z=0.963)
-_GEOMETRIC_THETA = dict(kp_theta=275.4, ki_theta=460.1, kd_theta=4.866, n_theta=800.0,
-                        b_theta=0.9657)
+_GEOMETRIC_Z = dict(kp_z=3178.0, ki_z=15990.0, kd_z=57.89, n_z=800.0, b_z=0.8961)
+_GEOMETRIC_THETA = dict(kp_theta=287.6, ki_theta=1342.0, kd_theta=4.909, n_theta=800.0,
+                        b_theta=0.9034)
 _DECOUPLING_POLES = dict(pole=60.0, integral_pole=2.0)
 _CURRENT_LOOP_BANDWIDTH = 80.0
 
