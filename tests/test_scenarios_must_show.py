@@ -16,6 +16,7 @@ from msbs_analysis.evaluate import run_metrics  # noqa: E402
 from msbs_analysis.run import load_run  # noqa: E402
 from msbs_bringup.run_scenarios import run_scenario  # noqa: E402
 from msbs_bringup.scenario import load_scenarios  # noqa: E402
+from msbs_core.control.controller import SWITCH_MAX_DELAY  # noqa: E402
 from msbs_core.params import load_params  # noqa: E402
 
 SCENARIOS = ['s1_linear_pid_vs_feedback_decoupling', 's2_nonlinear_pid_vs_geometric',
@@ -101,7 +102,9 @@ def test_scenario3_mismatched_feedback_decoupling_is_measurably_worse(rows):
 def test_scenario4_live_switch_is_made_through_the_service_at_its_step_and_logged(bags):
     run = load_run(bags['s4_live_switch_pid_to_geometric'].bag)
     assert [(s.previous, s.strategy) for s in run.switches] == [('pid', 'geometric')]
-    assert run.switches[0].t == pytest.approx(2.0, abs=1e-9)
+    # requested at 2.0 s; applied at once or, out of a pushing phase of the pid limit cycle,
+    # at most SWITCH_MAX_DELAY later (docs/control.md, "Switching")
+    assert 2.0 - 1e-9 <= run.switches[0].t <= 2.0 + SWITCH_MAX_DELAY + 1e-9
     assert [e['strategy'] for e in run.strategy_timeline] == ['pid', 'geometric']
     changes = [c for c in run.parameter_changes if c.name == 'strategy']
     # the controller's declaration of its initial strategy (a new parameter, 'pid') is in the
@@ -110,6 +113,15 @@ def test_scenario4_live_switch_is_made_through_the_service_at_its_step_and_logge
     assert [c.value for c in changes] in (['geometric'], ['pid', 'geometric'])
     (bump,) = switch_bumps(run, v_max=load_params().coils.v_max)
     assert math.isfinite(bump.jump_front) and math.isfinite(bump.jump_rear)
+
+
+@pytest.mark.graph
+def test_scenario4_live_switch_touches_no_stop_and_settles(rows):
+    row = rows[('s4_live_switch_pid_to_geometric', 1)]
+    assert row['strategy'] == 'geometric'
+    assert row['stop_contact_steps'] == 0
+    assert row['pitch_max_abs_deg'] < 0.57
+    assert row['end_error_max_after_settle'] < 50e-6
 
 
 @pytest.mark.graph

@@ -50,6 +50,10 @@ class MetricOptions:
     pitch_threshold: float = 1e-4
 
 
+#: Time into a segment after which ``end_error_max_after_settle`` counts [s] (the bound of
+#: a live switch's transient, docs/control.md "Switching").
+SETTLE_WINDOW = 0.3
+
 #: Unit of every metric key ('' = dimensionless or text).
 METRIC_UNITS: Dict[str, str] = {
     'duration': 's', 't_start': 's', 't_end': 's',
@@ -58,6 +62,8 @@ METRIC_UNITS: Dict[str, str] = {
     'pitch_tail_max_abs': 'rad', 'pitch_vibration_frequency': 'Hz',
     'pitch_vibration_amplitude': 'rad', 'pitch_initial_deg': 'deg',
     'pitch_amplitude_deg': 'deg', 'pitch_tail_max_abs_deg': 'deg',
+    'pitch_max_abs': 'rad', 'pitch_max_abs_deg': 'deg', 'stop_contact_steps': '-',
+    'end_error_max_after_settle': 'm',
     'z_cm_final': 'm', 'steady_state_error_z_cm': 'm',
     'phase_frequency': 'Hz', 'phase_difference': 'deg',
 }
@@ -139,6 +145,16 @@ def segment_metrics(run: Run, segment: Segment, options: MetricOptions = MetricO
         row['antiphase_index'] = antiphase_index(front, rear)
     row['antiphase_index_segment'] = antiphase_index(data['z_front'], data['z_rear'])
     tail = tail_mask(t)
+    # after a live switch: the largest end error from SETTLE_WINDOW into the segment on
+    late = t >= t[0] + SETTLE_WINDOW
+    if np.any(late):
+        row['end_error_max_after_settle'] = float(max(
+            np.max(np.abs(data['z_front'][late] - refs['front'])),
+            np.max(np.abs(data['z_rear'][late] - refs['rear']))))
+    if 'contact_front' in data.fields:
+        row['stop_contact_steps'] = int(np.count_nonzero(
+            np.asarray(data['contact_front'], dtype=bool)
+            | np.asarray(data['contact_rear'], dtype=bool)))
     row['z_cm_final'] = float(np.mean(z_cm[tail]))
     row['steady_state_error_z_cm'] = row['z_cm_final'] - 0.5 * (refs['front'] + refs['rear'])
     if pitch is not None:
@@ -152,14 +168,15 @@ def _pitch_metrics(t, pitch, spec, tail, options: MetricOptions) -> Dict[str, ob
     out = {'pitch_initial': step.initial, 'pitch_final': step.final, 'pitch_peak': step.peak,
            'pitch_overshoot': step.overshoot, 'pitch_settling_time': step.settling_time,
            'pitch_amplitude': half_peak_to_peak(t, pitch, options.spectrum_window),
-           'pitch_tail_max_abs': float(np.max(np.abs(pitch[tail] - options.reference_pitch)))}
+           'pitch_tail_max_abs': float(np.max(np.abs(pitch[tail] - options.reference_pitch))),
+           'pitch_max_abs': float(np.max(np.abs(pitch - options.reference_pitch)))}
     part = _spectral_part(t[spec], pitch[spec])
     if part is not None:
         vib = dominant_vibration(*part, threshold=options.pitch_threshold)
         out.update({'pitch_vibration_frequency': vib.frequency,
                     'pitch_vibration_amplitude': vib.amplitude,
                     'pitch_vibrating': vib.vibrating})
-    for key in ('pitch_initial', 'pitch_amplitude', 'pitch_tail_max_abs'):
+    for key in ('pitch_initial', 'pitch_amplitude', 'pitch_tail_max_abs', 'pitch_max_abs'):
         out[key + '_deg'] = math.degrees(out[key])
     return out
 

@@ -181,3 +181,112 @@ claims:
     scenario: s3_nonlinear_feedback_decoupling_mismatch
     segment: 1
     metric: rms_error_front
+  # --- live switches (this project's addition; docs/control.md "Switching") -------------------
+  - id: s4_switch_no_contact
+    source: Section 4.2 (switching)
+    claim: after the live switch no end touches a stop (steps on a stop)
+    paper: none
+    unit: '-'
+    scenario: s4_live_switch_pid_to_geometric
+    segment: 1
+    metric: stop_contact_steps
+    max: 0
+  - id: s4_switch_peak_pitch
+    source: Section 4.2 (switching)
+    claim: peak |pitch| after the live switch below the paper's initial offset 0.57 deg
+    paper: 0.57
+    unit: deg
+    scenario: s4_live_switch_pid_to_geometric
+    segment: 1
+    metric: pitch_max_abs_deg
+    max: 0.57
+  - id: s4_switch_settled
+    source: Section 4.2 (switching)
+    claim: both ends within 50 um of their setpoints from 0.3 s after the live switch
+    paper: none
+    unit: m
+    scenario: s4_live_switch_pid_to_geometric
+    segment: 1
+    metric: end_error_max_after_settle
+    max: 5.0e-5
+  - id: s6_switch_no_contact
+    source: Section 4.2 (switching)
+    claim: after the live switch no end touches a stop (steps on a stop)
+    paper: none
+    unit: '-'
+    scenario: s6_live_switch_pid_to_feedback_decoupling
+    segment: 1
+    metric: stop_contact_steps
+    max: 0
+  - id: s6_switch_peak_pitch
+    source: Section 4.2 (switching)
+    claim: peak |pitch| after the live switch below the paper's initial offset 0.57 deg
+    paper: 0.57
+    unit: deg
+    scenario: s6_live_switch_pid_to_feedback_decoupling
+    segment: 1
+    metric: pitch_max_abs_deg
+    max: 0.57
+  - id: s6_switch_settled
+    source: Section 4.2 (switching)
+    claim: both ends within 50 um of their setpoints from 0.3 s after the live switch
+    paper: none
+    unit: m
+    scenario: s6_live_switch_pid_to_feedback_decoupling
+    segment: 1
+    metric: end_error_max_after_settle
+    max: 5.0e-5
+  - id: s7_switch_no_contact
+    source: Section 4.2 (switching)
+    claim: after the live switch no end touches a stop (steps on a stop)
+    paper: none
+    unit: '-'
+    scenario: s7_live_switch_geometric_pid_geometric
+    segment: 2
+    metric: stop_contact_steps
+    max: 0
+  - id: s7_switch_peak_pitch
+    source: Section 4.2 (switching)
+    claim: peak |pitch| after the live switch below the paper's initial offset 0.57 deg
+    paper: 0.57
+    unit: deg
+    scenario: s7_live_switch_geometric_pid_geometric
+    segment: 2
+    metric: pitch_max_abs_deg
+    max: 0.57
+  - id: s7_switch_settled
+    source: Section 4.2 (switching)
+    claim: both ends within 50 um of their setpoints from 0.3 s after the live switch
+    paper: none
+    unit: m
+    scenario: s7_live_switch_geometric_pid_geometric
+    segment: 2
+    metric: end_error_max_after_settle
+    max: 5.0e-5
+  - id: s8_switch_no_contact
+    source: Section 4.2 (switching)
+    claim: after the live switch no end touches a stop (steps on a stop)
+    paper: none
+    unit: '-'
+    scenario: s8_live_switch_under_wind_on
+    segment: 1
+    metric: stop_contact_steps
+    max: 0
+  - id: s8_switch_peak_pitch
+    source: Section 4.2 (switching)
+    claim: peak |pitch| after the live switch below the paper's initial offset 0.57 deg
+    paper: 0.57
+    unit: deg
+    scenario: s8_live_switch_under_wind_on
+    segment: 1
+    metric: pitch_max_abs_deg
+    max: 0.57
+  - id: s8_switch_settled
+    source: Section 4.2 (switching)
+    claim: both ends within 50 um of their setpoints from 0.3 s after the live switch
+    paper: none
+    unit: m
+    scenario: s8_live_switch_under_wind_on
+    segment: 1
+    metric: end_error_max_after_settle
+    max: 5.0e-5

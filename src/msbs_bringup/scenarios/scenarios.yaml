@@ -63,6 +63,38 @@ scenarios:
       - {strategy: pid, duration: 2.0}
       - {strategy: geometric, duration: 3.0}
 
+  s6_live_switch_pid_to_feedback_decoupling:
+    title: "Live switch pid -> feedback_decoupling (geometric captures first) through the parameter service"
+    paper: "Section 4.2 (switching is this project's addition)"
+    plant:
+      variant: nonlinear
+      initial_pitch_deg: 0.57
+    segments:
+      - {strategy: pid, duration: 2.0}
+      - {strategy: feedback_decoupling, duration: 2.0}
+
+  s7_live_switch_geometric_pid_geometric:
+    title: "Live switches geometric -> pid -> geometric"
+    paper: "Section 4.2 (switching is this project's addition)"
+    plant:
+      variant: nonlinear
+      initial_pitch_deg: 0.57
+    segments:
+      - {strategy: geometric, duration: 1.0}
+      - {strategy: pid, duration: 1.0}
+      - {strategy: geometric, duration: 2.0}
+
+  s8_live_switch_under_wind_on:
+    title: "Wind on under pid, then a live switch pid -> geometric"
+    paper: "Eq. 3 (F_L); switching is this project's addition"
+    plant:
+      variant: nonlinear
+    segments:
+      - strategy: pid
+        duration: 1.2
+        events: [{at: 0.5, plant: {dynamic_pressure: 2000.0}}]
+      - {strategy: geometric, duration: 1.8}
+
   s5_wind_on_step:
     title: "Wind on: step in aerodynamic lift and pitching moment, each strategy"
     paper: "Eq. 3 (F_L), Section 1 (balance function)"

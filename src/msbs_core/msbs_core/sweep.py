@@ -55,6 +55,7 @@ __all__ = [
     'SweepResult',
     'draw_factors',
     'evaluate_run',
+    'format_switch_table',
     'format_table',
     'main',
     'run_sweep',
@@ -557,6 +558,31 @@ def format_table(result: SweepResult, *, runs: bool = True) -> str:
     return '\n'.join(lines)
 
 
+def format_switch_table(result: SwitchSweepResult, *, runs: bool = True) -> str:
+    """Return a switch sweep as Markdown: per run (optional), then per target."""
+    lines = []
+    if runs:
+        lines += ['| run | target | request [s] | pitch before [deg] | contact | '
+                  'max pitch after [deg] | within 50 um after [s] | final |', '|' + '---|' * 8]
+        for r in result.runs:
+            lines.append(f'| {r.index} | {r.target} | {r.t_switch:.4f} | '
+                         f'{math.degrees(r.pitch_before):.3f} | {"yes" if r.contact else "no"} '
+                         f'| {math.degrees(r.max_pitch_after):.3f} | {_fmt(r.settling_time)} '
+                         f'| {r.final_strategy} |')
+        lines.append('')
+    lines += ['| target | runs | with contact | worst max pitch after [deg] | '
+              'worst time to 50 um [s] | median time to 50 um [s] |', '|' + '---|' * 6]
+    for target in sorted({r.target for r in result.runs}):
+        mine = [r for r in result.runs if r.target == target]
+        lines.append(f'| {target} | {len(mine)} | {sum(r.contact for r in mine)} | '
+                     f'{max(math.degrees(r.max_pitch_after) for r in mine):.3f} | '
+                     f'{_fmt(max(r.settling_time for r in mine))} | '
+                     f'{_fmt(_median([r.settling_time for r in mine]))} |')
+    lines.append(f'\n{len(result.runs)} runs on {result.workers} worker(s) in '
+                 f'{result.wall_seconds:.1f} s wall')
+    return '\n'.join(lines)
+
+
 def main(argv=None) -> int:
     """Run a sweep from the command line and print its table."""
     parser = argparse.ArgumentParser(prog='python -m msbs_core.sweep',
@@ -572,7 +598,15 @@ def main(argv=None) -> int:
     parser.add_argument('--workers', type=int, default=2, help='LocalCluster workers')
     parser.add_argument('--scheduler', default=None, help='Dask scheduler address')
     parser.add_argument('--summary-only', action='store_true')
+    parser.add_argument('--switches', type=int, default=0, metavar='N',
+                        help='instead: N live switches at random instants of the pid limit '
+                             'cycle, alternately into geometric and feedback_decoupling')
     args = parser.parse_args(argv)
+    if args.switches:
+        result = run_switch_sweep(n_runs=args.switches, seed=args.seed,
+                                  scheduler_address=args.scheduler, n_workers=args.workers)
+        print(format_switch_table(result, runs=not args.summary_only))
+        return 0
     try:
         result = run_sweep(strategies=args.strategies, n_runs=args.runs, perturbation=args.std,
                            duration=args.duration, seed=args.seed, apply_to=args.apply_to,

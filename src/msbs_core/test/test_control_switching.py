@@ -95,13 +95,8 @@ def test_a_switch_into_feedback_decoupling_under_a_wind_on_load_is_safe(windy, o
     assert np.max(np.abs(run.z_true[late])) < 2e-4
 
 
-def test_two_hundred_switches_at_random_instants_never_touch_a_stop_small():
-    """Twelve of the slow sweep's kind, always run."""
-    _switch_sweep(12, seed=7)
-
-
-@pytest.mark.slow
 def test_two_hundred_switches_at_random_instants_never_touch_a_stop():
+    # about 25 s of compiled runs: always run
     _switch_sweep(200, seed=0)
 
 

@@ -60,6 +60,17 @@ def test_compiled_run_with_switches_equals_the_python_run():
 
 
 @needs_jit
+def test_compiled_run_with_a_deferred_and_a_staged_switch_equals_the_python_run():
+    # out of the pid limit cycle: the switch waits for a braking phase, then geometric
+    # captures before feedback_decoupling takes over (every step of that through Python)
+    compiled, python = _both(strategy='pid', duration=2.5, pitch0_deg=0.57, seed=1,
+                             switch_at=[(2.006, 'feedback_decoupling')])
+    _assert_same(compiled, python)
+    assert [s.to_strategy for s in compiled.switches] == ['geometric', 'feedback_decoupling']
+    assert compiled.switches[0].step > int(round(2.006 / PARAMS.timing.control_period))
+
+
+@needs_jit
 def test_compiled_run_through_dropouts_faults_and_the_failsafe_equals_the_python_run():
     sensor = SensorParams(dropout_probability=0.3, latency_samples=2,
                           stuck_at=(StuckFault('off'), StuckFault('hold', start_time=0.3),
