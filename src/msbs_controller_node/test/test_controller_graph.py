@@ -195,7 +195,9 @@ def test_live_switch_pid_to_geometric_is_accepted_logged_and_bumpless(graph):
     assert jump < 0.01 * V_MAX, f'voltage jump {jump} V at the switch (drift {drift} V)'
     for j in range(k, k + 20):             # and the geometric loop continues smoothly
         assert statuses[j].strategy == 'geometric'
-        assert abs(statuses[j].voltage_front - statuses[j - 1].voltage_front) < 0.01 * V_MAX
+        # within 2 % of V_MAX: the designed geometric gains (kp_z 3178 A/m, through the
+        # current loop's 5.8 V/A) turn one 14 um quantization step into ~0.2 V by themselves
+        assert abs(statuses[j].voltage_front - statuses[j - 1].voltage_front) < 0.02 * V_MAX
     assert after.error_names == ['e_zc', 'e_theta'] and after.error_units == ['m', 'rad']
     assert len(after.state_estimate) == 6 and all(map(math.isfinite, after.state_estimate))
 

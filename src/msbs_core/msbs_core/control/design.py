@@ -261,7 +261,8 @@ class GeometricDesign(NamedTuple):
     n: float
     #: Placed s-plane poles [rad/s].
     poles: Tuple[complex, complex, complex]
-    #: Largest |z| of the closed-loop poles not placed, per channel (z_c, theta).
+    #: Largest |z| of the closed-loop poles not placed, per channel (z_c, theta); 0.990 is the
+    #: coil pole exp(-R T / L), cancelled by the PI current loop's zero (not excited).
     other_pole_radius: Tuple[float, float]
 
 
