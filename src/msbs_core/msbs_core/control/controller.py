@@ -719,7 +719,8 @@ class Controller:
             else:
                 if cs[S_NEEDS_INIT]:
                     self._start(self._strategy, self._last_voltage, None, z_use, i_use,
-                                rate, est.deviation, restart_current_loop=True)
+                                rate, est.deviation, restart_current_loop=True,
+                                after_failsafe=True)
                     cs[S_NEEDS_INIT] = 0.0
                 out = self._run(self._strategy, z_use, i_use, est.deviation)
             if not np.all(np.isfinite(out[0])):
@@ -763,7 +764,7 @@ class Controller:
         self._cs[S_PENDING] = 0.0 if self._staged is None else 1.0
         if self._cs[S_NEEDS_INIT]:
             self._start(old, self._last_voltage, None, z, i, rate, x_dev,
-                        restart_current_loop=True)
+                        restart_current_loop=True, after_failsafe=True)
             self._cs[S_NEEDS_INIT] = 0.0
         outgoing = self._run(old, z, i, x_dev)
         demand_dev = None if old == 'feedback_decoupling' else outgoing[1] - self.bias
@@ -823,7 +824,7 @@ class Controller:
         return np.linalg.solve(a_i, -a_z @ self.r_dev - load)
 
     def _start(self, strategy, voltage, demand_dev, z, i, rate, x_dev, *,
-               restart_current_loop):
+               restart_current_loop, after_failsafe=False):
         """
         Start ``strategy`` from the measured state (switch, restart after the fail-safe).
 
@@ -835,11 +836,18 @@ class Controller:
         switch at a steady state is exact, and the rest is dropped. The current loop keeps
         running between pid and geometric; restarted, its integrator takes the coil's
         steady voltage R_model * I plus the same bounded share of the voltage difference.
+        After the fail-safe the model may rest on a stop: the observed "load" is then the
+        stop's force and the linear transient prediction meaningless, so the integrators
+        start at zero (the model's equilibrium) and the load observer restarts from there.
         """
         z = np.asarray(z, dtype=float)
         i = np.asarray(i, dtype=float)
         voltage = np.asarray(voltage, dtype=float)
-        load = self.load_current(x_dev)
+        if after_failsafe:
+            self._cs[S_LOAD_LP:S_LOAD_LP + 6] = 0.0
+            load = np.zeros(2)
+        else:
+            load = self.load_current(x_dev)
         limit = TRANSFER_INTEGRAL_LIMIT
         resistance = self.current_loop._resistance
         if strategy == 'feedback_decoupling':
@@ -848,7 +856,8 @@ class Controller:
             steady[[2, 5]] = load
             law = self.decoupling
             law.start(steady_state=steady, r=self.r_dev)
-            law.absorb_transient(x=x_dev, r=self.r_dev)
+            if not after_failsafe:
+                law.absorb_transient(x=x_dev, r=self.r_dev)
             own = law.preview(x_dev, self.r_dev)
             excess = np.clip(voltage - self.u_op - own, -resistance * limit,
                              resistance * limit)
@@ -858,7 +867,8 @@ class Controller:
             self.pid.start(integral=load, measurement=z, rate=rate)
             own = self.pid.preview(self.setpoints - z, z)
         else:
-            load = load - self._geometric_transient_integral(z, rate)
+            if not after_failsafe:
+                load = load - self._geometric_transient_integral(z, rate)
             self.geometric.start(current_deviation=load, z=z, rate=rate)
             own = self.geometric.preview(z, self.setpoints)
         if demand_dev is None:
