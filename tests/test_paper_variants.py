@@ -43,14 +43,14 @@ def _offline(name, duration):
 
 
 def test_the_200_hz_variant_runs_the_voltage_output_pid_without_any_limit_in_effect():
-    params = load_params(resolve_params_file(SCENARIOS['s6_paper_linear_200hz'].params_file))
+    params = load_params(resolve_params_file(SCENARIOS['s9_paper_linear_200hz'].params_file))
     assert params.coils.inductance_front / params.coils.resistance_front < 0.25e-3
-    assert SCENARIOS['s6_paper_linear_200hz'].controller['pid.output'] == 'voltage'
+    assert SCENARIOS['s9_paper_linear_200hz'].controller['pid.output'] == 'voltage'
     assert default_gains().pid.output == 'current'           # the default is unchanged
 
 
 def test_the_voltage_output_pid_on_the_200_hz_variant_oscillates_anti_phase_at_200_hz():
-    params, run = _offline('s6_paper_linear_200hz', 0.6)
+    params, run = _offline('s9_paper_linear_200hz', 0.6)
     tail = run.t >= 0.3
     front, rear = run.z_true[tail].T
     freq, phase = phase_difference(run.t[tail], front, rear)
@@ -78,7 +78,7 @@ def test_two_mm_at_200_hz_needs_about_320_g_and_800_n_per_end():
 
 
 def test_the_60_v_variant_limit_cycles_anti_phase_near_the_experiments_66_7_hz():
-    _, run = _offline('s7_experiment_60v_pid', 2.0)
+    _, run = _offline('s10_experiment_60v_pid', 2.0)
     tail = run.t >= 1.0
     front, rear = run.z_true[tail].T
     freq, phase = phase_difference(run.t[tail], front, rear)

@@ -25,7 +25,7 @@ def _run(name, tmp_path, domain_id):
 
 @pytest.mark.graph
 def test_the_200_hz_variants_bag_shows_the_anti_phase_oscillation_at_200_hz(tmp_path):
-    run = _run('s6_paper_linear_200hz', tmp_path, 171)
+    run = _run('s9_paper_linear_200hz', tmp_path, 171)
     (row,) = run_metrics(run)
     assert row['strategy'] == 'pid'
     assert 180.0 <= row['vibration_frequency_front'] <= 220.0
@@ -40,7 +40,7 @@ def test_the_200_hz_variants_bag_shows_the_anti_phase_oscillation_at_200_hz(tmp_
 @pytest.mark.graph
 @pytest.mark.slow
 def test_the_60_v_variants_bag_limit_cycles_near_the_experiments_66_7_hz(tmp_path):
-    run = _run('s7_experiment_60v_pid', tmp_path, 172)
+    run = _run('s10_experiment_60v_pid', tmp_path, 172)
     (row,) = run_metrics(run)
     assert abs(row['phase_frequency'] - 66.7) <= 0.15 * 66.7
     assert row['phase_difference'] >= 165.0

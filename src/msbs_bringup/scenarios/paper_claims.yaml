@@ -69,7 +69,7 @@ claims:
       The frequency of the pitch limit cycle depends on the unstated coil, amplifier and gain
       values; on this parameter set the pitch loop of the per-end PID goes unstable near 74 Hz and
       saturates into a lower-frequency limit cycle (docs/control.md). The 200 Hz variant of
-      scenario s6 (voltage-output PID, fast coil, no limits) reproduces it (f6_freq_pid_variant).
+      scenario s9 (voltage-output PID, fast coil, no limits) reproduces it (f6_freq_pid_variant).
   - id: t2_x1_freq_fd
     source: Table 2
     claim: vibration frequency of x1 with feedback decoupling (none)
@@ -197,13 +197,13 @@ claims:
       Moderate mismatches (10-20 % in every factor) only slow the transient (s3); the
       oscillation needs the decoupling law's coil inversion to be far too stiff, bounded by the
       20 V amplifier (docs/control.md, "Fig. 8").
-  # --- Section 4.1, Fig. 6 on the 200 Hz variant (scenario s6) ---------------------------------
+  # --- Section 4.1, Fig. 6 on the 200 Hz variant (scenario s9) ---------------------------------
   - id: f6_freq_pid_variant
     source: Table 2, Fig. 6
     claim: vibration frequency of x1 without decoupling, voltage-output PID, fast coil, no limits
     paper: 200
     unit: Hz
-    scenario: s6_paper_linear_200hz
+    scenario: s9_paper_linear_200hz
     strategy: pid
     metric: vibration_frequency_front
     min: 180
@@ -214,18 +214,18 @@ claims:
     claim: phase between the front and rear ends (anti-phase)
     paper: 180
     unit: deg
-    scenario: s6_paper_linear_200hz
+    scenario: s9_paper_linear_200hz
     strategy: pid
     metric: phase_difference
     min: 165
     max: 180
-  # --- Section 4.3, Fig. 12 with a 60 V amplifier (scenario s7) ----------------------------------
+  # --- Section 4.3, Fig. 12 with a 60 V amplifier (scenario s10) ----------------------------------
   - id: f12_freq_pid_60v
     source: Section 4.3, Fig. 12
     claim: vibration frequency of the independent-PID oscillation in the experiment
     paper: 66.7
     unit: Hz
-    scenario: s7_experiment_60v_pid
+    scenario: s10_experiment_60v_pid
     strategy: pid
     metric: phase_frequency
     min: 56.7
@@ -233,3 +233,112 @@ claims:
     note: >-
       variant msbs_params_60v.yaml; the limit cycle of a saturating amplifier, 72 Hz here (the
       amplitude, 0.5 mm peak-to-peak, is set by this model's coil and current limit)
+  # --- live switches (this project's addition; docs/control.md "Switching") -------------------
+  - id: s4_switch_no_contact
+    source: Section 4.2 (switching)
+    claim: after the live switch no end touches a stop (steps on a stop)
+    paper: none
+    unit: '-'
+    scenario: s4_live_switch_pid_to_geometric
+    segment: 1
+    metric: stop_contact_steps
+    max: 0
+  - id: s4_switch_peak_pitch
+    source: Section 4.2 (switching)
+    claim: peak |pitch| after the live switch below the paper's initial offset 0.57 deg
+    paper: 0.57
+    unit: deg
+    scenario: s4_live_switch_pid_to_geometric
+    segment: 1
+    metric: pitch_max_abs_deg
+    max: 0.57
+  - id: s4_switch_settled
+    source: Section 4.2 (switching)
+    claim: both ends within 50 um of their setpoints from 0.3 s after the live switch
+    paper: none
+    unit: m
+    scenario: s4_live_switch_pid_to_geometric
+    segment: 1
+    metric: end_error_max_after_settle
+    max: 5.0e-5
+  - id: s6_switch_no_contact
+    source: Section 4.2 (switching)
+    claim: after the live switch no end touches a stop (steps on a stop)
+    paper: none
+    unit: '-'
+    scenario: s6_live_switch_pid_to_feedback_decoupling
+    segment: 1
+    metric: stop_contact_steps
+    max: 0
+  - id: s6_switch_peak_pitch
+    source: Section 4.2 (switching)
+    claim: peak |pitch| after the live switch below the paper's initial offset 0.57 deg
+    paper: 0.57
+    unit: deg
+    scenario: s6_live_switch_pid_to_feedback_decoupling
+    segment: 1
+    metric: pitch_max_abs_deg
+    max: 0.57
+  - id: s6_switch_settled
+    source: Section 4.2 (switching)
+    claim: both ends within 50 um of their setpoints from 0.3 s after the live switch
+    paper: none
+    unit: m
+    scenario: s6_live_switch_pid_to_feedback_decoupling
+    segment: 1
+    metric: end_error_max_after_settle
+    max: 5.0e-5
+  - id: s7_switch_no_contact
+    source: Section 4.2 (switching)
+    claim: after the live switch no end touches a stop (steps on a stop)
+    paper: none
+    unit: '-'
+    scenario: s7_live_switch_geometric_pid_geometric
+    segment: 2
+    metric: stop_contact_steps
+    max: 0
+  - id: s7_switch_peak_pitch
+    source: Section 4.2 (switching)
+    claim: peak |pitch| after the live switch below the paper's initial offset 0.57 deg
+    paper: 0.57
+    unit: deg
+    scenario: s7_live_switch_geometric_pid_geometric
+    segment: 2
+    metric: pitch_max_abs_deg
+    max: 0.57
+  - id: s7_switch_settled
+    source: Section 4.2 (switching)
+    claim: both ends within 50 um of their setpoints from 0.3 s after the live switch
+    paper: none
+    unit: m
+    scenario: s7_live_switch_geometric_pid_geometric
+    segment: 2
+    metric: end_error_max_after_settle
+    max: 5.0e-5
+  - id: s8_switch_no_contact
+    source: Section 4.2 (switching)
+    claim: after the live switch no end touches a stop (steps on a stop)
+    paper: none
+    unit: '-'
+    scenario: s8_live_switch_under_wind_on
+    segment: 1
+    metric: stop_contact_steps
+    max: 0
+  - id: s8_switch_peak_pitch
+    source: Section 4.2 (switching)
+    claim: peak |pitch| after the live switch below the paper's initial offset 0.57 deg
+    paper: 0.57
+    unit: deg
+    scenario: s8_live_switch_under_wind_on
+    segment: 1
+    metric: pitch_max_abs_deg
+    max: 0.57
+  - id: s8_switch_settled
+    source: Section 4.2 (switching)
+    claim: both ends within 50 um of their setpoints from 0.3 s after the live switch
+    paper: none
+    unit: m
+    scenario: s8_live_switch_under_wind_on
+    segment: 1
+    metric: end_error_max_after_settle
+    max: 5.0e-5

@@ -82,6 +82,38 @@ scenarios:
       - {strategy: pid, duration: 2.0}
       - {strategy: geometric, duration: 3.0}
 
+  s6_live_switch_pid_to_feedback_decoupling:
+    title: "Live switch pid -> feedback_decoupling (geometric captures first) through the parameter service"
+    paper: "Section 4.2 (switching is this project's addition)"
+    plant:
+      variant: nonlinear
+      initial_pitch_deg: 0.57
+    segments:
+      - {strategy: pid, duration: 2.0}
+      - {strategy: feedback_decoupling, duration: 2.0}
+
+  s7_live_switch_geometric_pid_geometric:
+    title: "Live switches geometric -> pid -> geometric"
+    paper: "Section 4.2 (switching is this project's addition)"
+    plant:
+      variant: nonlinear
+      initial_pitch_deg: 0.57
+    segments:
+      - {strategy: geometric, duration: 1.0}
+      - {strategy: pid, duration: 1.0}
+      - {strategy: geometric, duration: 2.0}
+
+  s8_live_switch_under_wind_on:
+    title: "Wind on under pid, then a live switch pid -> geometric"
+    paper: "Eq. 3 (F_L); switching is this project's addition"
+    plant:
+      variant: nonlinear
+    segments:
+      - strategy: pid
+        duration: 1.2
+        events: [{at: 0.5, plant: {dynamic_pressure: 2000.0}}]
+      - {strategy: geometric, duration: 1.8}
+
   s5_wind_on_step:
     title: "Wind on: step in aerodynamic lift and pitching moment, each strategy"
     paper: "Eq. 3 (F_L), Section 1 (balance function)"
@@ -102,7 +134,7 @@ scenarios:
         plant: {dynamic_pressure: 0.0}
         events: [{at: 0.5, plant: {dynamic_pressure: 2000.0}}]
 
-  s6_paper_linear_200hz:
+  s9_paper_linear_200hz:
     title: "Paper's linear simulation: voltage-output per-end PID, 200 Hz anti-phase oscillation"
     paper: "Section 4.1, Fig. 6, Table 2 (vibration frequency 200 Hz)"
     # Variant: fast coil (L = 40 uH, L/R = 0.17 ms), no amplifier limits, 0.1 ms period
@@ -128,7 +160,7 @@ scenarios:
     segments:
       - {strategy: pid, duration: 1.1}
 
-  s7_experiment_60v_pid:
+  s10_experiment_60v_pid:
     title: "Experiment's amplifier headroom: 60 V, independent PID limit cycle near 72 Hz"
     paper: "Section 4.3, Fig. 12 (66.7 Hz anti-phase oscillation)"
     params_file: msbs_params_60v.yaml

@@ -1,6 +1,6 @@
 # Parameter variant: the experiment's amplifier headroom (Section 4.3, Fig. 12: a 66.7 Hz anti-phase
 # oscillation under per-end PID). The default set (msbs_params.yaml) with a 60 V amplifier; the
-# default pid then limit-cycles near 72 Hz (scenario s7_experiment_60v_pid).
+# default pid then limit-cycles near 72 Hz (scenario s10_experiment_60v_pid).
 # Loaded by msbs_core.params.load_params(path); reasoning: docs/parameters.md, "Variants".
 model:
   mass: 1.2                 # m [kg]

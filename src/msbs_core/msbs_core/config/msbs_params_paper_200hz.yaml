@@ -1,6 +1,6 @@
 # Parameter variant: the paper's linear simulation (Section 4.1, Fig. 6, Table 2: a 200 Hz
 # anti-phase oscillation of the per-end PID). The default set (msbs_params.yaml) with a fast coil
-# and no amplifier limits; run with the voltage-output pid (scenario s6_paper_linear_200hz).
+# and no amplifier limits; run with the voltage-output pid (scenario s9_paper_linear_200hz).
 # Loaded by msbs_core.params.load_params(path); reasoning: docs/parameters.md, "Variants".
 model:
   mass: 1.2                 # m [kg]
