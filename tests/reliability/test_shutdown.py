@@ -42,6 +42,8 @@ from rosgraph_msgs.msg import Clock  # noqa: I100
 KINDS = ('SIGINT', 'SIGTERM', 'double SIGINT')
 NODES = tuple(EXECUTABLES)
 LOOP_SERIES = ('truth', 'plant_measurement', 'measurement', 'command', 'status')
+#: Participant announcement period of msbs_core/config/fastdds_profile.xml [s].
+ANNOUNCEMENT_PERIOD = 3.0
 RECORDED = ('/clock', '/msbs/plant/truth', '/msbs/plant/measurement', '/msbs/sensor/measurement',
             '/msbs/controller/command', '/msbs/controller/status')
 
@@ -119,7 +121,12 @@ def _trial(tmp_path, index, kind, first, rng):
         wait_until(lambda: len(clock) > 50, 60.0, graph, 'the loop to step')
         wait_until(lambda: _recorder_matched(probe), 60.0, graph,
                    'the recorder to subscribe to every loop topic')
-        time.sleep(0.5)  # the endpoints the probe sees have seen each other by now
+        # Seen by the probe is not yet seen by the recorder: a participant whose first
+        # announcements were lost on a loaded machine is found at its next one, after
+        # ANNOUNCEMENT_PERIOD (the project's Fast DDS profile). A node stopped before that is
+        # not in the bag (its transient-local history dies with it), which is no fault of the
+        # stop; the trial therefore starts stopping one period after the graph is complete.
+        time.sleep(ANNOUNCEMENT_PERIOD + 0.5)
         order = [first] + rng.sample([name for name in NODES if name != first], 3)
         processes = {name: graph.processes[name] for name in order}
         for name in order:
