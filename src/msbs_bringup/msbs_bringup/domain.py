@@ -37,7 +37,7 @@ __all__ = [
 PRIVATE_DOMAINS = range(215, 233)
 #: How long a probe listens for the nodes of a domain [s] (discovery on this host takes
 #: a few hundred milliseconds).
-DISCOVERY_WAIT = 1.5
+DISCOVERY_WAIT = 2.0
 #: Names of the nodes a run of the project starts (a foreign one in the domain is a collision).
 MSBS_NODE_NAMES = ('plant_node', 'sensor_node', 'controller_node', 'recorder_node',
                    'scenario_runner')
@@ -47,25 +47,21 @@ class DomainInUseError(RuntimeError):
     """The named ROS domain already holds msbs nodes, or no private domain is free."""
 
 
-def graph_nodes(node, *, wait: float = DISCOVERY_WAIT, settle: float = 0.3) -> List[str]:
+def graph_nodes(node, *, wait: float = DISCOVERY_WAIT) -> List[str]:
     """
     Return the fully qualified names of the other nodes ``node`` discovers in its domain.
 
-    Listens up to ``wait`` seconds; once a node has been seen, ``settle`` seconds more, so a
-    graph's nodes are listed together.
+    Listens for the whole of ``wait`` seconds: the participants of a domain are discovered one
+    after another, so the first node seen says nothing about the others.
     """
     own = (node.get_namespace().rstrip('/') + '/' + node.get_name())
     deadline = time.monotonic() + wait
-    seen_at = None
-    names: List[str] = []
+    names = set()
     while True:
-        names = sorted({(ns.rstrip('/') + '/' + name)
-                        for name, ns in node.get_node_names_and_namespaces()} - {own})
-        now = time.monotonic()
-        if names and seen_at is None:
-            seen_at = now
-        if now >= deadline or (seen_at is not None and now >= seen_at + settle):
-            return names
+        names |= {(ns.rstrip('/') + '/' + name)
+                  for name, ns in node.get_node_names_and_namespaces()}
+        if time.monotonic() >= deadline:
+            return sorted(names - {own})
         time.sleep(0.05)
 
 
