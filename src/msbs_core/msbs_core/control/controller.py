@@ -887,13 +887,12 @@ class Controller:
             law.absorb(voltage_deviation=excess)
             return
         if strategy == 'pid' and self.gains.pid.output == 'voltage':
-            # Eq. 38/39 with u the coil voltage, no current loop: the integrator holds the
-            # load's steady coil voltage R_model * I_load, plus the bounded share of the
-            # difference to the outgoing voltage
-            self.pid.start(integral=resistance * load, measurement=z, rate=rate)
+            # Eq. 38/39 with u the coil voltage, no current loop (the paper's linear-model
+            # figures, not a law to switch into out of a transient): the integrator takes the
+            # whole difference, so the voltage continues exactly from ``voltage``
+            self.pid.start(integral=np.zeros(2), measurement=z, rate=rate)
             own = self.pid.preview(self.setpoints - z, z)
-            excess = np.clip(voltage - self.u_op - own, -resistance * limit, resistance * limit)
-            self.pid.start(integral=resistance * load + excess, measurement=z, rate=rate)
+            self.pid.start(integral=voltage - self.u_op - own, measurement=z, rate=rate)
             return
         if strategy == 'pid':
             self.pid.start(integral=load, measurement=z, rate=rate)
