@@ -4,9 +4,9 @@ ROS domains: nodes live in the caller's domain; the project's own runs keep to a
 * A node started with no ``ROS_DOMAIN_ID`` is in domain 0, where a plain ROS shell looks.
 * A run of the scenario runner refuses a domain that holds msbs nodes (and names them), and a
   run that names no domain picks a free one.
-* ``make demo`` (``python -m msbs_bringup.demo``) passes while a plant/sensor/controller graph
-  runs in the default domain, and that graph is undisturbed: its plant keeps stepping, it is
-  never paused, and its parameters are untouched.
+* ``make demo`` (``python -m msbs_bringup.demo``) passes, with no Python warning in its output,
+  while a plant/sensor/controller graph runs in the default domain, and that graph is
+  undisturbed: its plant keeps stepping, it is never paused, and its parameters are untouched.
 """
 
 import os
@@ -112,6 +112,7 @@ def _demo_beside_a_default_domain_graph(tmp_path, demo_args):
             [sys.executable, '-m', 'msbs_bringup.demo', '--out', str(tmp_path / 'results'),
              *demo_args], env=demo_env, capture_output=True, text=True, timeout=1500)
         assert demo.returncode == 0, demo.stdout[-3000:] + demo.stderr[-3000:]
+        assert 'Warning' not in demo.stdout + demo.stderr, demo.stderr[-3000:]
         assert 'ROS domain 0 ' not in demo.stdout
         assert 'private, chosen free' in demo.stdout
         assert (tmp_path / 'results' / 'report.md').is_file()

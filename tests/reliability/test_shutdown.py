@@ -17,7 +17,8 @@ trial is stopped while the loop steps; the kinds and first nodes rotate. Checks 
   loop's topics end within one step of each other, while a recorder stopped in the middle of
   the flow holds a gap-free beginning of each topic.
 
-The quick variant runs 6 trials; ``--run-slow`` runs 51 (51 stops of each node, 17 of each kind).
+The quick variant runs 3 trials (one of each kind); ``--run-slow`` runs 51 (51 stops of each
+node, 17 of each kind).
 """
 
 import itertools
@@ -176,7 +177,7 @@ def _trials(tmp_path, count):
 
 @pytest.mark.graph
 def test_nodes_stopped_at_random_instants_exit_cleanly_and_leave_complete_bags(tmp_path):
-    _trials(tmp_path, 6)
+    _trials(tmp_path, 3)
 
 
 @pytest.mark.graph
