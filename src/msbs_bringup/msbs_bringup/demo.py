@@ -97,25 +97,21 @@ def main(argv=None) -> int:
     bags = []
     try:
         domain_id = None if args.skip_runs else resolve_domain(args.domain_id)
+        for i, name in enumerate(names, 1):
+            scenario = scenarios[name]
+            if args.skip_runs:
+                bags.append(bags_dir / name)
+                continue
+            print(f'[{i}/{len(names)}] {name}: {scenario.title} '
+                  f'({scenario.duration:.1f} s simulated) ...', flush=True)
+            result = run_scenario(scenario, out_dir=bags_dir, domain_id=domain_id,
+                                  params_file=params_file)   # a scenario's own variant wins
+            print(f'[{i}/{len(names)}] {name}: {result.steps} steps in '
+                  f'{result.wall_seconds:.1f} s wall -> {result.bag}', flush=True)
+            bags.append(result.bag)
     except DomainInUseError as error:
         print(f'demo: error: {error}', file=sys.stderr)
         return 2
-    for i, name in enumerate(names, 1):
-        scenario = scenarios[name]
-        if args.skip_runs:
-            bags.append(bags_dir / name)
-            continue
-        print(f'[{i}/{len(names)}] {name}: {scenario.title} '
-              f'({scenario.duration:.1f} s simulated) ...', flush=True)
-        try:
-            result = run_scenario(scenario, out_dir=bags_dir, domain_id=domain_id,
-                                  params_file=params_file)   # a scenario's own variant wins
-        except DomainInUseError as error:
-            print(f'demo: error: {error}', file=sys.stderr)
-            return 2
-        print(f'[{i}/{len(names)}] {name}: {result.steps} steps in {result.wall_seconds:.1f} s '
-              f'wall -> {result.bag}', flush=True)
-        bags.append(result.bag)
     print('analysing %d bag(s) ...' % len(bags), flush=True)
     runs = [load_run(bag) for bag in bags]
     params = load_params(params_file)

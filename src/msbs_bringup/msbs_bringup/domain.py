@@ -30,6 +30,7 @@ __all__ = [
     'choose_domain_block',
     'foreign_msbs_nodes',
     'graph_nodes',
+    'refuse_msbs_nodes',
     'requested_domain',
 ]
 
@@ -77,6 +78,17 @@ def foreign_msbs_nodes(names: Iterable[str]) -> List[str]:
     return found
 
 
+def refuse_msbs_nodes(domain_id: int, names: Iterable[str]) -> None:
+    """Raise :class:`DomainInUseError` naming the msbs nodes among ``names`` of ``domain_id``."""
+    foreign = foreign_msbs_nodes(names)
+    if foreign:
+        raise DomainInUseError(
+            f'ROS domain {domain_id} already has msbs nodes: {", ".join(foreign)}. '
+            'A run there would drive that graph: stop those nodes, or name another '
+            'domain (--domain-id N or MSBS_ROS_DOMAIN_ID=N), or name none to let the '
+            'run choose a free private one')
+
+
 def _probe(domain_id: int, wait: float) -> List[str]:
     import rclpy
     context = rclpy.Context()
@@ -121,13 +133,7 @@ def choose_domain(requested: Optional[int] = None, *, wait: float = DISCOVERY_WA
 
     """
     if requested is not None:
-        foreign = foreign_msbs_nodes(_probe(int(requested), wait))
-        if foreign:
-            raise DomainInUseError(
-                f'ROS domain {requested} already has msbs nodes: {", ".join(foreign)}. '
-                'A run there would drive that graph: stop those nodes, or name another '
-                'domain (--domain-id N or MSBS_ROS_DOMAIN_ID=N), or name none to let the '
-                'run choose a free private one')
+        refuse_msbs_nodes(int(requested), _probe(int(requested), wait))
         return int(requested)
     pool = list(candidates)
     start = os.getpid() % len(pool)

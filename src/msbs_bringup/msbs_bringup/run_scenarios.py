@@ -35,8 +35,8 @@ from typing import Dict, Mapping, Optional
 from msbs_bringup.domain import (
     choose_domain,
     DomainInUseError,
-    foreign_msbs_nodes,
     graph_nodes,
+    refuse_msbs_nodes,
     requested_domain,
 )
 from msbs_bringup.processes import install_base, NodeProcess, ros_environment, start_node
@@ -241,12 +241,11 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
              'start': step * dt, 'duration': seg.duration}
             for step, kind, seg in points if kind == 'segment']
     runner = ScenarioRunner(domain_id)
-    foreign = foreign_msbs_nodes(graph_nodes(runner.node))
-    if foreign:
+    try:
+        refuse_msbs_nodes(domain_id, graph_nodes(runner.node))
+    except DomainInUseError:
         runner.close()
-        raise DomainInUseError(
-            f'ROS domain {domain_id} already has msbs nodes: {", ".join(foreign)}; the run '
-            'would drive them. Stop them or run in another domain (--domain-id N)')
+        raise
     procs: Dict[str, NodeProcess] = {}
     started = time.monotonic()
 
@@ -364,23 +363,21 @@ def main(argv=None) -> int:
         return 2
     try:
         domain_id = resolve_domain(args.domain_id)
-    except DomainInUseError as error:
-        print(f'run_scenarios: error: {error}', file=sys.stderr)
-        return 2
-    for i, name in enumerate(names, 1):
-        scenario = scenarios[name]
-        print(f'[{i}/{len(names)}] {name}: {scenario.title} ({scenario.duration:.1f} s simulated)',
-              flush=True)
-        try:
+        for i, name in enumerate(names, 1):
+            scenario = scenarios[name]
+            print(f'[{i}/{len(names)}] {name}: {scenario.title} '
+                  f'({scenario.duration:.1f} s simulated)', flush=True)
             result = run_scenario(scenario, out_dir=args.out, domain_id=domain_id,
                                   params_file=args.params_file,
                                   progress=lambda line: print(line, flush=True))
-        except DomainInUseError as error:
-            print(f'run_scenarios: error: {error}', file=sys.stderr)
-            return 2
-        rtf = result.simulated_seconds / result.wall_seconds if result.wall_seconds else math.nan
-        print(f'[{i}/{len(names)}] {name}: {result.steps} steps in {result.wall_seconds:.1f} s '
-              f'wall (real-time factor {rtf:.2f}) -> {result.bag}', flush=True)
+            rtf = result.simulated_seconds / result.wall_seconds if result.wall_seconds \
+                else math.nan
+            print(f'[{i}/{len(names)}] {name}: {result.steps} steps in '
+                  f'{result.wall_seconds:.1f} s wall (real-time factor {rtf:.2f}) -> '
+                  f'{result.bag}', flush=True)
+    except DomainInUseError as error:
+        print(f'run_scenarios: error: {error}', file=sys.stderr)
+        return 2
     return 0
 
 
