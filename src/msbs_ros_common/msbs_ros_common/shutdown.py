@@ -69,10 +69,6 @@ class StopRequest:
         self._received.append(signum)
         self._event.set()
 
-    def request(self) -> None:
-        """Ask for a stop from the program itself (as a signal would)."""
-        self._event.set()
-
     @property
     def requested(self) -> bool:
         """Return True once a stop was asked for."""
