@@ -26,6 +26,7 @@ except ImportError as exc:  # pragma: no cover - environment without ROS
 
 from msbs_bringup.processes import NodeProcess, start_node, wait_for  # noqa: E402
 from msbs_core.environment import apply_ros_defaults  # noqa: E402
+from msbs_ros_common.service_call import call_with_resend  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -148,9 +149,9 @@ class Probe:
         """Call a service and return its response (AssertionError on timeout)."""
         client = self._client(srv_type, name)
         assert client.wait_for_service(timeout_sec=timeout), f'service {name} not available'
-        future = client.call_async(request)
-        assert wait_for(future.done, timeout), f'no answer from {name} in {timeout} s'
-        return future.result()
+        response = call_with_resend(client, request, timeout=timeout)
+        assert response is not None, f'no answer from {name} in {timeout} s'
+        return response
 
     def set_parameters(self, node_name, values, timeout=10.0):
         """Set parameters of ``node_name`` ({name: value}); return the SetParametersResults."""

@@ -113,6 +113,9 @@ def nodes(tmp_path_factory):
         graph.start('controller_node', {'strategy': 'pid'})
         graph.start('recorder_node', {'output_dir': str(directory / 'bag')})
         probe = Probe(graph.domain_id, 'parameter_probe')
+        for name in ('plant_node', 'sensor_node', 'controller_node', 'recorder_node'):
+            # a node answers once its start-up (kernel cache loading included) is over
+            probe.get_parameters(name, ['use_sim_time'], timeout=60.0)
         yield graph, probe
     finally:
         if probe is not None:

@@ -42,6 +42,7 @@ from msbs_bringup.domain import (
 from msbs_bringup.processes import install_base, NodeProcess, ros_environment, start_node
 from msbs_bringup.provenance import git_commit_of
 from msbs_bringup.scenario import load_scenarios, resolve_params_file, Scenario
+from msbs_ros_common.service_call import call_with_resend
 
 __all__ = ['REFERENCE_PERIOD', 'RunResult', 'ScenarioRunError', 'ScenarioRunner', 'main',
            'resolve_domain', 'run_scenario']
@@ -154,13 +155,10 @@ class ScenarioRunner:
             raise ScenarioRunError(f'/{node_name}/set_parameters not available')
         request = SetParameters.Request(
             parameters=[_to_parameter(k, v) for k, v in values.items()])
-        future = client.call_async(request)
-        deadline = time.monotonic() + timeout
-        while not future.done():
-            if time.monotonic() > deadline:
-                raise ScenarioRunError(f'/{node_name}/set_parameters did not answer')
-            time.sleep(0.001)
-        for (name, value), result in zip(values.items(), future.result().results):
+        response = call_with_resend(client, request, timeout=timeout)
+        if response is None:
+            raise ScenarioRunError(f'/{node_name}/set_parameters did not answer in {timeout} s')
+        for (name, value), result in zip(values.items(), response.results):
             if not result.successful:
                 raise ScenarioRunError(
                     f'{node_name} refused {name}={value!r}: {result.reason}')
