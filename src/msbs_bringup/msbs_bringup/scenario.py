@@ -24,18 +24,17 @@ from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 import yaml
 
+from msbs_core.control import STRATEGIES
+
 __all__ = [
     'Event',
     'Scenario',
     'ScenarioError',
     'Segment',
-    'VALID_STRATEGIES',
     'default_scenarios_path',
     'load_scenarios',
     'resolve_params_file',
 ]
-
-VALID_STRATEGIES = ('pid', 'feedback_decoupling', 'geometric')
 
 
 class ScenarioError(ValueError):
@@ -146,9 +145,9 @@ def _parse_segment(raw, where) -> Segment:
         raise ScenarioError(f'{where} must be a mapping')
     _unknown(raw, _SEGMENT_KEYS, where)
     strategy = raw.get('strategy')
-    if strategy not in VALID_STRATEGIES:
+    if strategy not in STRATEGIES:
         raise ScenarioError(
-            f'{where}.strategy must be one of {", ".join(VALID_STRATEGIES)}, got {strategy!r}')
+            f'{where}.strategy must be one of {", ".join(STRATEGIES)}, got {strategy!r}')
     duration = _positive(raw.get('duration'), f'{where}.duration')
     events = []
     for j, ev in enumerate(raw.get('events') or []):

@@ -2,6 +2,7 @@
 
 from pathlib import Path
 
+from msbs_core.control import STRATEGIES
 from msbs_core.control.gains import default_gains
 import yaml
 
@@ -21,7 +22,7 @@ def test_controller_yaml_names_only_known_parameters():
         'estimator.latency_steps'} | {f'model_mismatch.{n}' for n in (
             'mass', 'inertia', 'stiffness', 'current_gain', 'resistance', 'inductance')}
     assert set(values) <= known
-    assert values['strategy'] in ('pid', 'feedback_decoupling', 'geometric')
+    assert values['strategy'] in STRATEGIES
 
 
 def test_ros_run_the_parameter_file_and_the_launch_file_start_the_same_strategy():

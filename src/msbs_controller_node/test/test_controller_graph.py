@@ -30,6 +30,7 @@ except ImportError as exc:  # pragma: no cover - environment without ROS
     pytest.skip(f'rclpy cannot be imported: {exc}', allow_module_level=True)
 
 from msbs_bringup.processes import start_node  # noqa: E402
+from msbs_core.control import STRATEGIES  # noqa: E402
 from msbs_interfaces.msg import ControllerStatus, Measurement, VoltageCommand  # noqa: E402
 
 INSTALL_BASE = Path(os.environ.get('MSBS_INSTALL_BASE',
@@ -186,7 +187,7 @@ def test_live_switch_pid_to_geometric_is_accepted_logged_and_bumpless(graph):
 
     rejected = _set_strategy(node, client, 'bogus')
     assert not rejected.successful
-    for name in ('pid', 'feedback_decoupling', 'geometric'):
+    for name in STRATEGIES:
         assert name in rejected.reason
     last = max(statuses)
     assert _spin_until(node, lambda: max(statuses) > last + 10, 30.0)

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from msbs_core.control import STRATEGIES
 from msbs_core.control.controller import Controller, UnknownStrategyError
 from msbs_core.control.estimator import SteadyStateKalman
 from msbs_core.control.gains import GainError
@@ -32,7 +33,7 @@ def test_unknown_strategy_is_rejected_naming_the_valid_ones_and_nothing_changes(
     ctrl = _controller(strategy='geometric')
     with pytest.raises(UnknownStrategyError) as info:
         ctrl.switch('bogus', 0.1)
-    for name in ('pid', 'feedback_decoupling', 'geometric'):
+    for name in STRATEGIES:
         assert name in str(info.value)
     assert ctrl.strategy == 'geometric'
     assert _feed(ctrl, 3).strategy == 'geometric'
