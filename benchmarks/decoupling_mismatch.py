@@ -3,7 +3,7 @@ Which model mismatch makes feedback decoupling oscillate (the paper's Fig. 8)?
 
 Offline core (nonlinear plant, sensor model, 0.57 deg start), three tables:
 
-1. the 40 plants of the robustness sweep's 10 % draws (``msbs_core.sweep.draw_factors(0.1, 40,
+1. the 40 plants of the robustness sweep's 10 % draws (``msbs_analysis.sweep.draw_factors(0.1, 40,
    0)``, applied to the plant as the sweep does) run for 4 s instead of the sweep's 1 s: end
    peak-to-peak in 0.5-1 s (the transient the sweep judges) and in 3-4 s, the 150 Hz line,
    stop contact after 1 s;
@@ -20,7 +20,7 @@ import numpy as np
 from msbs_analysis.spectrum import dominant_vibration
 from msbs_core.params import load_params
 from msbs_core.simulation import simulate
-from msbs_core.sweep import draw_factors
+from msbs_analysis.sweep import draw_factors
 
 
 def _line(run, start, stop):

@@ -36,7 +36,7 @@ Sections (``--only``):
     The ROS-free core: real-time factor of one ``simulate`` run with the compiled loop
     (``engine='compiled'``, msbs_core.fast_loop) and with the Python loop over the same
     kernels (``engine='python'``), cost of each module's step from Python per step, batch
-    throughput of a robustness sweep through Dask (``msbs_core.sweep``; the LocalCluster
+    throughput of a robustness sweep through Dask (``msbs_analysis.sweep``; the LocalCluster
     start reported apart), and
     python-control ``nlsys`` + ``input_output_response`` on the same continuous closed loop
     (``state_derivative`` under a continuous LQR state feedback) against the core's RK4.
@@ -477,7 +477,7 @@ def bench_offline(cfg, *, workers: int = 2):
     from msbs_core.plant import Plant
     from msbs_core.sensor import SensorModel, SensorParams
     from msbs_core.simulation import simulate
-    from msbs_core.sweep import run_sweep
+    from msbs_analysis.sweep import run_sweep
     params = load_params()
     dt = params.timing.control_period
     out = dict(load_average=load_average())

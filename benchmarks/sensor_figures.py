@@ -1,7 +1,7 @@
 """
 Measure the figures quoted in docs/sensor.md: error statistics and speed of the sensor model.
 
-Run ``python -m msbs_core.sensor_figures`` (ROS-free). The clean input is 1e5 steps of end
+Run ``python benchmarks/sensor_figures.py`` (ROS-free). The clean input is 1e5 steps of end
 positions uniform in +-20 mm and currents uniform in +-15 A (seeded), latency 0.
 """
 

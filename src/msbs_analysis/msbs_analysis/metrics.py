@@ -8,8 +8,10 @@ is shorter), T = t[-1] - t[0].
 
 """
 
+import math
 from typing import NamedTuple
 
+from msbs_core.settling import settling_time
 import numpy as np
 
 __all__ = [
@@ -21,7 +23,6 @@ __all__ = [
     'half_peak_to_peak',
     'peak_value',
     'rms',
-    'settling_time',
     'step_metrics',
     'sustain_ratio',
     'tail_mask',
@@ -112,44 +113,6 @@ def peak_value(y, initial: float) -> float:
     return float(y[np.argmax(np.abs(y - initial))])
 
 
-def settling_time(t, y, *, initial: float, final: float,
-                  band_fraction: float = BAND_FRACTION, hold: float = 0.0) -> float:
-    """
-    Return the settling time into the band ``|y - final| <= band_fraction |final - initial|``.
-
-    Parameters
-    ----------
-    t, y : array_like, shape (n,)
-        Segment samples [s], [unit].
-    initial, final : float
-        Initial and final values [unit].
-    band_fraction : float
-        Band half-width relative to the change [-].
-    hold : float
-        The signal must stay in the band for at least this long at the segment's end [s]
-        (step_metrics uses the tail window), else it has not settled.
-
-    Returns
-    -------
-    float
-        t_k - t[0] for the first sample k after which every sample is in the band (0 if all
-        are); NaN if the band is empty or y is outside it during the last ``hold`` seconds
-        (or at the last sample) [s].
-
-    """
-    t, y = _check(t, y)
-    band = band_fraction * abs(final - initial)
-    if band <= 0.0:
-        return float('nan')
-    outside = np.flatnonzero(np.abs(y - final) > band)
-    if outside.size == 0:
-        return 0.0
-    last = outside[-1]
-    if last == y.size - 1 or t[last] >= t[-1] - hold:
-        return float('nan')
-    return float(t[last + 1] - t[0])
-
-
 def step_metrics(t, y, *, reference: float = 0.0, min_change: float = 0.0) -> StepMetrics:
     """
     Return the :class:`StepMetrics` of ``y(t)`` over one segment.
@@ -181,13 +144,15 @@ def step_metrics(t, y, *, reference: float = 0.0, min_change: float = 0.0) -> St
     else:
         beyond = np.max((y - final) * np.sign(change))
         overshoot = max(0.0, float(beyond) / abs(change) * 100.0)
+    settling = float('nan')
+    band = BAND_FRACTION * abs(change)
+    if is_step and band > 0.0:
+        # msbs_core.settling: the project's one definition; inf (not settled) is NaN here
+        settling = settling_time(t, y - final, band, hold=float(t[-1] - t[tail][0]))
+        settling = settling if math.isfinite(settling) else float('nan')
     return StepMetrics(
         initial=initial, final=final, steady_state_error=final - reference, peak=peak,
-        overshoot=overshoot,
-        settling_time=(settling_time(t, y, initial=initial, final=final,
-                                     hold=float(t[-1] - t[tail][0]))
-                       if is_step else float('nan')),
-        rms_error=rms(y - reference))
+        overshoot=overshoot, settling_time=settling, rms_error=rms(y - reference))
 
 
 def half_peak_to_peak(t, y, duration: float = 1.0) -> float:

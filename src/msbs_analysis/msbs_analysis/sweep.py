@@ -23,12 +23,13 @@ A run counts as stable when all four hold (see :class:`StabilityCriteria`):
 The runs are independent :func:`msbs_core.simulation.simulate` calls mapped onto a
 ``dask.distributed`` client: a :class:`~distributed.LocalCluster` of one process per core by
 default, or the scheduler at ``scheduler_address`` to scale out to a cluster (the workers need
-msbs_core importable). Parameter draws are made on the caller's side from ``seed``, so a sweep
-is reproducible whatever the number of workers or the order in which they finish.
+msbs_core and msbs_analysis importable). Parameter draws are made on the caller's side from
+``seed``, so a sweep is reproducible whatever the number of workers or the order in which they
+finish. The settling times are :func:`msbs_core.settling.settling_time`.
 
 Usage::
 
-    python -m msbs_core.sweep --runs 40 --strategies pid geometric feedback_decoupling
+    python -m msbs_analysis.sweep --runs 40 --strategies pid geometric feedback_decoupling
 """
 
 from __future__ import annotations
@@ -42,7 +43,9 @@ from typing import Dict, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-from .params import load_params, MsbsParams
+from msbs_core.control import STRATEGIES
+from msbs_core.params import load_params, MsbsParams
+from msbs_core.settling import settling_time
 
 __all__ = [
     'PERTURBED_PARAMETERS',
@@ -65,7 +68,6 @@ __all__ = [
 #: The factors of :meth:`MsbsParams.mismatched` a sweep may perturb.
 PERTURBED_PARAMETERS = ('mass', 'inertia', 'stiffness', 'current_gain', 'resistance',
                         'inductance')
-STRATEGIES = ('pid', 'feedback_decoupling', 'geometric')
 #: Smallest factor drawn from a normal distribution (factors must stay > 0).
 MIN_FACTOR = 0.05
 
@@ -253,13 +255,7 @@ def evaluate_run(t, truth, z_true, contact, criteria: StabilityCriteria) -> Dict
     final = err[t >= t[-1] - criteria.final_window]
     final_error = float(final.max())
     max_pitch = float(np.max(np.abs(truth[:, 1])))
-    outside = np.nonzero(err > criteria.settling_band)[0]
-    if outside.size == 0:
-        settling = 0.0
-    elif outside[-1] == t.size - 1:
-        settling = math.inf
-    else:
-        settling = float(t[outside[-1] + 1])
+    settling = settling_time(t, err, criteria.settling_band, start=0.0)
     stable = (not touched) and final_error < criteria.final_error_bound and \
         max_pitch < criteria.pitch_bound
     return dict(stable=bool(stable), finite=True, contact=touched, final_error=final_error,
@@ -269,7 +265,7 @@ def evaluate_run(t, truth, z_true, contact, criteria: StabilityCriteria) -> Dict
 
 def _run_one(job):
     """Run one sweep job (executed on a Dask worker); return the fields of a RunRecord."""
-    from .simulation import simulate
+    from msbs_core.simulation import simulate
     started = time.perf_counter()
     nominal = job['params']
     perturbed = nominal.mismatched(**job['factors'])
@@ -462,7 +458,7 @@ class SwitchSweepResult(NamedTuple):
 
 
 def _run_switch_one(job):
-    from .simulation import simulate
+    from msbs_core.simulation import simulate
     t_switch = job['t_switch']
     result = simulate(job['params'], strategy='pid', duration=t_switch + job['after'],
                       pitch0_deg=job['pitch0_deg'], seed=job['seed'],
@@ -470,13 +466,7 @@ def _run_switch_one(job):
     k = int(np.searchsorted(result.t, t_switch - 1e-12))
     pitch = np.abs(result.truth[:, 1])
     err = np.max(np.abs(result.z_true - np.asarray(job['setpoints'])), axis=1)
-    outside = np.nonzero(err[k:] > job['band'])[0]
-    if outside.size == 0:
-        settling = 0.0
-    elif outside[-1] == err.size - k - 1:
-        settling = math.inf
-    else:
-        settling = float(result.t[k + outside[-1] + 1] - t_switch)
+    settling = settling_time(result.t[k:], err[k:], job['band'], start=t_switch)
     before = pitch[max(0, k - int(round(0.1 / (result.t[1] - result.t[0])))):k]
     return dict(index=job['index'], target=job['target'], t_switch=t_switch,
                 pitch_before=float(before.max()) if before.size else 0.0,
@@ -585,7 +575,7 @@ def format_switch_table(result: SwitchSweepResult, *, runs: bool = True) -> str:
 
 def main(argv=None) -> int:
     """Run a sweep from the command line and print its table."""
-    parser = argparse.ArgumentParser(prog='python -m msbs_core.sweep',
+    parser = argparse.ArgumentParser(prog='python -m msbs_analysis.sweep',
                                      description=__doc__.split('\n\n')[0])
     parser.add_argument('--runs', type=int, default=20, help='parameter draws')
     parser.add_argument('--strategies', nargs='+', default=list(STRATEGIES))

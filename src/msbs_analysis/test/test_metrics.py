@@ -5,7 +5,6 @@ import pytest
 
 from msbs_analysis.metrics import (
     MetricError,
-    settling_time,
     step_metrics,
     sustain_ratio,
     tail_mask,
@@ -75,7 +74,7 @@ def test_sustained_oscillation_never_settles_and_constant_signal_has_no_band():
     y = 1 - np.exp(-t / 0.05) + 0.1 * np.sin(2 * np.pi * 20 * t)
     assert abs(y[-1] - 1) < 0.02  # ends inside the band, yet keeps leaving it
     assert np.isnan(step_metrics(t, y).settling_time)
-    assert np.isnan(settling_time(t, np.ones_like(t), initial=1.0, final=1.0))
+    assert np.isnan(step_metrics(t, np.ones_like(t)).settling_time)
     assert np.isnan(step_metrics(t, np.ones_like(t)).overshoot)
 
 

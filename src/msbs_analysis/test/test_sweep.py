@@ -1,15 +1,15 @@
-"""Robustness sweeps through Dask: table shape, stability verdicts, reproducible draws."""
+"""Sweeps through Dask: table shape, stability verdicts, reproducible draws, random switches."""
 
 import math
 
 import numpy as np
 import pytest
 
+from msbs_analysis.sweep import (
+    draw_factors, evaluate_run, format_table, PERTURBED_PARAMETERS, run_sweep,
+    run_switch_sweep, StabilityCriteria, SweepError)
 from msbs_core.params import load_params
 from msbs_core.simulation import simulate
-from msbs_core.sweep import (
-    draw_factors, evaluate_run, format_table, PERTURBED_PARAMETERS, run_sweep,
-    StabilityCriteria, SweepError)
 
 distributed = pytest.importorskip('distributed')
 
@@ -134,7 +134,7 @@ def test_invalid_sweep_arguments_are_refused_before_any_run(kwargs):
 
 
 def test_runs_are_grouped_into_a_few_tasks_per_worker_without_losing_or_reordering_any():
-    from msbs_core.sweep import _chunks
+    from msbs_analysis.sweep import _chunks
     jobs = list(range(61))
     chunks = _chunks(jobs, workers=2, tasks_per_worker=4)
     assert len(chunks) == 8
@@ -142,3 +142,15 @@ def test_runs_are_grouped_into_a_few_tasks_per_worker_without_losing_or_reorderi
     assert _chunks(jobs[:3], workers=2, tasks_per_worker=4) == [[0], [1], [2]]
     with pytest.raises(SweepError, match='tasks_per_worker'):
         run_sweep(n_runs=1, duration=0.01, tasks_per_worker=0)
+
+
+def test_two_hundred_switches_at_random_instants_never_touch_a_stop(client):
+    # about 25 s of compiled runs: always run
+    result = run_switch_sweep(n_runs=200, seed=0, client=client, params=PARAMS)
+    assert len(result.runs) == 200
+    assert {r.target for r in result.runs} == {'geometric', 'feedback_decoupling'}
+    assert all(r.pitch_before > math.radians(0.1) for r in result.runs)   # in the cycle
+    assert not [r for r in result.runs if r.contact]
+    # peak pitch after a switch below the paper's initial offset of 0.57 deg
+    assert all(r.max_pitch_after < math.radians(0.57) for r in result.runs)
+    assert all(r.final_strategy == r.target for r in result.runs)

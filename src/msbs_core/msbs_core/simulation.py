@@ -27,6 +27,7 @@ from .control.geometric import geometric_features
 from .params import MsbsParams
 from .plant import Plant, PlantDivergedError
 from .sensor import sensor_arrays, SensorModel, SensorParams
+from .settling import settling_time
 
 __all__ = ['ENGINES', 'ResponseMetrics', 'SimulationResult', 'response_metrics', 'simulate']
 
@@ -266,8 +267,8 @@ def _simulate_compiled(plant: Plant, sensor_params: SensorParams, controller: Co
 class ResponseMetrics(NamedTuple):
     """Transient figures of one signal relaxing from ``initial`` to ``final``."""
 
-    #: Last time the signal is outside the band around ``final`` [s] (0 if never); inf when
-    #: it is outside at the end.
+    #: Time from t = 0 after which the signal stays in the band around ``final``
+    #: (:func:`msbs_core.settling.settling_time`) [s]; inf when it is outside at the end.
     settling_time: float
     #: Largest excursion beyond ``final`` away from ``initial`` [% of |initial - final|].
     overshoot_percent: float
@@ -283,9 +284,10 @@ def response_metrics(t, signal, *, initial: float, final: float = 0.0,
     Return settling time, overshoot and residual oscillation of a transient.
 
     Definitions: band = ``band_fraction`` * |initial - final| around ``final`` (2 % band by
-    default); settling time = time of the last sample outside the band; overshoot = the
-    largest excursion past ``final`` on the side opposite ``initial``, in percent of
-    |initial - final|; residual = peak-to-peak and maximal error over the last ``window``.
+    default); settling time per :func:`msbs_core.settling.settling_time`, counted from t = 0;
+    overshoot = the largest excursion past ``final`` on the side opposite ``initial``, in
+    percent of |initial - final|; residual = peak-to-peak and maximal error over the last
+    ``window``.
 
     Parameters
     ----------
@@ -309,13 +311,7 @@ def response_metrics(t, signal, *, initial: float, final: float = 0.0,
     if span == 0.0:
         raise ValueError('initial and final must differ')
     err = x - final
-    outside = np.abs(err) > band_fraction * span
-    if outside[-1]:
-        settling = math.inf
-    elif np.any(outside):
-        settling = float(t[np.nonzero(outside)[0][-1] + 1])
-    else:
-        settling = 0.0
+    settling = settling_time(t, err, band_fraction * span, start=0.0)
     direction = math.copysign(1.0, float(initial) - float(final))
     beyond = -direction * err
     overshoot = max(0.0, float(np.max(beyond))) / span * 100.0

@@ -9,7 +9,6 @@ from msbs_core.control.design import design_pid
 from msbs_core.control.gains import default_gains, PID_DESIGN
 from msbs_core.params import load_params, override_params
 from msbs_core.simulation import simulate
-from msbs_core.sweep import run_switch_sweep
 
 PARAMS = load_params()
 #: The acceptance bounds: peak |pitch| after a switch below the paper's initial offset, both
@@ -93,29 +92,6 @@ def test_a_switch_into_feedback_decoupling_under_a_wind_on_load_is_safe(windy, o
     assert np.max(np.abs(run.pitch[k:])) < PEAK_PITCH
     late = run.t >= t_switch + SETTLE
     assert np.max(np.abs(run.z_true[late])) < 2e-4
-
-
-def test_two_hundred_switches_at_random_instants_never_touch_a_stop():
-    # about 25 s of compiled runs: always run
-    _switch_sweep(200, seed=0)
-
-
-def _switch_sweep(n, seed):
-    distributed = pytest.importorskip('distributed')
-    cluster = distributed.LocalCluster(processes=False, n_workers=1, threads_per_worker=2,
-                                       dashboard_address=None)
-    client = distributed.Client(cluster)
-    try:
-        result = run_switch_sweep(n_runs=n, seed=seed, client=client, params=PARAMS)
-    finally:
-        client.close()
-        cluster.close()
-    assert len(result.runs) == n
-    assert {r.target for r in result.runs} == {'geometric', 'feedback_decoupling'}
-    assert all(r.pitch_before > math.radians(0.1) for r in result.runs)   # in the cycle
-    assert not [r for r in result.runs if r.contact]
-    assert all(r.max_pitch_after < PEAK_PITCH for r in result.runs)
-    assert all(r.final_strategy == r.target for r in result.runs)
 
 
 @pytest.fixture(scope='module')
