@@ -155,6 +155,7 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
     from rclpy.executors import SingleThreadedExecutor
     from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
     from rosgraph_msgs.msg import Clock
+    from msbs_ros_common.stamps import stamp_from_ns
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
                ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
                                                             'LOCALHOST'))
@@ -176,7 +177,7 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
     def publish(k):
         ns = int(round(k * dt * 1e9))
         clock = Clock()
-        clock.clock.sec, clock.clock.nanosec = divmod(ns, 1_000_000_000)
+        stamp_from_ns(ns, clock.clock)
         meas = Measurement(step=k)
         meas.header.stamp = clock.clock
         meas_pub.publish(meas)

@@ -85,11 +85,6 @@ def non_finite_fields(msg, prefix=''):
     return bad
 
 
-def stamp_ns(stamp) -> int:
-    """Return a builtin_interfaces/Time as integer nanoseconds."""
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
 class Probe:
     """
     The test's own ROS node in a private context, spun in a background thread.

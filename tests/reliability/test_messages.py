@@ -13,6 +13,7 @@ from msbs_core.control.controller import Controller
 from msbs_core.params import load_params
 from msbs_interfaces.msg import ControllerStatus, Measurement, PlantTruth, VoltageCommand
 from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
+from msbs_ros_common.stamps import stamp_from_ns
 import pytest
 from rosgraph_msgs.msg import Clock
 
@@ -33,16 +34,11 @@ STALE_STEP, FUTURE_STEP = 80, 90
 STEPS = 120
 
 
-def _stamp(msg, ns):
-    msg.sec, msg.nanosec = divmod(int(ns), 1_000_000_000)
-    return msg
-
-
 def _measurement(step, values, stamp_ns):
     m = Measurement(step=step, z_front=values[0], z_rear=values[1], current_front=values[2],
                     current_rear=values[3], z_front_valid=True, z_rear_valid=True,
                     current_front_valid=True, current_rear_valid=True)
-    _stamp(m.header.stamp, stamp_ns)
+    stamp_from_ns(stamp_ns, m.header.stamp)
     return m
 
 
@@ -58,7 +54,7 @@ def test_controller_flags_bad_measurements_predicts_and_never_outputs_a_non_fini
     probe.wait_for_subscribers(clock)
     for step in range(STEPS):
         now = step * DT_NS
-        clock.publish(Clock(clock=_stamp(Clock().clock, now)))
+        clock.publish(Clock(clock=stamp_from_ns(now, Clock().clock)))
         values = list(EQUILIBRIUM)
         if step in VALUE_FAULTS:
             channel, bad = VALUE_FAULTS[step]
@@ -109,7 +105,7 @@ def test_plant_rejects_non_finite_and_huge_commands_holds_the_previous_and_clamp
             u = (900.0, bias[1])  # below command_reject_voltage: saturates at v_max
         command = VoltageCommand(step=step, voltage_front=u[0], voltage_rear=u[1])
         # stamps are not trusted in lockstep: stale and future stamps change nothing
-        _stamp(command.header.stamp, {3: 0, 4: 10**15}.get(step, step * DT_NS))
+        stamp_from_ns({3: 0, 4: 10**15}.get(step, step * DT_NS), command.header.stamp)
         commands.publish(command)
         wait_until(lambda: truth[-1].step == step + 1, 10.0, graph, f'step {step + 1}')
     by_step = {t.step: t for t in truth}

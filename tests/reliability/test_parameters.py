@@ -8,9 +8,11 @@ answering.
 
 import math
 
+from msbs_core.node_parameters import (
+    CONTROLLER_NODE_PARAMETERS, PLANT_NODE_PARAMETERS, SENSOR_NODE_PARAMETERS)
 import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParametersAtomically
+from rcl_interfaces.srv import DescribeParameters, ListParameters, SetParametersAtomically
 from rclpy.parameter import Parameter
 
 from fault_tools import Graph, IDEAL_SENSOR, next_domain_id, Probe  # noqa: I100
@@ -182,4 +184,35 @@ def test_every_node_still_accepts_a_valid_value_after_the_invalid_ones(nodes):
         results = probe.set_parameters(node, values)
         assert all(r.successful for r in results), (node, [r.reason for r in results])
         assert probe.get_parameters(node, list(values)) == values
+    graph.assert_running()
+
+
+_TABLES = {'plant_node': PLANT_NODE_PARAMETERS, 'sensor_node': SENSOR_NODE_PARAMETERS,
+           'controller_node': CONTROLLER_NODE_PARAMETERS}
+#: Declared by every node outside the core's tables: rclpy's own, and msbs_ros_common.priority.
+_NOT_IN_TABLES = {'use_sim_time', 'start_type_description_service', 'realtime_priority'}
+_KINDS = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
+          str: ParameterType.PARAMETER_STRING}
+
+
+@pytest.mark.parametrize('node', sorted(_TABLES))
+def test_a_running_node_declares_exactly_the_core_table_with_its_ranges(nodes, node):
+    graph, probe = nodes
+    listed = probe.call(ListParameters, f'/{node}/list_parameters',
+                        ListParameters.Request()).result.names
+    table = {spec.name: spec for spec in _TABLES[node]}
+    assert set(listed) - _NOT_IN_TABLES == set(table)
+    request = DescribeParameters.Request(names=sorted(table))
+    described = probe.call(DescribeParameters, f'/{node}/describe_parameters',
+                           request).descriptors
+    for descriptor in described:
+        spec = table[descriptor.name]
+        assert descriptor.type == _KINDS[spec.kind], spec.name
+        assert descriptor.read_only == spec.read_only, spec.name
+        assert descriptor.description == spec.description, spec.name
+        ranges = [(r.from_value, r.to_value) for r in
+                  (*descriptor.floating_point_range, *descriptor.integer_range)]
+        assert ranges == ([] if spec.bounds is None else [tuple(spec.bounds)]), spec.name
+        if spec.choices:
+            assert all(choice in descriptor.additional_constraints for choice in spec.choices)
     graph.assert_running()

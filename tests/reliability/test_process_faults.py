@@ -19,12 +19,13 @@ from msbs_core.params import load_params, override_params, save_params
 from msbs_interfaces.msg import Measurement, PlantTruth
 from msbs_ros_common.priority import realtime_priority_refusal
 from msbs_ros_common.qos import PUBLISHER_QOS
+from msbs_ros_common.stamps import stamp_to_ns
 import pytest
 from rosbags.rosbag2 import Reader
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from fault_tools import IDEAL_SENSOR, stamp_ns, wait_until  # noqa: I100
+from fault_tools import IDEAL_SENSOR, wait_until  # noqa: I100
 
 # These tests kill and restart processes of a live graph on a 2-core machine; their timing
 # (discovery of a restarted node, recorder lag: docs/reliability.md R1, R3) varies with the load,
@@ -155,7 +156,7 @@ def test_a_killed_nodes_subscription_is_dropped_within_the_participant_lease(gra
 def test_lockstep_pauses_while_a_loop_node_is_dead_and_resumes_with_no_step_lost(
         graph, probe, tmp_path, victim):
     truth = probe.collect(PlantTruth, 'msbs/plant/truth', PUBLISHER_QOS, keep=_truth_row)
-    clock = probe.collect(Clock, '/clock', PUBLISHER_QOS, keep=lambda m: stamp_ns(m.clock))
+    clock = probe.collect(Clock, '/clock', PUBLISHER_QOS, keep=lambda m: stamp_to_ns(m.clock))
     victim_parameters = _start_loop(graph, tmp_path, mode='lockstep')[victim]
 
     def last_step():

@@ -29,6 +29,8 @@ from typing import Dict, List, Mapping, Sequence, Tuple
 import numpy as np
 from rosbags.interfaces import Nodetype
 
+from .stamps import time_seconds
+
 __all__ = ['Columns', 'UnsupportedLayout', 'decode_columns', 'decode_rows']
 
 _TIME = 'builtin_interfaces/msg/Time'
@@ -189,7 +191,7 @@ def _decode_block(block: np.ndarray, leaves: Sequence[_Leaf]) -> Dict[str, np.nd
         elif leaf.kind == 'time':
             sec = _field(block, offset, 4).view(leaf.dtype + 'i4').ravel()
             nanosec = _field(block, offset + 4, 4).view(leaf.dtype + 'u4').ravel()
-            out[leaf.name] = sec + 1e-9 * nanosec
+            out[leaf.name] = time_seconds(sec, nanosec)
         elif leaf.kind == 'str':
             out[leaf.name] = _strings(block, offset, leaf.width)
         elif leaf.kind == 'strseq':
@@ -289,7 +291,7 @@ def decode_rows(buffer: np.ndarray, offsets, lengths, typename: str,
             if stamp >= 0:
                 sec = _field(chosen, stamp, 4).view(endian + 'i4').ravel()
                 nanosec = _field(chosen, stamp + 4, 4).view(endian + 'u4').ravel()
-                stamps = sec + 1e-9 * nanosec
+                stamps = time_seconds(sec, nanosec)
             else:
                 stamps = np.full(chosen.shape[0], np.nan)
             pieces.append((rows[remaining[match]], columns, stamps))

@@ -23,6 +23,7 @@ from rosbags.highlevel import AnyReader
 
 from .cdr_bulk import decode_rows, UnsupportedLayout
 from .mcap_scan import McapScanError, scan_mcap
+from .stamps import stamp_seconds
 
 __all__ = [
     'BagReadError',
@@ -184,12 +185,8 @@ class Run:
         return json.loads(text) if text else []
 
 
-def _stamp(time_msg) -> float:
-    return time_msg.sec + 1e-9 * time_msg.nanosec
-
-
 def _series(messages: List[object]) -> Series:
-    t = np.array([_stamp(m.header.stamp) if hasattr(m, 'header') else np.nan
+    t = np.array([stamp_seconds(m.header.stamp) if hasattr(m, 'header') else np.nan
                   for m in messages], dtype=float)
     order = np.argsort(t, kind='stable')
     fields: Dict[str, np.ndarray] = {}
@@ -212,7 +209,7 @@ def _series(messages: List[object]) -> Series:
             elif isinstance(first, str):
                 arr = np.array(values, dtype=object)
             elif hasattr(first, 'sec'):
-                arr = np.array([_stamp(v) for v in values], dtype=float)
+                arr = np.array([stamp_seconds(v) for v in values], dtype=float)
             else:
                 arr = np.empty(len(values), dtype=object)
                 arr[:] = [list(v) if isinstance(v, (list, tuple)) else v for v in values]

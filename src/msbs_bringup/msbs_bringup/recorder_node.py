@@ -40,6 +40,7 @@ from msbs_ros_common.loop import LoopInput
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import RECORDER_QOS
+from msbs_ros_common.stamps import stamp_to_ns
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import qos_profile_parameter_events
@@ -203,7 +204,7 @@ class RecorderNode(Node):
 
     def _take_status(self, data):
         msg = self._typestore.deserialize_cdr(data, _STATUS_TYPE)
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp = stamp_to_ns(msg.header.stamp)
         if self._timeline.update(stamp_ns=stamp, step=msg.step, strategy=msg.strategy,
                                  previous_strategy=msg.previous_strategy,
                                  switch_count=msg.switch_count):

@@ -42,6 +42,7 @@ from msbs_bringup.domain import (
 from msbs_bringup.processes import install_base, NodeProcess, ros_environment, start_node
 from msbs_bringup.provenance import git_commit_of
 from msbs_bringup.scenario import load_scenarios, resolve_params_file, Scenario
+from msbs_ros_common.stamps import stamp_to_ns
 
 __all__ = ['REFERENCE_PERIOD', 'RunResult', 'ScenarioRunError', 'ScenarioRunner', 'main',
            'resolve_domain', 'run_scenario']
@@ -119,7 +120,7 @@ class ScenarioRunner:
 
     def _on_clock(self, msg):
         with self._lock:
-            self._clock_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+            self._clock_ns = stamp_to_ns(msg.clock)
 
     @property
     def clock_ns(self) -> int:

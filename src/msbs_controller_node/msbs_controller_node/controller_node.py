@@ -12,56 +12,31 @@ Parameters (all validated in the on-set callback, applied in the post-set callba
 ``strategy`` (pid | feedback_decoupling | geometric), the gains ``pid.*``, ``geometric.*``,
 ``feedback_decoupling.*``, ``current_loop.*``, ``setpoint.front`` / ``setpoint.rear`` [m],
 ``max_measurement_age`` [s]; read-only: ``params_file``, ``model_mismatch.*`` (factors on the
-controller's model), ``estimator.*``. See ``docs/control.md``.
+controller's model), ``estimator.*``. Names, types, ranges and descriptions are
+:data:`msbs_core.node_parameters.CONTROLLER_NODE_PARAMETERS`. See ``docs/control.md``.
 """
 
 import math
 import sys
 
-from msbs_core.control import STRATEGIES
 from msbs_core.control.controller import (
     Controller, ControllerStepError, EstimatorSettings, SetpointError)
-from msbs_core.control.gains import (ANTI_WINDUP_STRATEGIES, default_gains, GainError,
-                                     PID_OUTPUTS)
+from msbs_core.control.gains import default_gains, GainError
+from msbs_core.node_parameters import (
+    CONTROLLER_NODE_PARAMETERS, DEFAULT_STRATEGY, GAIN_GROUPS, MISMATCH_NAMES)
 from msbs_core.params import default_params_path, load_params
 from msbs_interfaces.msg import ControllerStatus, Measurement, VoltageCommand
 from msbs_ros_common.loop import LoopInput
 from msbs_ros_common.node_main import run_node
+from msbs_ros_common.parameters import declare_parameters, rejection
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
-from rcl_interfaces.msg import (
-    FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
+from msbs_ros_common.stamps import stamp_from_seconds, stamp_to_seconds
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 __all__ = ['ControllerNode', 'DEFAULT_STRATEGY', 'main']
-
-MISMATCH_NAMES = ('mass', 'inertia', 'stiffness', 'current_gain', 'resistance', 'inductance')
-GAIN_GROUPS = ('pid', 'geometric', 'feedback_decoupling', 'current_loop')
-
-_GAIN_TEXT = {
-    'pid': 'per-end PID (Eq. 38/39), current-deviation demand per m of error',
-    'geometric': 'geometric strategy PIDs on z_c [A/m] and theta [A/rad] (Eq. 35/36)',
-    'feedback_decoupling': 'nominal controller of the decoupled 1/s^3 channels (Eq. 29)',
-    'current_loop': 'inner PI current loop',
-}
-_UNITS = {
-    'kp': 'proportional gain', 'ki': 'integral gain', 'kd': 'derivative gain',
-    'n': 'derivative filter coefficient N [rad/s]', 'kdd': 'acceleration gain [1/s]',
-    'bandwidth': 'closed-loop bandwidth [Hz]',
-    'tracking_time_constant': 'back-calculation tracking time constant [s] (0 = default)',
-}
-
-
-def _float_descriptor(description, lo, hi, *, read_only=False):
-    return ParameterDescriptor(
-        type=ParameterType.PARAMETER_DOUBLE, description=description, read_only=read_only,
-        floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)])
-
-
-#: Strategy of a controller started without ``strategy`` (``ros2 run``), the launch file's too:
-#: geometric holds the model still; the per-end pid sits in its limit cycle (docs/control.md).
-DEFAULT_STRATEGY = 'geometric'
 
 
 def _finite(value) -> float:
@@ -70,68 +45,14 @@ def _finite(value) -> float:
     return value if math.isfinite(value) else 0.0
 
 
-def _seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
-def _stamp_from_seconds(msg, seconds: float):
-    total = max(0, int(round(seconds * 1e9)))
-    msg.sec, msg.nanosec = total // 1_000_000_000, total % 1_000_000_000
-    return msg
-
-
 class ControllerNode(Node):
     """ROS node wrapping :class:`msbs_core.control.controller.Controller`."""
 
     def __init__(self, **kwargs):
         """Declare the parameters, build the controller, create the topics."""
         super().__init__('controller_node', **kwargs)
-        self.declare_parameter('params_file', '', ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING, read_only=True,
-            description='parameter YAML of the controller model (empty: package default)'))
-        self.declare_parameter('strategy', DEFAULT_STRATEGY, ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING,
-            description='control strategy: ' + ' | '.join(STRATEGIES)))
-        for name in MISMATCH_NAMES:
-            self.declare_parameter(f'model_mismatch.{name}', 1.0, _float_descriptor(
-                f'factor on the controller model {name} (1 = the plant value)', 0.01, 100.0,
-                read_only=True))
-        settings = EstimatorSettings()
-        self.declare_parameter('estimator.latency_steps', settings.latency_steps,
-                               ParameterDescriptor(
-                                   type=ParameterType.PARAMETER_INTEGER, read_only=True,
-                                   description='measurement latency assumed [control periods]',
-                                   integer_range=[IntegerRange(from_value=0, to_value=100,
-                                                               step=1)]))
-        for name, unit in (('position_std', 'm'), ('current_std', 'A'),
-                           ('acceleration_std', 'm/s^2'), ('current_process_std', 'A')):
-            self.declare_parameter(f'estimator.{name}', float(getattr(settings, name)),
-                                   _float_descriptor(f'Kalman filter {name} [{unit}]', 1e-12,
-                                                     1e6, read_only=True))
-        self.declare_parameter('setpoint.front', 0.0, _float_descriptor(
-            'target height of the front end z_e1 [m]', -0.015, 0.015))
-        self.declare_parameter('setpoint.rear', 0.0, _float_descriptor(
-            'target height of the rear end z_e5 [m]', -0.015, 0.015))
-        self.declare_parameter('max_measurement_age', 0.005, _float_descriptor(
-            'fail-safe when no valid positions for longer than this [s]', 1e-4, 10.0))
+        self._specs = declare_parameters(self, CONTROLLER_NODE_PARAMETERS)
         declare_realtime_priority(self)
-        for key, value in default_gains().to_flat().items():
-            group, name = key.split('.', 1)
-            text = f'{_GAIN_TEXT[group]}: {_UNITS.get(name.split("_")[0], name)}'
-            if isinstance(value, str) and name == 'output':
-                self.declare_parameter(key, value, ParameterDescriptor(
-                    type=ParameterType.PARAMETER_STRING,
-                    description=f'{_GAIN_TEXT[group]}: output, one of '
-                                + ' | '.join(PID_OUTPUTS) + ' (current: a current demand to '
-                                'the current loop, gains in A/m; voltage: the coil voltage, '
-                                'gains in V/m)'))
-            elif isinstance(value, str):
-                self.declare_parameter(key, value, ParameterDescriptor(
-                    type=ParameterType.PARAMETER_STRING,
-                    description=f'{_GAIN_TEXT[group]}: anti-windup, one of '
-                                + ' | '.join(ANTI_WINDUP_STRATEGIES)))
-            else:
-                self.declare_parameter(key, float(value), _float_descriptor(text, 0.0, 1e12))
         self._controller = self._build_controller()
         self._switches_logged = 0
         self._last_stamp = 0.0
@@ -177,27 +98,18 @@ class ControllerNode(Node):
             self.get_logger().info(f'controller model mismatched: {factors}')
         settings = EstimatorSettings(
             **{name: self._value(f'estimator.{name}') for name in EstimatorSettings._fields})
-        strategy = self._value('strategy')
-        if strategy not in STRATEGIES:
-            raise ValueError(f'strategy must be one of {STRATEGIES}, got {strategy!r}')
         return Controller(
-            params, strategy=strategy, gains=self._gains_from_parameters(),
+            params, strategy=self._value('strategy'), gains=self._gains_from_parameters(),
             setpoints=(self._value('setpoint.front'), self._value('setpoint.rear')),
             max_measurement_age=self._value('max_measurement_age'), estimator=settings)
 
     # ------------------------------------------------------------------ parameters
     def _validate_parameters(self, parameters):
         """Reject invalid values (on-set callback); nothing is applied here."""
+        refused = rejection(self._specs, parameters)
+        if refused is not None:
+            return refused
         changes = {p.name: p.value for p in parameters}
-        if 'strategy' in changes and changes['strategy'] not in STRATEGIES:
-            return SetParametersResult(
-                successful=False,
-                reason=f'unknown strategy {changes["strategy"]!r}; valid values: '
-                       + ', '.join(STRATEGIES))
-        for name, value in changes.items():
-            if isinstance(value, float) and not math.isfinite(value):
-                return SetParametersResult(successful=False,
-                                           reason=f'{name} must be finite, got {value!r}')
         try:
             self._gains_from_parameters(changes)
         except GainError as error:
@@ -241,11 +153,11 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ loop
     def _on_clock(self, msg: Clock):
-        self._sim_now = msg.clock.sec + 1e-9 * msg.clock.nanosec
+        self._sim_now = stamp_to_seconds(msg.clock)
 
     def _on_measurement(self, msg: Measurement):
         """Answer one measurement with one command and one status (lockstep)."""
-        t = _seconds(msg.header.stamp)
+        t = stamp_to_seconds(msg.header.stamp)
         self._last_stamp = t
         now = None
         if self.get_parameter('use_sim_time').value:
@@ -286,7 +198,7 @@ class ControllerNode(Node):
         status.step = msg.step
         status.strategy = out.strategy
         status.previous_strategy = out.previous_strategy
-        _stamp_from_seconds(status.last_switch_stamp, out.last_switch_time)
+        stamp_from_seconds(out.last_switch_time, status.last_switch_stamp)
         status.switch_count = out.switch_count
         status.error_names = list(out.error_names)
         status.errors = [_finite(v) for v in out.errors]

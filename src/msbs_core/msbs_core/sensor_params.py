@@ -20,13 +20,15 @@ coil-pair current, rear coil-pair current (the order of the ``Measurement`` mess
 """
 
 from dataclasses import dataclass, field, fields, replace
-import math
-import operator
 from typing import Dict, Mapping, Tuple, Union
+
+from .parameter_spec import check_value, ParameterSpec
 
 __all__ = [
     'CHANNELS',
+    'DEFAULT_CONTROL_PERIOD',
     'LATENCY_SAMPLES_MAX',
+    'SENSOR_NODE_PARAMETERS',
     'STUCK_MODES',
     'SensorParameterError',
     'SensorParams',
@@ -59,48 +61,71 @@ class SensorParameterError(ValueError):
         self.field = field_name
 
 
-def _finite(name, value):
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise SensorParameterError(name, 'must be a real number, got %r' % (value,)) from None
-    if not math.isfinite(value):
-        raise SensorParameterError(name, 'must be finite, got %r' % (value,))
-    return value
+#: Control period of a sensor node started without ``control_period`` [s].
+DEFAULT_CONTROL_PERIOD = 0.5e-3
+
+_CHANNEL_TEXT = {
+    'z_front': ('front end position z_e1', 'm', 1.0),
+    'z_rear': ('rear end position z_e5', 'm', 1.0),
+    'current_front': ('front coil-pair current I_vf', 'A', 1.0e3),
+    'current_rear': ('rear coil-pair current I_vb', 'A', 1.0e3),
+}
+
+#: {ROS parameter name: (description, bounds)}: the one place of the sensor's bounds. The
+#: :class:`SensorParams` validation and the sensor node's descriptors both read it.
+_TABLE = {
+    'control_period': ('control period of the loop [s] (the plant step)', (1e-6, 1.0)),
+    'pixel_size': ('CCD pixel pitch [m]; 0 = no position quantization', (0.0, 1e-3)),
+    'optical_magnification': (
+        'lateral optical magnification, image/object size [-]; effective pitch = '
+        'pixel_size / optical_magnification', (1e-3, 1e3)),
+    'position_noise_std': ('std of the Gaussian position noise per end [m]', (0.0, 1e-2)),
+    'position_bias.front': ('offset added to the front end position [m]', (-1.0, 1.0)),
+    'position_bias.rear': ('offset added to the rear end position [m]', (-1.0, 1.0)),
+    'field_of_view.min': (
+        'lower edge of the field of view [m] (< field_of_view.max); outside -> invalid',
+        (-1.0, 1.0)),
+    'field_of_view.max': (
+        'upper edge of the field of view [m] (> field_of_view.min); outside -> invalid',
+        (-1.0, 1.0)),
+    'sample_period': (
+        'sensor line period [s], an integer multiple of control_period; '
+        'sample-and-hold in between', (1e-6, 10.0)),
+    'latency_samples': ('output delay [sensor samples]', (0, LATENCY_SAMPLES_MAX)),
+    'current_noise_std': ('std of the Gaussian current noise per coil pair [A]', (0.0, 10.0)),
+    'current_adc_bits': ('current ADC resolution [bits]; 0 = ideal converter',
+                         (0, CURRENT_ADC_BITS_MAX)),
+    'current_range': ('full span of the bipolar current ADC [A], input [-range/2, '
+                      '+range/2)', (1e-3, 1e4)),
+    'dropout_probability': (
+        'probability a measurement is dropped (published with every flag invalid) [-]',
+        (0.0, 1.0)),
+    'seed': ('seed of the random streams [-]; a change re-seeds them', (0, 2 ** 63 - 1)),
+}
+for _channel, (_text, _unit, _bound) in _CHANNEL_TEXT.items():
+    _TABLE['stuck_at.%s.mode' % _channel] = (
+        'stuck-at fault of the %s: one of %s' % (_text, ', '.join(STUCK_MODES)), None)
+    _TABLE['stuck_at.%s.start_time' % _channel] = (
+        'simulated time the %s fault starts [s]' % _text, (0.0, 1e6))
+    _TABLE['stuck_at.%s.value' % _channel] = (
+        'value reported by a fixed %s fault [%s]' % (_text, _unit), (-_bound, _bound))
 
 
-def _non_negative(name, value):
-    value = _finite(name, value)
-    if value < 0.0:
-        raise SensorParameterError(name, 'must be >= 0, got %r' % (value,))
-    return value
+def _checked(name, value, kind=float, key=None, *, bounded=True):
+    """Return ``value`` as ``kind`` within the bounds of ``_TABLE[key or name]`` (if bounded)."""
+    spec = ParameterSpec(name, kind(), '', _TABLE[key or name][1] if bounded else None)
+    reason = check_value(spec, value)
+    if reason is not None:
+        raise SensorParameterError(name, reason)
+    return kind(value)
 
 
-def _positive(name, value):
-    value = _finite(name, value)
-    if value <= 0.0:
-        raise SensorParameterError(name, 'must be > 0, got %r' % (value,))
-    return value
-
-
-def _integer(name, value, lower, upper):
-    if isinstance(value, bool):
-        raise SensorParameterError(name, 'must be an integer, got %r' % (value,))
-    try:
-        value = operator.index(value)
-    except TypeError:
-        raise SensorParameterError(name, 'must be an integer, got %r' % (value,)) from None
-    if not lower <= value <= upper:
-        raise SensorParameterError(name, 'must be in [%d, %d], got %d' % (lower, upper, value))
-    return value
-
-
-def _pair(name, value):
+def _pair(name, value, keys):
     try:
         first, second = value
     except (TypeError, ValueError):
         raise SensorParameterError(name, 'must be a pair, got %r' % (value,)) from None
-    return _finite(name, first), _finite(name, second)
+    return tuple(_checked(name, v, key=k) for v, k in zip((first, second), keys))
 
 
 @dataclass(frozen=True)
@@ -130,9 +155,11 @@ class StuckFault:
         if self.mode not in STUCK_MODES:
             raise SensorParameterError(
                 'stuck_at.mode', 'must be one of %s, got %r' % (STUCK_MODES, self.mode))
-        object.__setattr__(self, 'start_time', _non_negative('stuck_at.start_time',
-                                                             self.start_time))
-        object.__setattr__(self, 'value', _finite('stuck_at.value', self.value))
+        # the bounds of value depend on the channel: SensorParams checks them
+        object.__setattr__(self, 'start_time', _checked(
+            'stuck_at.start_time', self.start_time, key='stuck_at.z_front.start_time'))
+        object.__setattr__(self, 'value', _checked('stuck_at.value', self.value,
+                                                   bounded=False))
 
 
 def _no_faults():
@@ -194,39 +221,29 @@ class SensorParams:
     seed: int = 0
 
     def __post_init__(self):
-        """Validate and normalise every field (raise :class:`SensorParameterError`)."""
+        """Validate and normalise every field against the bounds of the parameter table."""
         setter = object.__setattr__
-        setter(self, 'pixel_size', _non_negative('pixel_size', self.pixel_size))
-        setter(self, 'optical_magnification',
-               _positive('optical_magnification', self.optical_magnification))
-        setter(self, 'position_noise_std',
-               _non_negative('position_noise_std', self.position_noise_std))
-        setter(self, 'position_bias', _pair('position_bias', self.position_bias))
-        fov = _pair('field_of_view', self.field_of_view)
+        for name in ('pixel_size', 'optical_magnification', 'position_noise_std',
+                     'sample_period', 'current_noise_std', 'current_range',
+                     'dropout_probability'):
+            setter(self, name, _checked(name, getattr(self, name)))
+        for name in ('latency_samples', 'current_adc_bits', 'seed'):
+            setter(self, name, _checked(name, getattr(self, name), int))
+        setter(self, 'position_bias', _pair('position_bias', self.position_bias,
+                                            _PAIR_KEYS['position_bias']))
+        fov = _pair('field_of_view', self.field_of_view, _PAIR_KEYS['field_of_view'])
         if not fov[0] < fov[1]:
             raise SensorParameterError(
                 'field_of_view', 'min must be < max, got (%r, %r)' % fov)
         setter(self, 'field_of_view', fov)
-        setter(self, 'sample_period', _positive('sample_period', self.sample_period))
-        setter(self, 'latency_samples',
-               _integer('latency_samples', self.latency_samples, 0, LATENCY_SAMPLES_MAX))
-        setter(self, 'current_noise_std',
-               _non_negative('current_noise_std', self.current_noise_std))
-        setter(self, 'current_adc_bits',
-               _integer('current_adc_bits', self.current_adc_bits, 0, CURRENT_ADC_BITS_MAX))
-        setter(self, 'current_range', _positive('current_range', self.current_range))
-        probability = _finite('dropout_probability', self.dropout_probability)
-        if not 0.0 <= probability <= 1.0:
-            raise SensorParameterError(
-                'dropout_probability', 'must be in [0, 1], got %r' % (probability,))
-        setter(self, 'dropout_probability', probability)
         faults = tuple(self.stuck_at)
         if len(faults) != len(CHANNELS) or not all(isinstance(f, StuckFault) for f in faults):
             raise SensorParameterError(
                 'stuck_at', 'must be %d StuckFault, one per channel %s'
                 % (len(CHANNELS), CHANNELS))
+        for channel, fault in zip(CHANNELS, faults):
+            _checked('stuck_at.%s.value' % channel, fault.value)
         setter(self, 'stuck_at', faults)
-        setter(self, 'seed', _integer('seed', self.seed, 0, 2 ** 63 - 1))
 
     @property
     def effective_pitch(self):
@@ -335,3 +352,13 @@ def params_from_flat(flat: Mapping[str, Scalar], base: SensorParams = None) -> S
             raise SensorParameterError(
                 '/'.join(_PAIR_KEYS[error.field]), str(error).split(': ', 1)[1]) from None
         raise
+
+
+#: Every parameter of the sensor node, defaults from :class:`SensorParams` (the node declares
+#: them; ``msbs_ros_common.parameters`` makes the descriptors and the on-set checks).
+SENSOR_NODE_PARAMETERS = tuple(
+    ParameterSpec(name, default, _TABLE[name][0], _TABLE[name][1],
+                  choices=STUCK_MODES if name.endswith('.mode') else (),
+                  read_only=name == 'control_period')
+    for name, default in {'control_period': DEFAULT_CONTROL_PERIOD,
+                          **params_to_flat(SensorParams())}.items())

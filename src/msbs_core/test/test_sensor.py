@@ -309,9 +309,10 @@ def test_step_going_backwards_is_an_error_and_reset_restarts_the_sequence():
 
 def test_parameter_update_keeps_the_random_stream_and_a_new_seed_reseeds_it():
     truth = np.zeros((200, 4))
-    unit = simulate_sensor(SensorParams(pixel_size=0.0, position_noise_std=1.0,
-                                        field_of_view=(-10, 10), latency_samples=0, seed=2),
-                           truth, control_period=DT).values[:, 0]
+    # the largest noise the parameter bounds allow, 1 cm, scaled to unit std
+    unit = simulate_sensor(SensorParams(pixel_size=0.0, position_noise_std=1e-2,
+                                        field_of_view=(-1.0, 1.0), latency_samples=0, seed=2),
+                           truth, control_period=DT).values[:, 0] / 1e-2
     params = SensorParams(pixel_size=0.0, position_noise_std=1e-6, latency_samples=0, seed=2)
     model = SensorModel(params, control_period=DT)
     out = [model.sample(k, k * DT, *truth[k]).z_front for k in range(100)]

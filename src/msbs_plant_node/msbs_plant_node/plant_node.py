@@ -31,55 +31,33 @@ command) and, in real time, the tick deadlines served late (``late_ticks``).
 
 Non-finite commands, or commands beyond +-``command_reject_voltage``, are rejected (the
 previous command is held, ``commands_rejected`` counts them, one log line per burst).
+
+Names, types, ranges and descriptions of the parameters:
+:data:`msbs_core.node_parameters.PLANT_NODE_PARAMETERS`.
 """
 
 import math
 import time
 
+from msbs_core.node_parameters import PLANT_NODE_PARAMETERS
 from msbs_core.params import default_params_path, load_params
-from msbs_core.plant import Plant, VARIANTS
+from msbs_core.plant import Plant
 from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
 from msbs_ros_common.loop import LoopInput, LoopTick
 from msbs_ros_common.node_main import run_node
+from msbs_ros_common.parameters import declare_parameters, rejection
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
-from rcl_interfaces.msg import (
-    FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
+from msbs_ros_common.stamps import stamp_from_ns
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
-__all__ = ['PlantNode', 'main', 'stamp_from_step']
+__all__ = ['PlantNode', 'main']
 
-MODES = ('lockstep', 'realtime')
 #: Publication times of this many recent measurements are kept for PlantTruth.command_latency.
 LATENCY_SLOTS = 4096
-
-
-def stamp_from_step(step: int, period_ns: int):
-    """
-    Return (sec, nanosec) of step k in simulated time, t = k dt, in exact integer arithmetic.
-
-    Parameters
-    ----------
-    step : int
-        Step index k.
-    period_ns : int
-        Control period [ns].
-
-    Returns
-    -------
-    tuple of int
-
-    """
-    total = int(step) * int(period_ns)
-    return total // 1_000_000_000, total % 1_000_000_000
-
-
-def _float_descriptor(description, lo, hi, *, read_only=False):
-    return ParameterDescriptor(
-        type=ParameterType.PARAMETER_DOUBLE, description=description, read_only=read_only,
-        floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)])
 
 
 class PlantNode(Node):
@@ -88,52 +66,12 @@ class PlantNode(Node):
     def __init__(self, **kwargs):
         """Declare parameters, load the parameter YAML, build the plant and the interfaces."""
         super().__init__('plant_node', **kwargs)
-        self.declare_parameter('params_file', '', ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING, read_only=True,
-            description='parameter YAML (msbs_core format); empty = the package data file'))
-        self.declare_parameter('variant', 'nonlinear', ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING,
-            description='plant variant: nonlinear | linear (applied at reset)'))
-        self.declare_parameter('mode', 'lockstep', ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING, read_only=True,
-            description='lockstep (advance on the command of the current step) | realtime'))
-        self.declare_parameter('initial_z_cm', 0.0, _float_descriptor(
-            'initial centre-of-mass height [m] (applied at reset)', -0.015, 0.015))
-        self.declare_parameter('initial_pitch_deg', 0.0, _float_descriptor(
-            'initial pitch [deg], nose up positive (applied at reset)', -4.0, 4.0))
-        self.declare_parameter('dynamic_pressure', -1.0, _float_descriptor(
-            'aerodynamic dynamic pressure [Pa], applied live; -1 = from the parameter YAML',
-            -1.0, 1.0e5))
-        self.declare_parameter('command_timeout', 0.002, _float_descriptor(
-            'realtime: a command older than this at a tick is counted missed [s]', 1e-4, 10.0))
-        self.declare_parameter('failsafe_timeout', 0.05, _float_descriptor(
-            'realtime: without a command for this long the fail-safe (0 V) applies [s]',
-            1e-4, 60.0))
-        self.declare_parameter('republish_period', 0.2, _float_descriptor(
-            'lockstep: re-publication period of step 0 until the first command [s] (wall)',
-            0.01, 10.0))
-        self.declare_parameter('command_reject_voltage', 1000.0, _float_descriptor(
-            'commands with |u| above this are rejected as out of range [V] (below it, the '
-            'plant saturates at v_max)', 1.0, 1.0e6))
-        self.declare_parameter('max_steps', 0, ParameterDescriptor(
-            type=ParameterType.PARAMETER_INTEGER,
-            description='pause at this absolute step: integrate to it, publish its /clock, '
-                        'withhold its truth and measurement until raised (0 = unlimited)',
-            integer_range=[IntegerRange(from_value=0, to_value=2 ** 31 - 1, step=1)]))
-        self.declare_parameter('start_step', 0, ParameterDescriptor(
-            type=ParameterType.PARAMETER_INTEGER, read_only=True,
-            description='index of the first step; simulated time starts at start_step * dt',
-            integer_range=[IntegerRange(from_value=0, to_value=2 ** 31 - 1, step=1)]))
+        self._specs = declare_parameters(self, PLANT_NODE_PARAMETERS)
         declare_realtime_priority(self)
 
         path = self.get_parameter('params_file').value or str(default_params_path())
         self.params = load_params(path)
         self.mode = self.get_parameter('mode').value
-        if self.mode not in MODES:
-            raise ValueError(f'mode must be one of {MODES}, got {self.mode!r}')
-        variant = self.get_parameter('variant').value
-        if variant not in VARIANTS:
-            raise ValueError(f'variant must be one of {VARIANTS}, got {variant!r}')
         self.period_ns = int(round(self.params.timing.control_period * 1e9))
         self._step0 = int(self.get_parameter('start_step').value)
         self._withheld = None
@@ -199,17 +137,10 @@ class PlantNode(Node):
         return self._plant
 
     def _validate_parameters(self, parameters):
+        refused = rejection(self._specs, parameters)
+        if refused is not None:
+            return refused
         for p in parameters:
-            if p.name == 'variant' and p.value not in VARIANTS:
-                return SetParametersResult(
-                    successful=False, reason=f'variant must be one of {VARIANTS}')
-            if p.name in ('initial_z_cm', 'initial_pitch_deg', 'dynamic_pressure',
-                          'command_timeout', 'failsafe_timeout', 'republish_period',
-                          'command_reject_voltage'):
-                if p.type_ not in (p.Type.DOUBLE, p.Type.INTEGER) or \
-                        not math.isfinite(float(p.value)):
-                    return SetParametersResult(successful=False,
-                                               reason=f'{p.name} must be a finite number')
             if p.name == 'initial_z_cm' or p.name == 'initial_pitch_deg':
                 z0 = p.value if p.name == 'initial_z_cm' else self._cfg['initial_z_cm']
                 th = p.value if p.name == 'initial_pitch_deg' else self._cfg['initial_pitch_deg']
@@ -243,9 +174,7 @@ class PlantNode(Node):
     def _publish(self, s, clock_only_if_paused=False):
         clock = Clock()
         step = s.step + self._step0
-        sec, nsec = stamp_from_step(step, self.period_ns)
-        clock.clock.sec = sec
-        clock.clock.nanosec = nsec
+        stamp_from_ns(step * self.period_ns, clock.clock)
         if not clock_only_if_paused:
             self._withheld = None
         if clock_only_if_paused and self._paused_at(step):
@@ -382,9 +311,7 @@ class PlantNode(Node):
         if overdue and self._withheld is None and not self._limit_reached():
             # a loop node restarted mid-run waits for a step it never saw: offer it again
             s = self._plant.sample()
-            sec, nsec = stamp_from_step(s.step + self._step0, self.period_ns)
-            stamp = Clock().clock
-            stamp.sec, stamp.nanosec = sec, nsec
+            stamp = stamp_from_ns((s.step + self._step0) * self.period_ns, Clock().clock)
             self.meas_pub.publish(self._measurement(s, stamp))
 
     def _tick(self):
