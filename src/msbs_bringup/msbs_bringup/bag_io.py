@@ -16,6 +16,7 @@ from pathlib import Path
 import struct
 from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
+from msbs_ros_common.stamps import time_to_ns
 from rosbags.interfaces import (
     Qos,
     QosDurability,
@@ -267,8 +268,7 @@ def stamp_ns_from_cdr(data: bytes) -> int:
         fmt = '>iI'
     else:
         raise BagIoError(f'unknown CDR encapsulation 0x{kind:02x}')
-    sec, nanosec = struct.unpack_from(fmt, buf, 4)
-    return sec * 1_000_000_000 + nanosec
+    return time_to_ns(*struct.unpack_from(fmt, buf, 4))
 
 
 class BagRecorder:

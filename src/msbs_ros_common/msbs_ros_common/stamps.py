@@ -9,15 +9,21 @@ run do not depend on which node converted them). A stamp is anything with ``sec`
 No rclpy import.
 """
 
-__all__ = ['NS_PER_S', 'stamp_from_ns', 'stamp_from_seconds', 'stamp_to_ns', 'stamp_to_seconds']
+__all__ = ['NS_PER_S', 'stamp_from_ns', 'stamp_from_seconds', 'stamp_to_ns', 'stamp_to_seconds',
+           'time_to_ns']
 
 #: Nanoseconds per second.
 NS_PER_S = 1_000_000_000
 
 
+def time_to_ns(sec: int, nanosec: int) -> int:
+    """Return the fields of a Time (e.g. decoded from CDR bytes) as integer nanoseconds."""
+    return sec * NS_PER_S + nanosec
+
+
 def stamp_to_ns(stamp) -> int:
     """Return a stamp as integer nanoseconds."""
-    return stamp.sec * NS_PER_S + stamp.nanosec
+    return time_to_ns(stamp.sec, stamp.nanosec)
 
 
 def stamp_to_seconds(stamp) -> float:
