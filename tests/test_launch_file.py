@@ -76,10 +76,19 @@ def test_launch_file_is_installed_to_share_launch(install_base):
 
 
 def _declared_parameters(package, executable):
-    """Return the names the node's source declares (``declare_parameter('<name>', ...)``)."""
+    """
+    Return the names the node's source declares.
+
+    ``declare_parameter('<name>', ...)``, and every name of a table of
+    ``msbs_core.node_parameters`` it declares with ``declare_parameters(self, <TABLE>)``.
+    """
+    from msbs_core import node_parameters
     source = REPO / 'src' / package / package / f'{executable}.py'
     names = set()
     for node in ast.walk(ast.parse(source.read_text())):
+        if isinstance(node, ast.Call) and getattr(node.func, 'id', '') == 'declare_parameters':
+            table = getattr(node_parameters, node.args[1].id)
+            names.update(spec.name for spec in table)
         if isinstance(node, ast.Call) and getattr(node.func, 'attr', '') == 'declare_parameter':
             first = node.args[0]
             if isinstance(first, ast.Constant):

@@ -11,10 +11,10 @@ import synthetic_bag as syn  # noqa: E402
 
 from msbs_analysis.cdr_bulk import decode_columns, UnsupportedLayout  # noqa: E402
 from msbs_analysis.run import _series  # noqa: E402
+from msbs_core.control import STRATEGIES  # noqa: E402
 
 STORE = syn.typestore()
 RNG = np.random.default_rng(7)
-STRATEGIES = ('pid', 'geometric', 'feedback_decoupling')
 
 
 def _header(k, frame=''):
