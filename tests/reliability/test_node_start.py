@@ -9,6 +9,9 @@ import pytest
 @pytest.mark.parametrize('node, argument, named', [
     ('controller_node', 'pid.kp:=-1.0', 'pid.kp'),
     ('sensor_node', 'position_noise_std:=-1.0', 'position_noise_std'),
+    ('plant_node', 'mode:=bogus', 'mode'),
+    ('controller_node', 'strategy:=bogus', 'strategy'),
+    ('sensor_node', 'stuck_at.z_front.mode:=melted', 'stuck_at.z_front.mode'),
 ])
 def test_an_invalid_parameter_at_start_up_gives_one_fatal_line_and_exit_code_1(
         tmp_path, node, argument, named):
