@@ -11,7 +11,7 @@ Every node also declares ``realtime_priority`` (``msbs_ros_common.priority``).
 
 from .control import STRATEGIES
 from .control.controller import EstimatorSettings
-from .control.gains import ANTI_WINDUP_STRATEGIES, default_gains, PID_OUTPUTS
+from .control.gains import ANTI_WINDUP_STRATEGIES, default_gains, GAIN_BOUNDS, PID_OUTPUTS
 from .parameter_spec import ParameterSpec
 from .plant import VARIANTS
 from .sensor_params import SENSOR_NODE_PARAMETERS
@@ -92,7 +92,7 @@ def _gain_spec(key, value):
                              + ' | '.join(ANTI_WINDUP_STRATEGIES), choices=ANTI_WINDUP_STRATEGIES)
     return ParameterSpec(key, float(value),
                          f'{_GAIN_TEXT[group]}: {_GAIN_UNITS.get(name.split("_")[0], name)}',
-                         (0.0, 1e12))
+                         GAIN_BOUNDS)
 
 
 def _controller_specs():

@@ -60,3 +60,14 @@ def test_sensor_params_are_validated_against_the_sensor_node_bounds():
                 SensorParams(**{name: outside})
             assert raised.value.field == name
     assert bounded['latency_samples'] == (0, 100) and bounded['current_adc_bits'] == (0, 32)
+
+
+def test_the_gains_refuse_what_the_controller_node_ranges_refuse():
+    from msbs_core.control.gains import GainError, PidGains
+    spec = {s.name: s for s in CONTROLLER_NODE_PARAMETERS}['pid.kp']
+    low, high = spec.bounds
+    assert (low, high) == (0.0, 1e12)
+    PidGains(kp=high, ki=0.0, kd=0.0, n=800.0)
+    for outside in (-1e-9, high * (1 + 1e-12)):
+        with pytest.raises(GainError, match='pid.kp'):
+            PidGains(kp=outside, ki=0.0, kd=0.0, n=800.0)

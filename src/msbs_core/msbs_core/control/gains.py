@@ -15,6 +15,7 @@ import numpy as np
 
 __all__ = [
     'ANTI_WINDUP_STRATEGIES',
+    'GAIN_BOUNDS',
     'PID_OUTPUTS',
     'ControllerGains',
     'CurrentLoopGains',
@@ -35,8 +36,13 @@ ANTI_WINDUP_STRATEGIES = ('none', 'back_calculation', 'conditional_integration')
 PID_OUTPUTS = ('current', 'voltage')
 
 
+#: Closed range of every gain value [its unit]; the controller node's parameter ranges too
+#: (msbs_core.node_parameters). Some gains must be above the lower end (``positive``).
+GAIN_BOUNDS = (0.0, 1e12)
+
+
 class GainError(ValueError):
-    """A gain is non-finite, negative where that is meaningless, or otherwise invalid."""
+    """A gain is non-finite, out of :data:`GAIN_BOUNDS`, or otherwise invalid."""
 
 
 def _number(owner, name, value, *, positive=False):
@@ -45,10 +51,11 @@ def _number(owner, name, value, *, positive=False):
     value = float(value)
     if not math.isfinite(value):
         raise GainError(f'{owner}.{name} must be finite, got {value!r}')
-    if positive and value <= 0.0:
-        raise GainError(f'{owner}.{name} must be > 0, got {value!r}')
-    if value < 0.0:
-        raise GainError(f'{owner}.{name} must be >= 0, got {value!r}')
+    low, high = GAIN_BOUNDS
+    if positive and value <= low:
+        raise GainError(f'{owner}.{name} must be > {low!r}, got {value!r}')
+    if not low <= value <= high:
+        raise GainError(f'{owner}.{name} must be in [{low!r}, {high!r}], got {value!r}')
     return value
 
 
