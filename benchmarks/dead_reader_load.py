@@ -45,7 +45,7 @@ def _cpu(procs, names):
 
 def _profile_with_lease(seconds, directory):
     """Write a copy of the project's Fast DDS profile with another participant lease [s]."""
-    from msbs_core.environment import fastdds_profile_path
+    from msbs_ros_common.environment import fastdds_profile_path
     ns = 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'
     ElementTree.register_namespace('', ns)
     tree = ElementTree.parse(fastdds_profile_path())

@@ -3,7 +3,7 @@
 <package format="3">
   <name>msbs_ros_common</name>
   <version>0.1.0</version>
-  <description>ROS 2 glue shared by the msbs nodes: graph QoS and the node main() pattern.</description>
+  <description>ROS 2 glue shared by the msbs nodes: ROS environment defaults (domain, discovery, Fast DDS profile), graph QoS and the node main() pattern.</description>
   <maintainer email="msbs-maintainers@msbs-project.org">msbs maintainers</maintainer>
   <license>Apache-2.0</license>
 

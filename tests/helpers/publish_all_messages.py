@@ -14,7 +14,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from message_fill import fill  # noqa: E402
 import msbs_interfaces.msg as msgs  # noqa: E402
-from msbs_core.environment import apply_ros_defaults  # noqa: E402
+from msbs_ros_common.environment import apply_ros_defaults  # noqa: E402
 
 TYPES = ['Measurement', 'VoltageCommand', 'PlantTruth', 'ControllerStatus']
 

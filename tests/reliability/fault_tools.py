@@ -25,7 +25,7 @@ except ImportError as exc:  # pragma: no cover - environment without ROS
     raise pytest.skip.Exception(f'rclpy cannot be imported: {exc}', allow_module_level=True)
 
 from msbs_bringup.processes import NodeProcess, start_node, wait_for  # noqa: E402
-from msbs_core.environment import apply_ros_defaults  # noqa: E402
+from msbs_ros_common.environment import apply_ros_defaults  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -19,7 +19,7 @@ import math
 import signal
 import time
 
-from msbs_core.environment import PUBLISHER_DEPTH
+from msbs_ros_common.environment import PUBLISHER_DEPTH
 from msbs_core.params import default_params_path
 from msbs_interfaces.msg import ControllerStatus, Measurement, PlantTruth, VoltageCommand
 from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS

@@ -140,7 +140,7 @@ def _bag_steps(path, topic):
 def test_a_killed_nodes_subscription_is_dropped_within_the_participant_lease(graph, probe):
     # Fast DDS keeps a SIGKILLed reader matched until its participant lease expires, and the
     # reliable writers hold unacknowledged messages for it meanwhile (R4): the project's profile
-    # (msbs_core/config/fastdds_profile.xml) sets 5 s instead of Fast DDS's 20 s
+    # (msbs_ros_common/config/fastdds_profile.xml) sets 5 s instead of Fast DDS's 20 s
     publisher = probe.publisher(Measurement, 'msbs/plant/measurement', PUBLISHER_QOS)
     graph.start('sensor_node', IDEAL_SENSOR)
     probe.wait_for_subscribers(publisher, 1, timeout=30.0)

@@ -2,7 +2,7 @@
 Recorder signals (SIGINT, SIGTERM: complete bag; SIGKILL: what is recoverable) and exposure.
 
 Exposure: every way the project starts ROS confines discovery to this host by default and takes
-a configurable domain id (msbs_core.environment, processes.ros_environment, scripts/env.sh, every
+a configurable domain id (msbs_ros_common.environment, processes.ros_environment, scripts/env.sh, every
 node main through run_node, every test/benchmark file that starts ROS).
 """
 
@@ -16,7 +16,7 @@ import xml.etree.ElementTree as ElementTree
 
 from mcap.stream_reader import StreamReader
 from msbs_bringup.processes import ros_environment
-from msbs_core.environment import apply_ros_defaults, describe_ros_environment, fastdds_profile_path
+from msbs_ros_common.environment import apply_ros_defaults, describe_ros_environment, fastdds_profile_path
 from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
 from msbs_ros_common.qos import PUBLISHER_QOS
 import pytest

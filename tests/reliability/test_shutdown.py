@@ -43,7 +43,7 @@ from rosgraph_msgs.msg import Clock  # noqa: I100
 KINDS = ('SIGINT', 'SIGTERM', 'double SIGINT')
 NODES = tuple(EXECUTABLES)
 LOOP_SERIES = ('truth', 'plant_measurement', 'measurement', 'command', 'status')
-#: Participant announcement period of msbs_core/config/fastdds_profile.xml [s].
+#: Participant announcement period of msbs_ros_common/config/fastdds_profile.xml [s].
 ANNOUNCEMENT_PERIOD = 3.0
 RECORDED = ('/clock', '/msbs/plant/truth', '/msbs/plant/measurement', '/msbs/sensor/measurement',
             '/msbs/controller/command', '/msbs/controller/status')

@@ -29,7 +29,7 @@ from msbs_analysis.run import load_run
 from msbs_bringup.domain import DomainInUseError
 from msbs_bringup.run_scenarios import resolve_domain, run_scenario
 from msbs_bringup.scenario import default_scenarios_path, load_scenarios
-from msbs_core.environment import apply_ros_defaults
+from msbs_ros_common.environment import apply_ros_defaults
 from msbs_core.params import default_params_path, load_params
 
 __all__ = ['main']

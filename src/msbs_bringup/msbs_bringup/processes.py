@@ -18,7 +18,7 @@ import tempfile
 import time
 from typing import Mapping, Optional, Sequence
 
-from msbs_core.environment import apply_ros_defaults
+from msbs_ros_common.environment import apply_ros_defaults
 import yaml
 
 __all__ = [
@@ -81,9 +81,9 @@ def ros_environment(domain_id: Optional[int] = None,
     Return an environment for a ROS 2 process of the project.
 
     A copy of ``base`` (default ``os.environ``) completed by
-    :func:`msbs_core.environment.apply_ros_defaults`: discovery confined to this host unless the
-    caller set a range; ``domain_id`` sets the domain (else the caller's ``ROS_DOMAIN_ID``, 0
-    when unset).
+    :func:`msbs_ros_common.environment.apply_ros_defaults`: discovery confined to this host
+    unless the caller set a range; ``domain_id`` sets the domain (else the caller's
+    ``ROS_DOMAIN_ID``, 0 when unset).
     """
     env = apply_ros_defaults(dict(os.environ if base is None else base), domain_id)
     env.setdefault('PYTHONUNBUFFERED', '1')

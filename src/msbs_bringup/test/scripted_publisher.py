@@ -15,7 +15,7 @@ from builtin_interfaces.msg import Time
 from msbs_interfaces.msg import ControllerStatus, Measurement, PlantTruth, VoltageCommand
 from msbs_ros_common.qos import PUBLISHER_QOS
 from rcl_interfaces.msg import Parameter, ParameterEvent, ParameterType, ParameterValue
-from msbs_core.environment import apply_ros_defaults  # noqa: I100
+from msbs_ros_common.environment import apply_ros_defaults  # noqa: I100
 import rclpy
 from rclpy.qos import qos_profile_parameter_events
 from rosgraph_msgs.msg import Clock

@@ -3,7 +3,7 @@
 import time
 from typing import Callable, Optional, Sequence, Tuple, Type
 
-from msbs_core.environment import apply_ros_defaults, describe_ros_environment
+from msbs_ros_common.environment import apply_ros_defaults, describe_ros_environment
 from msbs_ros_common.loop import spin_loop
 from msbs_ros_common.priority import apply_realtime_priority
 from msbs_ros_common.shutdown import process_stop_request, StopRequest
@@ -79,7 +79,7 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
     signal or by ``stop_on``.
 
     Discovery is confined to this host unless the environment says otherwise
-    (:func:`msbs_core.environment.apply_ros_defaults`); the domain is the caller's
+    (:func:`msbs_ros_common.environment.apply_ros_defaults`); the domain is the caller's
     ``ROS_DOMAIN_ID`` (0 when unset), as for any ROS 2 node. One log line at start-up names
     both. A node that declares ``realtime_priority`` (:mod:`msbs_ros_common.priority`) gets it
     applied to its process before it is served.

@@ -7,7 +7,7 @@ boundary a moment late, or falling behind under load, still gets every message. 
 subscriptions are reliable and volatile (they must not act on history) with ``LOOP_DEPTH``.
 """
 
-from msbs_core.environment import LOOP_DEPTH, PUBLISHER_DEPTH
+from msbs_ros_common.environment import LOOP_DEPTH, PUBLISHER_DEPTH
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 __all__ = ['LOOP_QOS', 'PUBLISHER_QOS', 'RECORDER_QOS']

@@ -4,7 +4,7 @@ import os
 import threading
 import time
 
-from msbs_core.environment import apply_ros_defaults
+from msbs_ros_common.environment import apply_ros_defaults
 import numpy as np
 import pytest
 import rclpy

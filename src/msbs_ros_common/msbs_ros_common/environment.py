@@ -41,8 +41,9 @@ FASTDDS_PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_
 
 
 def fastdds_profile_path() -> Path:
-    """Return the path of the package data file ``msbs_core/config/fastdds_profile.xml``."""
-    return Path(str(importlib.resources.files('msbs_core') / 'config' / 'fastdds_profile.xml'))
+    """Return the path of the package data file ``msbs_ros_common/config/fastdds_profile.xml``."""
+    package = importlib.resources.files('msbs_ros_common')
+    return Path(str(package / 'config' / 'fastdds_profile.xml'))
 
 
 def apply_ros_defaults(env: Optional[MutableMapping[str, str]] = None,

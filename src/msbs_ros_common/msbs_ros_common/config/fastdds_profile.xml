@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  Fast DDS default participant profile of every msbs process (msbs_core.environment; set through
+  Fast DDS default participant profile of every msbs process (msbs_ros_common.environment; set through
   FASTRTPS_DEFAULT_PROFILES_FILE unless the caller's environment names a profile file already).
 
   Participant lease 5 s (Fast DDS default: 20 s), announced every 3 s (the default). A node
