@@ -60,8 +60,8 @@ def table_rows(results):
         g, f = r['graph'], r['floor']
         add('a lockstep', f'graph wall per step ({g["duration"]:.0f} s, recording)',
             g['wall_per_step_s'], 'ms')
-        add('a lockstep', 'graph real-time factor', g['real_time_factor'], '-', '>= 1.0',
-            g['real_time_factor'] >= 1.0)
+        add('a lockstep', 'graph real-time factor', g['real_time_factor'], '-', '>= 2.0',
+            g['real_time_factor'] >= 2.0)
         b = r['graph_without_recorder']
         add('a lockstep', 'graph wall per step without recorder', b['wall_per_step_s'], 'ms')
         add('a lockstep', 'graph real-time factor without recorder', b['real_time_factor'],
@@ -93,6 +93,13 @@ def table_rows(results):
                 r['ratio_to_lean_floor'], '-')
             add('a lockstep', 'ratio graph with recorder / lean floor with tap',
                 r['ratio_to_lean_floor_with_tap'], '-')
+        if 'composed_floor_with_tap' in r:
+            c = r['composed_floor_with_tap']
+            add('a lockstep', 'composed relay floor with recording tap, wall per step',
+                c['wall_per_step_s'], 'ms')
+            add('a lockstep', 'ratio graph with recorder / composed floor with tap',
+                r['ratio_to_composed_floor_with_tap'], '-', '<= 1.5',
+                r['ratio_to_composed_floor_with_tap'] <= 1.5)
         for role, c in sorted(g['cpu_fraction'].items()):
             add('a lockstep', f'CPU {role} (fraction of one core; CPU per step)',
                 f'{c:.2f} ({c * g["wall_per_step_s"] * 1e3:.3f} ms)', '-')
@@ -193,6 +200,11 @@ def _realtime_rows(add, r, label):
     if r.get('realtime_priority'):
         add(label, 'realtime_priority of the loop nodes',
             r['realtime_priority'], '-')
+    if r.get('recorded'):
+        add(label, 'recorder running', 'yes', '-')
+    if r.get('switch_pid_to_geometric_at_s') is not None:
+        add(label, 'live switch pid -> geometric at (wall, into the run)',
+            r['switch_pid_to_geometric_at_s'], 's')
     period = r.get('control_period', 5e-4)
     add(label, f'plant tick rate ({r["duration"]:.0f} s wall)', r['tick_rate_hz'], 'Hz',
         f'{1.0 / period:.0f}')

@@ -1,13 +1,14 @@
 """
-Where the loop nodes spend their time: py-spy on each node of a lockstep run with recording.
+Where the loop nodes spend their time: py-spy on each process of a lockstep run with recording.
 
 Run from the repository root (py-spy is in the virtualenv's bin):
 
     source scripts/env.sh && python benchmarks/profile_nodes.py [--seconds 6] [--rate 400]
 
-Starts the graph of ``run_all``'s lockstep section, lets it run 0.5 s simulated, records each
-of plant, sensor, controller and recorder with ``py-spy record -f raw`` for ``--seconds`` and
-prints, per node, the functions with the largest share of the samples (inclusive, then own).
+Starts the graph of ``run_all``'s lockstep section (the composed ``graph`` process and the
+recorder; ``--separate``: plant, sensor, controller and recorder), lets it run 0.5 s simulated,
+records each process with ``py-spy record -f raw`` for ``--seconds`` and prints, per process,
+the functions with the largest share of the samples (inclusive, then own).
 """
 
 import argparse
@@ -22,8 +23,6 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import run_all  # noqa: E402
-
-ROLES = ('plant', 'sensor', 'controller', 'recorder')
 
 
 def summarise(path: Path, top: int):
@@ -52,7 +51,10 @@ def main(argv=None) -> int:
     parser.add_argument('--top', type=int, default=15, help='rows per table')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS domain (default: MSBS_ROS_DOMAIN_ID, else a free private one)')
+    parser.add_argument('--separate', action='store_true',
+                        help='plant, sensor and controller as three processes')
     args = parser.parse_args(argv)
+    run_all.Graph.composed = not args.separate
     from msbs_bringup.domain import choose_domain, requested_domain
     args.domain_id = choose_domain(requested_domain(args.domain_id))
     print(f'ROS domain {args.domain_id}', file=sys.stderr, flush=True)
@@ -67,17 +69,18 @@ def main(argv=None) -> int:
         graph.start_graph(mode='lockstep', record=True, max_steps=1_000_000)
         graph.runner.wait_clock(int(0.5e9), 120.0, graph.procs.values())
         pids = graph.pids()
+        roles = sorted(pids)
         spies = [subprocess.Popen([spy, 'record', '--pid', str(pids[role]), '-d',
                                    str(args.seconds), '-r', str(args.rate), '-f', 'raw',
                                    '-o', str(out / f'{role}.txt'), '--nonblocking'],
                                   env=env, stdout=subprocess.DEVNULL,
                                   stderr=subprocess.DEVNULL)
-                 for role in ROLES]
+                 for role in roles]
         for process in spies:
             process.wait()
     finally:
         graph.close()
-    for role in ROLES:
+    for role in roles:
         total, inclusive, own = summarise(out / f'{role}.txt', args.top)
         print(f'\n## {role} ({total} samples)\n\ninclusive:')
         for pct, name in inclusive:

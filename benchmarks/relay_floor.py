@@ -1,21 +1,22 @@
 """
-The DDS floor of the lockstep loop: a bare rclpy relay plant -> sensor -> controller -> plant.
+The floor of the lockstep loop: bare rclpy relays plant -> sensor -> controller -> plant.
 
-Three processes exchange the graph's own messages with the graph's QoS (reliable, keep-last 100)
-and do no work in their callbacks: the "plant" publishes /clock, PlantTruth and Measurement of
-step k and, on the VoltageCommand of step k, publishes step k+1; the "sensor" republishes the
-Measurement; the "controller" answers with a VoltageCommand and a ControllerStatus. The wall time
-per step of this loop is the floor the real graph is compared with (benchmarks/run_all.py).
+The relays exchange the graph's own messages with the graph's QoS and do no work in their
+callbacks: the "plant" publishes /clock, PlantTruth and Measurement of step k and, on the
+VoltageCommand of step k, publishes step k+1; the "sensor" republishes the Measurement; the
+"controller" answers with a VoltageCommand and a ControllerStatus. The wall time per step of
+this loop is the floor the real graph is compared with (benchmarks/run_all.py).
 
-With ``--lean`` the two relays take their input with ``msbs_ros_common.loop.spin_loop`` (the
-nodes' own lean wait loop) instead of ``rclpy.spin``: the floor of the transport the graph
-nodes use. With ``--with-tap`` a fourth process subscribes to the six topics of a step with
-the recorder's QoS and takes them off its subscriptions every 10 ms as the recorder does,
-writing nothing: the floor of a recorded loop, i.e. what the extra reader of every topic costs
-the relays. The plant end publishes the measurement of a step first, as the plant node does.
+Three arrangements: by default three processes served by ``rclpy.spin``; ``--lean``: the same
+three processes served by ``msbs_ros_common.loop.spin_loop`` (the events executor the nodes
+use); ``--composed``: the three relay nodes in one process, one thread, one ``spin_loop``: the
+floor of the composed ``graph`` executable. With ``--with-tap`` another process subscribes to
+the six topics of a step with the recorder's QoS and takes every message as the recorder does
+(its events executor), writing nothing: what the extra reader of every topic costs the relays.
+The plant end publishes the measurement of a step first, as the plant node does.
 
     python benchmarks/relay_floor.py --steps 5000          # prints the figures
-    python benchmarks/relay_floor.py --steps 5000 --with-tap
+    python benchmarks/relay_floor.py --steps 5000 --composed --with-tap
     python benchmarks/relay_floor.py --role sensor          # one relay process (internal)
 """
 
@@ -42,40 +43,35 @@ def _qos(kind='pub'):
     return PUBLISHER_QOS if kind == 'pub' else LOOP_QOS
 
 
-def run_relay(role, lean=False):
-    """Run one relay process (sensor or controller) until SIGINT; ``lean``: spin_loop."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
+def _relay(role, node):
+    """Give ``node`` the publishers and the subscription of the sensor or controller relay."""
     from msbs_interfaces.msg import ControllerStatus, Measurement, VoltageCommand
-    rclpy.init()
-    node = rclpy.create_node(f'relay_{role}')
-    inputs = []
-
-    def subscribe(msg_type, topic, callback, qos):
-        if lean:
-            from msbs_ros_common.loop import LoopInput
-            inputs.append(LoopInput(node, msg_type, topic, callback, qos))
-        else:
-            node.create_subscription(msg_type, topic, callback, qos)
     if role == 'sensor':
         pub = node.create_publisher(Measurement, 'msbs/sensor/measurement', _qos())
-        subscribe(Measurement, 'msbs/plant/measurement', pub.publish, _qos('sub'))
-    else:
-        cmd_pub = node.create_publisher(VoltageCommand, 'msbs/controller/command', _qos())
-        status_pub = node.create_publisher(ControllerStatus, 'msbs/controller/status', _qos())
-        status = ControllerStatus(strategy='pid', error_names=['e_front', 'e_rear'],
-                                  errors=[0.0, 0.0], error_units=['m', 'm'])
+        node.create_subscription(Measurement, 'msbs/plant/measurement', pub.publish,
+                                 _qos('sub'))
+        return
+    cmd_pub = node.create_publisher(VoltageCommand, 'msbs/controller/command', _qos())
+    status_pub = node.create_publisher(ControllerStatus, 'msbs/controller/status', _qos())
+    status = ControllerStatus(strategy='pid', error_names=['e_front', 'e_rear'],
+                              errors=[0.0, 0.0], error_units=['m', 'm'])
 
-        def answer(msg):
-            cmd_pub.publish(VoltageCommand(header=msg.header, step=msg.step))
-            status.header = msg.header
-            status.step = msg.step
-            status_pub.publish(status)
-        subscribe(Measurement, 'msbs/sensor/measurement', answer, _qos('sub'))
+    def answer(msg):
+        cmd_pub.publish(VoltageCommand(header=msg.header, step=msg.step))
+        status.header = msg.header
+        status.step = msg.step
+        status_pub.publish(status)
+    node.create_subscription(Measurement, 'msbs/sensor/measurement', answer, _qos('sub'))
+
+
+def _serve(node, lean):
+    """Serve ``node`` until SIGINT: ``spin_loop`` (lean) or ``rclpy.spin``."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
     try:
-        if inputs:
+        if lean:
             from msbs_ros_common.loop import spin_loop
-            spin_loop(node, inputs)
+            spin_loop([node])
         else:
             rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -85,72 +81,60 @@ def run_relay(role, lean=False):
         rclpy.try_shutdown()
 
 
+def run_relay(role, lean=False):
+    """Run one relay process (sensor or controller) until SIGINT; ``lean``: spin_loop."""
+    import rclpy
+    rclpy.init()
+    node = rclpy.create_node(f'relay_{role}')
+    _relay(role, node)
+    _serve(node, lean)
+
+
 def run_tap():
-    """Take the six topics off executor-less subscriptions every 10 ms, as the recorder does."""
+    """Take every message of the six topics, raw, with the recorder's QoS and executor."""
     import importlib
     import rclpy
-    from rclpy.executors import ExternalShutdownException
-    from msbs_ros_common.loop import LoopInput
     from msbs_ros_common.qos import RECORDER_QOS
     rclpy.init()
     node = rclpy.create_node('relay_tap')
-    taps = []
     for topic, module, name in TAP_TOPICS:
-        taps.append(LoopInput(node, getattr(importlib.import_module(module), name), topic,
-                              lambda _data: None, RECORDER_QOS, raw=True,
-                              host=taps[0].host if taps else None))
-
-    def drain():
-        for tap in taps:
-            tap.drain()
-    node.create_timer(0.01, drain)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        for tap in taps:
-            tap.destroy()
-        node.destroy_node()
-        rclpy.try_shutdown()
+        node.create_subscription(getattr(importlib.import_module(module), name), topic,
+                                 lambda _data: None, RECORDER_QOS, raw=True)
+    _serve(node, lean=True)
 
 
 class _FloorDone(Exception):
-    """Ends the lean plant end's spin_loop."""
+    """Ends the plant end's spin_loop."""
 
 
-def _spin_lean(node, command_input, state, total, deadline, publish):
-    """Serve the plant end with spin_loop until ``total`` steps or the deadline."""
+def _spin_lean(nodes, state, total, deadline, publish):
+    """Serve the plant end (and composed relays) with spin_loop until ``total`` or deadline."""
     from msbs_ros_common.loop import LoopTick, spin_loop
-
-    answer = command_input.callback
-
-    def on_command(msg):
-        answer(msg)
-        if state['k'] > total:
-            raise _FloorDone
 
     def every_half_second():
         if time.monotonic() > deadline:
             raise _FloorDone
         if state['k'] == 0:
             publish(0)
-    command_input.callback = on_command
     try:
-        spin_loop(node, [command_input], tick=LoopTick(0.5, every_half_second))
+        spin_loop(nodes, tick=LoopTick(0.5, every_half_second),
+                  should_stop=lambda: state['k'] > total)
     except _FloorDone:
         pass
 
 
 def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 0.5e-3,
-                  with_tap: bool = False, lean: bool = False):
+                  with_tap: bool = False, lean: bool = False, composed: bool = False):
     """
     Run the relay loop for ``steps`` steps; return wall seconds per step and percentiles.
 
-    The plant end runs in this process; sensor and controller relays in their own processes;
-    with ``with_tap``, a bare recording tap (:func:`run_tap`) in a fourth; with ``lean`` the
-    relays and this plant end take their input through ``msbs_ros_common.loop``.
+    The plant end runs in this process; sensor and controller relays in their own processes,
+    or with ``composed`` as two more nodes of this process served by the same ``spin_loop``;
+    with ``with_tap``, a bare recording tap (:func:`run_tap`) in a process of its own; with
+    ``lean`` (implied by ``composed``) the relays and this plant end are served by
+    ``msbs_ros_common.loop.spin_loop``.
     """
+    lean = lean or composed
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
@@ -158,7 +142,7 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
                ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
                                                             'LOCALHOST'))
-    roles = ROLES + (('tap',) if with_tap else ())
+    roles = (() if composed else ROLES) + (('tap',) if with_tap else ())
     procs = [subprocess.Popen([sys.executable, __file__, '--role', role]
                               + (['--lean'] if lean and role != 'tap' else []), env=env,
                               start_new_session=True) for role in roles]
@@ -192,20 +176,17 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
         state['k'] += 1
         if state['k'] <= total:
             publish(state['k'])
-    command_input = None
-    if lean:
-        from msbs_ros_common.loop import LoopInput
-        command_input = LoopInput(node, VoltageCommand, 'msbs/controller/command', on_command,
-                                  _qos('sub'))
-    else:
-        node.create_subscription(VoltageCommand, 'msbs/controller/command', on_command,
-                                 _qos('sub'))
+    command_sub = node.create_subscription(VoltageCommand, 'msbs/controller/command',
+                                           on_command, _qos('sub'))
+    relays = []
+    if composed:
+        for role in ROLES:
+            relays.append(rclpy.create_node(f'relay_{role}', context=context))
+            _relay(role, relays[-1])
     try:
         deadline = time.monotonic() + 30.0
         while (meas_pub.get_subscription_count() < (2 if with_tap else 1) or
-               node.count_publishers('msbs/controller/command') < 1 or
-               (command_input is not None and
-                command_input.subscription.get_publisher_count() < 1)):
+               command_sub.get_publisher_count() < 1):
             executor.spin_once(timeout_sec=0.05)
             if time.monotonic() > deadline:
                 raise RuntimeError('relay processes did not come up')
@@ -213,8 +194,9 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
         publish(0)
         deadline = time.monotonic() + 60.0 + steps * 0.01
         last_publish = time.monotonic()
-        if command_input is not None:
-            _spin_lean(node, command_input, state, total, deadline, publish)
+        if lean:
+            executor.remove_node(node)
+            _spin_lean([node] + relays, state, total, deadline, publish)
         while state['k'] <= total and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
             if state['k'] == 0 and time.monotonic() - last_publish > 0.5:
@@ -228,8 +210,8 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
             except (ProcessLookupError, subprocess.TimeoutExpired):
                 os.killpg(proc.pid, signal.SIGKILL)
         executor.shutdown()
-        if command_input is not None:
-            command_input.destroy()
+        for relay in relays:
+            relay.destroy_node()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
     times = state['times'][warmup:]
@@ -253,6 +235,8 @@ def main(argv=None):
     parser.add_argument('--role', choices=ROLES + ('tap',))
     parser.add_argument('--lean', action='store_true',
                         help='relays take their input with msbs_ros_common.loop.spin_loop')
+    parser.add_argument('--composed', action='store_true',
+                        help='the three relays in this process, one thread (as the graph)')
     parser.add_argument('--with-tap', action='store_true',
                         help='add a bare recording tap on the six topics')
     parser.add_argument('--steps', type=int, default=4000)
@@ -269,7 +253,8 @@ def main(argv=None):
     args.domain_id = choose_domain(requested_domain(args.domain_id))
     print(f'ROS domain {args.domain_id}', file=sys.stderr, flush=True)
     print(json.dumps(measure_floor(args.steps, domain_id=args.domain_id,
-                                   with_tap=args.with_tap, lean=args.lean), indent=2))
+                                   with_tap=args.with_tap, lean=args.lean,
+                                   composed=args.composed), indent=2))
     return 0
 
 

@@ -16,22 +16,26 @@ the short table.
 Sections (``--only``):
 
 ``lockstep``
-    The graph in lockstep at 2 kHz: plant, sensor, controller and recorder as separate
-    processes started from their installed executables. Wall time per control step and
-    real-time factor from the progress of ``/clock`` between two instants after start-up, CPU
-    per node from ``/proc/<pid>/stat`` (utime + stime), and in the same run the DDS floor of
-    ``benchmarks/relay_floor.py`` and the ratio to it. The recorded run is repeated with the loop
+    The graph in lockstep at 2 kHz: plant, sensor and controller in the one process of the
+    composed ``graph`` executable (``--separate``: three processes), the recorder in another,
+    all started from their installed executables. Wall time per control step and real-time
+    factor from the progress of ``/clock`` between two instants after start-up, CPU per process
+    from ``/proc/<pid>/stat`` (utime + stime), and in the same run the floors of
+    ``benchmarks/relay_floor.py`` (three processes; composed, with a recording tap) and the
+    ratios to them. The recorded run is repeated with the loop
     nodes under SCHED_FIFO (``--realtime-priority``, recorder 10 below).
 ``realtime``
     The graph with the plant in ``mode: realtime`` (a 2 kHz wall-clock timer): the plant's
     ``commands_missed`` (``command_timeout`` set to one period), its late ticks, and the command
     latency the plant measures (PlantTruth.command_latency: publishing the measurement of step k
     to receiving the controller's command of step k), one sample per command step seen in the
-    truth samples a probe in this process receives. Three runs: 2 kHz under normal scheduling,
-    2 kHz with the loop nodes under SCHED_FIFO (``realtime_priority``, ``--realtime-priority``,
-    default 20; the probe stays under normal scheduling), and 1 kHz under SCHED_FIFO with
-    ``estimator.latency_steps`` 2 (the rate at which this machine holds the model,
-    docs/reliability.md R1). The runs with priority are skipped where SCHED_FIFO is refused.
+    truth samples a probe in this process receives, and whether the model touched a stop. Three
+    runs: 2 kHz with the recorder under normal scheduling, the same with the loop nodes under
+    SCHED_FIFO (``realtime_priority``, ``--realtime-priority``, default 20; the probe stays
+    under normal scheduling), both starting with ``pid`` and switched live to ``geometric``
+    after a sixth of the run, and 1 kHz under SCHED_FIFO with ``estimator.latency_steps`` 2,
+    geometric, without recorder. The runs with priority are skipped where SCHED_FIFO is
+    refused.
 ``offline``
     The ROS-free core: real-time factor of one ``simulate`` run with the compiled loop
     (``engine='compiled'``, msbs_core.fast_loop) and with the Python loop over the same
@@ -83,7 +87,7 @@ MODES = {
     'quick': dict(lockstep=3.0, floor_steps=3000, realtime=5.0, offline_run=0.5,
                   batch_runs=4, batch_duration=0.25, pyctrl=0.2, analysis_bag=None,
                   memory=10.0),
-    'full': dict(lockstep=10.0, floor_steps=10000, realtime=30.0, offline_run=2.0,
+    'full': dict(lockstep=10.0, floor_steps=10000, realtime=60.0, offline_run=2.0,
                  batch_runs=200, batch_duration=1.0, pyctrl=1.0, analysis_bag=60.0,
                  memory=600.0),
 }
@@ -123,6 +127,10 @@ class Graph:
         'recorder': ('msbs_bringup', 'recorder_node'),
     }
 
+    #: Plant, sensor and controller in the one process of the composed ``graph`` executable
+    #: (``--separate``: False, three processes).
+    composed = True
+
     def __init__(self, *, domain_id: int, out_dir: Path, name: str,
                  control_period: float | None = None):
         """Start the /clock-watching runner client of domain ``domain_id``."""
@@ -161,6 +169,8 @@ class Graph:
                     recorder_extra=None):
         """Start recorder (optional), sensor, controller, then the plant (+ loop_extra each)."""
         loop_extra = dict(loop_extra or {})
+        if record:            # nothing published before the recorder reads every topic
+            loop_extra['wait_for_reader'] = '/recorder_node'
         if record:
             plan = [{'label': strategy, 'strategy': strategy, 'reset': False, 'start': 0.0,
                      'duration': max_steps * self.dt}]
@@ -169,17 +179,23 @@ class Graph:
                                     'output_dir': str(self.bag), 'segments': json.dumps(plan),
                                     **(recorder_extra or {})})
             self.runner.wait_for_service('recorder_node', 60.0)
-        self.start('sensor', {'seed': 1, 'control_period': self.dt, 'sample_period': self.dt,
-                              **loop_extra})
-        self.start('controller', {'strategy': strategy, 'use_sim_time': True,
-                                  'params_file': self.params_file, **loop_extra,
-                                  **(controller_extra or {})})
-        self.runner.wait_for_service('sensor_node', 60.0)
-        self.runner.wait_for_service('controller_node', 60.0)
+        sensor = {'seed': 1, 'control_period': self.dt, 'sample_period': self.dt, **loop_extra}
+        controller = {'strategy': strategy, 'use_sim_time': True,
+                      'params_file': self.params_file, **loop_extra, **(controller_extra or {})}
         plant = {'params_file': self.params_file, 'mode': mode, 'variant': 'nonlinear',
                  'initial_pitch_deg': 0.57, 'max_steps': int(max_steps)}
         plant.update(plant_extra or {})
         plant.update(loop_extra)
+        if self.composed:
+            from msbs_bringup.processes import start_graph
+            self.procs['graph'] = start_graph(
+                {'sensor_node': sensor, 'controller_node': controller, 'plant_node': plant},
+                env=self.env, log_dir=self.log_dir / 'graph')
+            return
+        self.start('sensor', sensor)
+        self.start('controller', controller)
+        self.runner.wait_for_service('sensor_node', 60.0)
+        self.runner.wait_for_service('controller_node', 60.0)
         self.start('plant', plant)
 
     def pids(self):
@@ -211,7 +227,7 @@ class Graph:
     def close(self):
         """Stop every node (recorder last, so it closes the bag) and the runner."""
         try:
-            for role in ('plant', 'controller', 'sensor'):
+            for role in ('graph', 'plant', 'controller', 'sensor'):
                 if role in self.procs:
                     self.procs.pop(role).stop()
             if 'recorder' in self.procs:
@@ -326,8 +342,13 @@ def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 0):
     lean = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, lean=True)
     lean_tap = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, lean=True,
                              with_tap=True)
+    composed_tap = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, composed=True,
+                                 with_tap=True)
     return dict(graph=run, graph_without_recorder=bare, graph_fifo=fifo, floor=floor,
                 lean_floor=lean, lean_floor_with_tap=lean_tap,
+                composed_floor_with_tap=composed_tap,
+                ratio_to_composed_floor_with_tap=run['wall_per_step_s']
+                / composed_tap['wall_per_step_s'],
                 ratio_to_floor_fifo=None if fifo is None else
                 fifo['wall_per_step_s'] / floor['wall_per_step_s'],
                 ratio_to_lean_floor=bare['wall_per_step_s'] / lean['wall_per_step_s'],
@@ -341,19 +362,23 @@ def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 0):
 
 
 def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
-                   control_period: float | None = None, latency_steps: int | None = None):
+                   control_period: float | None = None, latency_steps: int | None = None,
+                   record: bool = False, switch_at: float | None = None):
     """
     Section b: realtime plant; commands_missed, late ticks and the plant's command latency.
 
     With ``priority`` > 0 (granted: :func:`_granted`) the loop nodes run under SCHED_FIFO at
-    ``priority``. The probe stays under normal scheduling and takes PlantTruth best effort: it may
-    see only part of the samples, but every figure but the CPU comes from the plant itself.
+    ``priority``. ``record``: with the recorder (its bag is deleted after). ``switch_at``: the
+    controller starts with ``pid`` and is switched live to ``geometric`` (``ros2 param set``'s
+    SetParameters) this many seconds into the measured window. The probe stays under normal
+    scheduling and takes PlantTruth best effort: it may see only part of the samples, but every
+    figure but the CPU comes from the plant itself.
     """
     from msbs_interfaces.msg import PlantTruth
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     load = load_average()
     name = 'bench_realtime' + (f'_fifo{priority}' if priority else '') + (
-        f'_{control_period * 1e3:g}ms' if control_period else '')
+        f'_{control_period * 1e3:g}ms' if control_period else '') + ('_rec' if record else '')
     graph = Graph(domain_id=domain_base + 2, out_dir=out_dir, name=name,
                   control_period=control_period)
     truth = {}
@@ -374,7 +399,8 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
         reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=100))
     duration = cfg['realtime']
     try:
-        graph.start_graph(mode='realtime', record=False, max_steps=0,
+        graph.start_graph(mode='realtime', record=record, max_steps=0,
+                          strategy='geometric' if switch_at is None else 'pid',
                           plant_extra={'command_timeout': graph.dt},
                           loop_extra={'realtime_priority': int(priority)},
                           controller_extra=None if latency_steps is None else {
@@ -390,14 +416,21 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
         first_truth = truth.get('last')
         truth['measuring'] = True
         t_start = time.perf_counter()
+        switched = None
         while time.perf_counter() - t_start < duration:
             graph.check_alive()
+            if switch_at is not None and switched is None \
+                    and time.perf_counter() - t_start >= switch_at:
+                graph.runner.set_parameters('controller_node', {'strategy': 'geometric'})
+                switched = time.perf_counter() - t_start
             time.sleep(0.05)
         truth['measuring'] = False
         end = graph.snapshot()
         last_truth = truth.get('last')
     finally:
         graph.close()
+        if record:
+            shutil.rmtree(graph.bag, ignore_errors=True)
     lat = np.array(list(latency.values()))
     if not lat.size:
         raise RuntimeError('realtime graph: no command latency in the truth samples')
@@ -417,7 +450,8 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
         control_period=graph.dt, latency_steps=latency_steps,
         truth_samples=held['samples'],
         contact_fraction=held['contact'] / max(held['samples'], 1),
-        max_abs_end_height=held['max_abs_z'])
+        max_abs_end_height=held['max_abs_z'], recorded=record,
+        switch_pid_to_geometric_at_s=switched)
 
 
 def _continuous_loop(params):
@@ -668,10 +702,14 @@ def main(argv=None) -> int:
                         help='SCHED_FIFO priority of the loop nodes in the lockstep run with '
                              'priority and the realtime runs with priority (0: skip them)')
     parser.add_argument('--keep-bags', action='store_true')
+    parser.add_argument('--separate', action='store_true',
+                        help='plant, sensor and controller as three processes (default: the '
+                             'composed graph executable, one process)')
     parser.add_argument('--memory-seconds', type=float, default=None,
                         help='simulated length of the memory run (default: 10 quick, 600 full)')
     args = parser.parse_args(argv)
     mode = 'quick' if args.quick else 'full'
+    Graph.composed = not args.separate
     cfg = dict(MODES[mode])
     if args.memory_seconds:
         cfg['memory'] = float(args.memory_seconds)
@@ -680,7 +718,7 @@ def main(argv=None) -> int:
     results = dict(mode=mode, command=' '.join(['python', 'benchmarks/run_all.py']
                                                + (argv if argv is not None else sys.argv[1:])),
                    started=time.strftime('%Y-%m-%d %H:%M:%S'), load_average_start=load_average(),
-                   cpus=os.cpu_count())
+                   cpus=os.cpu_count(), composed=Graph.composed)
     t_all = time.perf_counter()
     sections = [s for s in SECTIONS if s in args.only]
     from msbs_bringup.domain import choose_domain_block, requested_domain
@@ -697,11 +735,14 @@ def main(argv=None) -> int:
             results[section] = bench_lockstep(cfg, domain_base=args.domain_base,
                                               out_dir=out_dir, priority=priority)
         elif section == 'realtime':
+            # 2 kHz with the recorder, pid switched live to geometric after 1/6 of the run
+            switch_at = cfg['realtime'] / 6.0
             results[section] = bench_realtime(cfg, domain_base=args.domain_base,
-                                              out_dir=out_dir)
+                                              out_dir=out_dir, record=True, switch_at=switch_at)
             if priority:
                 results['realtime_fifo'] = bench_realtime(
-                    cfg, domain_base=args.domain_base, out_dir=out_dir, priority=priority)
+                    cfg, domain_base=args.domain_base, out_dir=out_dir, priority=priority,
+                    record=True, switch_at=switch_at)
                 results['realtime_fifo_1khz'] = bench_realtime(
                     cfg, domain_base=args.domain_base, out_dir=out_dir, priority=priority,
                     control_period=0.001, latency_steps=2)

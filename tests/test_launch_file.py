@@ -1,9 +1,10 @@
 """
 Static checks of the launch file: ``launch`` is not installable here, so nothing starts it.
 
-What its AST declares is checked: the same four executables and node names as the scenario
-runner, every package, executable and installed file it names exists, and every parameter it
-passes is declared by the node it passes it to.
+What its AST declares is checked: the same executables and node names as the scenario runner
+(the composed ``graph`` without a name, which would rename all of its nodes, or the three loop
+executables), every package, executable and installed file it names exists, and every parameter
+it passes is declared by the node it passes it to.
 """
 
 import ast
@@ -27,16 +28,26 @@ def _const(value):
     return value.value
 
 
-def test_launch_file_declares_the_four_graph_executables_with_the_runner_node_names():
+def test_launch_file_declares_the_graph_executables_with_the_runner_node_names():
     from msbs_bringup.run_scenarios import NODE_NAMES
-    started = {(_const(c['package']), _const(c['executable']), _const(c['name']))
-               for c in _node_calls()}
+    started = {(_const(c['package']), _const(c['executable']),
+                _const(c['name']) if 'name' in c else None) for c in _node_calls()}
     assert started == {
+        ('msbs_bringup', 'graph', None),
         ('msbs_plant_node', 'plant_node', NODE_NAMES['plant']),
         ('msbs_sensor_node', 'sensor_node', NODE_NAMES['sensor']),
         ('msbs_controller_node', 'controller_node', NODE_NAMES['controller']),
         ('msbs_bringup', 'recorder_node', NODE_NAMES['recorder']),
     }
+
+
+def test_launch_file_offers_composed_true_by_default():
+    declared = {}
+    for node in ast.walk(TREE):
+        if isinstance(node, ast.Call) and getattr(node.func, 'id', '') == 'DeclareLaunchArgument':
+            keywords = {kw.arg: kw.value for kw in node.keywords}
+            declared[_const(node.args[0])] = _const(keywords['default_value'])
+    assert declared['composed'] == 'true'
 
 
 def test_every_executable_the_launch_file_names_is_installed(install_base):
@@ -75,6 +86,11 @@ def test_launch_file_is_installed_to_share_launch(install_base):
     assert installed.read_text() == LAUNCH.read_text()
 
 
+#: msbs_ros_common functions that declare one parameter on the node they are given.
+SHARED_DECLARATIONS = {'declare_wait_for_reader': 'wait_for_reader',
+                       'declare_realtime_priority': 'realtime_priority'}
+
+
 def _declared_parameters(package, executable):
     """Return the names the node's source declares (``declare_parameter('<name>', ...)``)."""
     source = REPO / 'src' / package / package / f'{executable}.py'
@@ -86,15 +102,30 @@ def _declared_parameters(package, executable):
                 names.add(first.value)
             elif isinstance(first, ast.JoinedStr):          # f'prefix.{name}': the prefix
                 names.add(_const(first.values[0]) + '*')
+        # the parameters that msbs_ros_common declares for the node
+        if isinstance(node, ast.Call) and getattr(node.func, 'id', '') in SHARED_DECLARATIONS:
+            names.add(SHARED_DECLARATIONS[node.func.id])
     return names
 
 
+def _assigned_dicts():
+    """Return variable name -> the dict literal assigned to it (``plant = {...}``)."""
+    return {node.targets[0].id: node.value for node in ast.walk(TREE)
+            if isinstance(node, ast.Assign) and isinstance(node.value, ast.Dict)
+            and isinstance(node.targets[0], ast.Name)}
+
+
 def test_every_parameter_the_launch_file_passes_is_declared_by_its_node():
+    assigned = _assigned_dicts()
     checked = 0
     for call in _node_calls():
+        if _const(call['executable']) == 'graph':
+            continue                                         # files only, checked below
         declared = _declared_parameters(_const(call['package']), _const(call['executable']))
         declared.add('use_sim_time')                        # every rclpy node has it
         for entry in call['parameters'].elts:
+            if isinstance(entry, ast.Name) and entry.id in assigned:
+                entry = assigned[entry.id]
             if not isinstance(entry, ast.Dict):
                 continue                                     # a parameter file
             for key in entry.keys:
@@ -104,3 +135,15 @@ def test_every_parameter_the_launch_file_passes_is_declared_by_its_node():
                     f'{_const(call["executable"])} does not declare parameter {name!r}'
                 checked += 1
     assert checked >= 8
+
+
+def test_the_composed_parameter_sections_name_the_nodes_of_the_graph():
+    from msbs_bringup.processes import COMPOSED_NODES
+    sections = _assigned_dicts()['sections']
+    names = [_const(key) for key in sections.keys]
+    assert set(names) <= set(COMPOSED_NODES)
+    # each section holds the dict that the separate node of that name gets
+    variables = {_const(key): value.values[0].id for key, value in
+                 zip(sections.keys, sections.values)}
+    assert variables == {'plant_node': 'plant', 'sensor_node': 'sensor',
+                         'controller_node': 'controller'}

@@ -30,6 +30,7 @@ setup(
     entry_points={
         'console_scripts': [
             'recorder_node = msbs_bringup.entry:main',
+            'graph = msbs_bringup.entry:graph',
             'run_scenarios = msbs_bringup.run_scenarios:main',
         ],
     },

@@ -46,12 +46,14 @@ def _loop(graph, probe, *, steps, sensor=None, bag=None):
     status = probe.collect(ControllerStatus, 'msbs/controller/status', PUBLISHER_QOS,
                            keep=lambda m: (m.step, m.measurement_valid,
                                            m.invalid_measurements, not non_finite_fields(m)))
+    reader = {}
     if bag is not None:
         graph.start('recorder_node', {'output_dir': str(bag), 'scenario': 'reliability'})
+        reader = {'wait_for_reader': '/recorder_node'}  # no message before the recorder reads
     graph.start('plant_node', {'mode': 'lockstep', 'initial_pitch_deg': 0.57,
-                               'republish_period': 0.05, 'max_steps': steps})
-    graph.start('sensor_node', {**IDEAL_SENSOR, **(sensor or {})})
-    graph.start('controller_node', {'strategy': 'geometric', 'use_sim_time': True})
+                               'republish_period': 0.05, 'max_steps': steps, **reader})
+    graph.start('sensor_node', {**IDEAL_SENSOR, **(sensor or {}), **reader})
+    graph.start('controller_node', {'strategy': 'geometric', 'use_sim_time': True, **reader})
     return truth, status
 
 

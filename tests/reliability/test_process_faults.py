@@ -62,12 +62,14 @@ def _truth_row(msg):
 def _start_loop(graph, tmp_path, *, mode, strategy='geometric', plant=None, sensor=None,
                 controller=None, recorder=None):
     """Start recorder, plant, sensor and controller; return {node name: its parameters}."""
+    reader = {'wait_for_reader': '/recorder_node'}      # no message before the recorder reads
     parameters = {
         'recorder_node': {'output_dir': str(tmp_path / 'bag'), 'scenario': 'faults',
                           **(recorder or {})},
-        'plant_node': {'mode': mode, 'republish_period': 0.05, **(plant or {})},
-        'sensor_node': {**IDEAL_SENSOR, **(sensor or {})},
-        'controller_node': {'strategy': strategy, 'use_sim_time': True, **(controller or {})},
+        'plant_node': {'mode': mode, 'republish_period': 0.05, **reader, **(plant or {})},
+        'sensor_node': {**IDEAL_SENSOR, **reader, **(sensor or {})},
+        'controller_node': {'strategy': strategy, 'use_sim_time': True, **reader,
+                            **(controller or {})},
     }
     for name, values in parameters.items():
         graph.start(name, values)

@@ -113,9 +113,10 @@ def _trial(tmp_path, index, kind, first, rng):
     bag = tmp_path / f'bag{index}'
     try:
         graph.start('recorder_node', {'output_dir': str(bag)})
-        graph.start('sensor_node', dict(IDEAL_SENSOR, seed=index))
-        graph.start('controller_node', {'strategy': 'geometric', 'use_sim_time': True})
-        graph.start('plant_node', {'initial_pitch_deg': 0.3})
+        reader = {'wait_for_reader': '/recorder_node'}  # no message before the recorder reads
+        graph.start('sensor_node', dict(IDEAL_SENSOR, seed=index, **reader))
+        graph.start('controller_node', {'strategy': 'geometric', 'use_sim_time': True, **reader})
+        graph.start('plant_node', {'initial_pitch_deg': 0.3, **reader})
         probe = Probe(graph.domain_id, 'shutdown_probe')
         clock = probe.collect(Clock, '/clock', qos_profile_sensor_data,
                               keep=lambda msg: msg.clock.nanosec)

@@ -5,8 +5,9 @@ It runs every scenario through the ROS graph, analyses the bags and writes
 ``results/report.md``. The graph runs in a ROS domain of its own (named with ``--domain-id`` or
 ``MSBS_ROS_DOMAIN_ID``, else a free private one: :mod:`msbs_bringup.domain`), printed at the
 start, so it neither drives nor records another graph on the same host. Each scenario of
-``scenarios/scenarios.yaml`` runs in lockstep (plant, sensor, controller and recorder as
-separate processes from their installed executables) and writes one MCAP bag under
+``scenarios/scenarios.yaml`` runs in lockstep (plant, sensor and controller in the one process
+of the composed ``graph`` executable, or with ``--separate`` in three, and the recorder in its
+own, all from their installed executables) and writes one MCAP bag under
 ``results/bags/``; the analysis (msbs_analysis) reads only the bags and writes the report with
 tables, plots, the paper's claims (``scenarios/paper_claims.yaml``) beside the measured values,
 the degradation of feedback decoupling under model mismatch, the voltage bump of the live switch,
@@ -14,6 +15,7 @@ the balance estimate of the wind-on scenario and the loop margins per mode (comp
 parameter set, compared with the pid oscillation in the bags).
 
     python -m msbs_bringup.demo [--out results] [--only NAME ...] [--skip-runs] [--domain-id N]
+                              [--separate]
 """
 
 import argparse
@@ -86,6 +88,9 @@ def main(argv=None) -> int:
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS domain of the runs (default: MSBS_ROS_DOMAIN_ID, else a free '
                              'private one)')
+    parser.add_argument('--separate', action='store_true',
+                        help='plant, sensor and controller as three processes (default: the '
+                             'composed graph executable)')
     args = parser.parse_args(argv)
     apply_ros_defaults()
     scenarios_path = default_scenarios_path()
@@ -105,7 +110,8 @@ def main(argv=None) -> int:
             print(f'[{i}/{len(names)}] {name}: {scenario.title} '
                   f'({scenario.duration:.1f} s simulated) ...', flush=True)
             result = run_scenario(scenario, out_dir=bags_dir, domain_id=domain_id,
-                                  params_file=params_file)   # a scenario's own variant wins
+                                  params_file=params_file,   # a scenario's own variant wins
+                                  composed=not args.separate)
             print(f'[{i}/{len(names)}] {name}: {result.steps} steps in '
                   f'{result.wall_seconds:.1f} s wall -> {result.bag}', flush=True)
             bags.append(result.bag)

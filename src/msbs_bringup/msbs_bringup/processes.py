@@ -24,14 +24,20 @@ import yaml
 __all__ = [
     'ExecutableNotFoundError',
     'NodeProcess',
+    'COMPOSED_NODES',
     'find_executable',
     'install_base',
     'ros_environment',
     'start_command',
+    'start_graph',
     'start_node',
     'wait_for',
     'write_parameter_file',
+    'write_parameters_file',
 ]
+
+#: Node names of the composed ``graph`` executable (msbs_bringup.graph), in its order.
+COMPOSED_NODES = ('controller_node', 'sensor_node', 'plant_node')
 
 
 class ExecutableNotFoundError(FileNotFoundError):
@@ -96,6 +102,14 @@ def write_parameter_file(node_name: str, parameters: Mapping[str, object],
     directory = Path(directory) if directory is not None else Path(tempfile.mkdtemp())
     path = directory / f'{node_name}.params.yaml'
     content = {node_name: {'ros__parameters': dict(parameters)}}
+    path.write_text(yaml.safe_dump(content, sort_keys=True))
+    return path
+
+
+def write_parameters_file(sections: Mapping[str, Mapping[str, object]], path: Path) -> Path:
+    """Write a ROS 2 parameter YAML file with one section per node name; return ``path``."""
+    path = Path(path)
+    content = {name: {'ros__parameters': dict(values)} for name, values in sections.items()}
     path.write_text(yaml.safe_dump(content, sort_keys=True))
     return path
 
@@ -194,6 +208,37 @@ def start_node(package: str, executable: str, *, name: Optional[str] = None,
         popen = subprocess.Popen(cmd, stdout=log_file, stderr=subprocess.STDOUT, env=full_env,
                                  stdin=subprocess.DEVNULL, start_new_session=True)
     return NodeProcess(name=name, popen=popen, log_path=log_path)
+
+
+def start_graph(parameters: Mapping[str, Mapping[str, object]], *,
+                ros_args: Sequence[str] = (), env: Optional[Mapping[str, str]] = None,
+                log_dir: Optional[Path] = None, domain_id: Optional[int] = None,
+                base: Optional[Path] = None) -> NodeProcess:
+    """
+    Start the composed ``msbs_bringup/graph`` (plant, sensor, controller in one process).
+
+    ``parameters`` maps each node name of :data:`COMPOSED_NODES` to its parameters; they go
+    into one ``--params-file`` with a section per node, as ROS 2 composition reads it. The
+    other arguments are those of :func:`start_node`.
+    """
+    unknown = set(parameters) - set(COMPOSED_NODES)
+    if unknown:
+        raise ValueError(f'not nodes of the composed graph: {sorted(unknown)}')
+    exe = find_executable('msbs_bringup', 'graph', base=base)
+    log_dir = Path(log_dir) if log_dir is not None else Path(tempfile.mkdtemp(prefix='msbs-'))
+    log_dir.mkdir(parents=True, exist_ok=True)
+    cmd = [str(exe), '--ros-args']
+    if any(parameters.values()):
+        cmd += ['--params-file', str(write_parameters_file(
+            {name: values for name, values in parameters.items() if values},
+            log_dir / 'graph.params.yaml'))]
+    cmd += list(ros_args)
+    full_env = ros_environment(domain_id, env)
+    log_path = log_dir / 'graph.log'
+    with open(log_path, 'wb') as log_file:
+        popen = subprocess.Popen(cmd, stdout=log_file, stderr=subprocess.STDOUT, env=full_env,
+                                 stdin=subprocess.DEVNULL, start_new_session=True)
+    return NodeProcess(name='graph', popen=popen, log_path=log_path)
 
 
 def wait_for(predicate, timeout: float, interval: float = 0.02) -> bool:

@@ -2,15 +2,13 @@
 Recorder node: write every topic of the msbs graph to a rosbag2 MCAP bag with provenance.
 
 Subscribes with serialized (raw) messages and hands the CDR bytes to
-:class:`msbs_bringup.bag_io.BagRecorder`. The subscriptions are
-``msbs_ros_common.loop.LoopInput`` on a helper node no executor waits on
-(``recorder_node_loop``); a steady-clock timer of the recorder node drains every message
-queued on them each ``drain_period``, so the cost of the executor is paid once per drain
-instead of once per message (six messages per control step; docs/performance.md).
+:class:`msbs_bringup.bag_io.BagRecorder`; the node's own subscriptions, taken one message at a
+time in arrival order by the events executor of :func:`msbs_ros_common.loop.spin_loop`. At a
+stop, what is still queued is taken before the bag closes (``settle``).
 
 Bag timestamps are simulated time: ``header.stamp`` for the project's messages, the ``clock``
-field for ``/clock``, and for ``/parameter_events`` the last ``/clock`` value taken before
-the drain that took the event (see docs/recording.md).
+field for ``/clock``, and for ``/parameter_events`` the last ``/clock`` value taken before the
+event (see docs/recording.md).
 
 """
 
@@ -36,11 +34,9 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
-from msbs_ros_common.loop import LoopInput
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import RECORDER_QOS
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import qos_profile_parameter_events
 
@@ -90,16 +86,10 @@ class RecorderNode(Node):
 
         self._last_raw = {}
         self.repeats_dropped = 0
-        # On a helper node no executor waits on: the subscriptions only queue, _drain takes
-        # from them. /parameter_events first: it is stamped with the last /clock before.
-        self._taps = []
-        for name, spec in sorted(topics.items(), key=lambda item: item[1].stamp != 'receive'):
+        for name, spec in topics.items():
             qos = qos_profile_parameter_events if spec.qos == 'parameter_events' else GRAPH_QOS
-            self._taps.append(LoopInput(
-                self, _msg_class(spec.msgtype), name, self._make_callback(name, spec), qos,
-                host=self._taps[0].host if self._taps else None, raw=True))
-        self.create_timer(self.get_parameter('drain_period').value, self._drain,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.create_subscription(_msg_class(spec.msgtype), name,
+                                     self._make_callback(name, spec), qos, raw=True)
         self.get_logger().info(
             f'recording {len(topics)} topics to {self._output} (MCAP, metadata v9)')
 
@@ -137,13 +127,6 @@ class RecorderNode(Node):
                 description='messages are written once older than the newest stamp minus '
                             'this window, so the bag is in time order [s]', read_only=True,
                 floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0)]))
-
-        self.declare_parameter(
-            'drain_period', 0.01, ParameterDescriptor(
-                description='wall-clock period of taking the queued messages off the '
-                            'subscriptions; the subscriptions queue up to the graph depth '
-                            '(10000 per topic) between two drains [s]', read_only=True,
-                floating_point_range=[FloatingPointRange(from_value=0.001, to_value=1.0)]))
         declare_realtime_priority(self)
 
     def _validate_parameters(self, parameters):
@@ -196,10 +179,11 @@ class RecorderNode(Node):
                 raise RecordingComplete(f'{self._stop_after} steps recorded')
         return callback
 
-    def _drain(self):
-        """Take every queued message off every subscription and record it."""
-        for tap in self._taps:
-            tap.drain()
+    def settle(self) -> int:
+        """Return the number of messages taken so far (the stop takes the rest first)."""
+        if self._bag is None:
+            return 0
+        return sum(self._bag.received.values()) + self.repeats_dropped
 
     def _take_status(self, data):
         msg = self._typestore.deserialize_cdr(data, _STATUS_TYPE)
@@ -234,15 +218,8 @@ class RecorderNode(Node):
                   flush=True)
 
     def destroy_node(self):
-        """Take what is still queued (if the context is alive), close the bag, destroy."""
-        if self._bag is not None and self.context.ok():
-            try:
-                self._drain()
-            except RecordingComplete:
-                pass
+        """Close the bag, destroy the node."""
         self.close_bag()
-        for tap in self._taps:
-            tap.destroy()
         return super().destroy_node()
 
 

@@ -1,13 +1,15 @@
 """
 Run named scenarios through the ROS graph in lockstep, one bag per scenario.
 
-Plant, sensor, controller and recorder run as separate processes started from their installed
-executables (what ``ros2 run`` does). Parameters are changed through the nodes' standard
-``rcl_interfaces/srv/SetParameters`` services (what ``ros2 param set`` calls), with the lockstep
-plant paused at the exact step of each change (its ``max_steps`` parameter), so a scenario and
-its bag reproduce exactly. A segment with ``reset: true`` restarts plant, sensor and controller
-from their initial conditions at that step (simulated time continues: the plant's ``start_step``
-parameter) while the recorder keeps recording into the same bag.
+Plant, sensor and controller run in one process, the composed ``graph`` executable (with
+``--separate``: three processes of their own), the recorder in another; each is started from
+its installed executable (what ``ros2 run`` does); a run gives the same bag either way.
+Parameters are changed through the nodes' standard ``rcl_interfaces/srv/SetParameters``
+services (what ``ros2 param set`` calls), with the lockstep plant paused at the exact step of
+each change (its ``max_steps`` parameter), so a scenario and its bag reproduce exactly. A
+segment with ``reset: true`` restarts plant, sensor and controller from their initial
+conditions at that step (simulated time continues: the plant's ``start_step`` parameter) while
+the recorder keeps recording into the same bag.
 
 A run uses its own ROS domain (:mod:`msbs_bringup.domain`): the one named with ``--domain-id``
 (or ``MSBS_ROS_DOMAIN_ID``), or else a free private one; it is printed at the start. Before
@@ -17,6 +19,7 @@ beside them (:class:`msbs_bringup.domain.DomainInUseError` names them).
 Usage::
 
     run_scenarios [--scenarios FILE] [--only NAME ...] [--out results/bags] [--domain-id N]
+                  [--separate]
 """
 
 from __future__ import annotations
@@ -39,7 +42,8 @@ from msbs_bringup.domain import (
     refuse_msbs_nodes,
     requested_domain,
 )
-from msbs_bringup.processes import install_base, NodeProcess, ros_environment, start_node
+from msbs_bringup.processes import (
+    install_base, NodeProcess, ros_environment, start_graph, start_node)
 from msbs_bringup.provenance import git_commit_of
 from msbs_bringup.scenario import load_scenarios, resolve_params_file, Scenario
 
@@ -91,7 +95,7 @@ class ScenarioRunner:
     def __init__(self, domain_id: int):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
-        from msbs_ros_common.qos import RECORDER_QOS
+        from msbs_ros_common.qos import LOOP_QOS
         from rosgraph_msgs.msg import Clock
         self._rclpy = rclpy
         self.context = rclpy.Context()
@@ -101,9 +105,10 @@ class ScenarioRunner:
         self.executor.add_node(self.node)
         self._clock_ns = -1
         self._lock = threading.Lock()
-        # The recorder's QoS (reliable, transient local): a plant restarted at a segment
-        # boundary may publish before this reader has matched it; its history fills the gap.
-        self.node.create_subscription(Clock, '/clock', self._on_clock, RECORDER_QOS)
+        # Reliable, the latest message only: the runner waits for a /clock value. The plant
+        # publishes nothing before every reader of /clock in the graph, this one too, matched
+        # (wait_for_reader), so the /clock of a pause is not missed.
+        self.node.create_subscription(Clock, '/clock', self._on_clock, LOOP_QOS)
         self._clients = {}
         self._spin_error = None
         self._spinning = True
@@ -195,7 +200,8 @@ def _control_period(params_file: Optional[str]) -> float:
 
 def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
                  params_file: Optional[str] = None, log_dir: Optional[Path] = None,
-                 progress=None, timeout_factor: float = 30.0) -> RunResult:
+                 progress=None, timeout_factor: float = 30.0,
+                 composed: bool = True) -> RunResult:
     """
     Run one scenario through the graph and return where its bag is.
 
@@ -218,6 +224,9 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
         Wall seconds allowed per simulated second before a wait fails; with a control period
         shorter than :data:`REFERENCE_PERIOD`, per ``1 / REFERENCE_PERIOD`` steps (the graph's
         cost is per step).
+    composed : bool
+        Plant, sensor and controller in the one process of the ``graph`` executable (default),
+        else each in its own.
 
     """
     from msbs_core.params import default_params_path
@@ -263,11 +272,19 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
         return proc
 
     def start_loop_nodes(segment, start_step, next_pause, index):
-        sensor = dict(scenario.sensor, seed=scenario.seed, control_period=dt, **segment.sensor)
+        # no message before the recorder reads every topic (msbs_ros_common.qos.ReaderGate)
+        reader = {'wait_for_reader': '/' + NODE_NAMES['recorder']}
+        sensor = dict(scenario.sensor, seed=scenario.seed, control_period=dt, **reader,
+                      **segment.sensor)
         controller = dict(scenario.controller, strategy=segment.strategy, use_sim_time=True,
-                          params_file=params_file, **segment.controller)
+                          params_file=params_file, **reader, **segment.controller)
         plant = dict(scenario.plant, params_file=params_file, start_step=start_step,
-                     max_steps=next_pause, **segment.plant)
+                     max_steps=next_pause, **reader, **segment.plant)
+        if composed:
+            procs['graph'] = start_graph(
+                {NODE_NAMES['sensor']: sensor, NODE_NAMES['controller']: controller,
+                 NODE_NAMES['plant']: plant}, env=env, log_dir=log_dir / f'graph-{index}')
+            return
         start('sensor', sensor, index)
         start('controller', controller, index)
         runner.wait_for_service(NODE_NAMES['sensor'], 30.0)
@@ -275,7 +292,7 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
         start('plant', plant, index)
 
     def stop_loop_nodes():
-        for role in ('plant', 'controller', 'sensor'):
+        for role in ('graph', 'plant', 'controller', 'sensor'):
             if role in procs:
                 procs.pop(role).stop()
 
@@ -353,6 +370,9 @@ def main(argv=None) -> int:
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS domain of the run (default: MSBS_ROS_DOMAIN_ID, else a free '
                              'private one)')
+    parser.add_argument('--separate', action='store_true',
+                        help='plant, sensor and controller as three processes (default: the '
+                             'composed graph executable, one process)')
     args = parser.parse_args(argv)
     scenarios = load_scenarios(args.scenarios)
     names = args.only or list(scenarios)
@@ -369,7 +389,8 @@ def main(argv=None) -> int:
                   f'({scenario.duration:.1f} s simulated)', flush=True)
             result = run_scenario(scenario, out_dir=args.out, domain_id=domain_id,
                                   params_file=args.params_file,
-                                  progress=lambda line: print(line, flush=True))
+                                  progress=lambda line: print(line, flush=True),
+                                  composed=not args.separate)
             rtf = result.simulated_seconds / result.wall_seconds if result.wall_seconds \
                 else math.nan
             print(f'[{i}/{len(names)}] {name}: {result.steps} steps in '

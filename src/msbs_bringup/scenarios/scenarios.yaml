@@ -1,7 +1,8 @@
 # Named scenarios of the strategy comparison (`make demo`, `run_scenarios`).
 #
-# Each scenario is one lockstep run of the ROS graph (plant, sensor, controller and recorder as
-# separate processes started from their installed executables) and writes one bag. `plant`,
+# Each scenario is one lockstep run of the ROS graph (plant, sensor and controller in the composed
+# `graph` executable, the recorder in its own process, all started from their installed
+# executables) and writes one bag. `plant`,
 # `sensor` and `controller` are ROS parameters given to the nodes at start-up; a segment runs one
 # strategy for `duration` simulated seconds; `reset: true` puts plant and controller back to their
 # initial conditions first (so strategies are compared from the same state within one bag);

@@ -132,10 +132,11 @@ def test_offered_qos_in_the_bag_is_what_the_publishers_offer(tmp_path, store):
         assert (qos.history.name, qos.depth, qos.reliability.name, qos.durability.name) == (
             profile.history.name, profile.depth, profile.reliability.name,
             profile.durability.name), name
-    # the graph's publishers are transient local: `ros2 bag play` must offer that too
+    # the graph's publishers are volatile (a late reader starts at the current step,
+    # docs/qos.md): `ros2 bag play` must offer that too
     [clock_qos] = offered['/clock']
-    assert PUBLISHER_QOS.durability == DurabilityPolicy.TRANSIENT_LOCAL
-    assert clock_qos.durability.name == 'TRANSIENT_LOCAL'
+    assert PUBLISHER_QOS.durability == DurabilityPolicy.VOLATILE
+    assert clock_qos.durability.name == 'VOLATILE'
 
 
 def test_flushed_messages_are_on_disk_before_the_bag_is_closed(tmp_path, store):

@@ -25,10 +25,10 @@ from msbs_core.control.gains import (ANTI_WINDUP_STRATEGIES, default_gains, Gain
                                      PID_OUTPUTS)
 from msbs_core.params import default_params_path, load_params
 from msbs_interfaces.msg import ControllerStatus, Measurement, VoltageCommand
-from msbs_ros_common.loop import LoopInput
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.priority import declare_realtime_priority
-from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
+from msbs_ros_common.qos import (
+    declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate)
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
 from rclpy.node import Node
@@ -115,6 +115,7 @@ class ControllerNode(Node):
         self.declare_parameter('max_measurement_age', 0.005, _float_descriptor(
             'fail-safe when no valid positions for longer than this [s]', 1e-4, 10.0))
         declare_realtime_priority(self)
+        declare_wait_for_reader(self)
         for key, value in default_gains().to_flat().items():
             group, name = key.split('.', 1)
             text = f'{_GAIN_TEXT[group]}: {_UNITS.get(name.split("_")[0], name)}'
@@ -141,16 +142,15 @@ class ControllerNode(Node):
                                                  PUBLISHER_QOS)
         self.status_pub = self.create_publisher(ControllerStatus, 'msbs/controller/status',
                                                 PUBLISHER_QOS)
-        # served by msbs_ros_common.loop.spin_loop, not by the executor (docs/performance.md)
-        measurement = LoopInput(self, Measurement, 'msbs/sensor/measurement',
-                                self._on_measurement, LOOP_QOS)
-        self.loop_inputs = [measurement]
+        self._reader = ReaderGate(self, (self.command_pub, self.status_pub))
         self._sim_now = None
         if self.get_parameter('use_sim_time').value:
-            # simulated time from /clock, taken before the measurement it stamps; the node's
-            # own clock follows /clock only when the executor is serviced (every 5 ms)
-            self.loop_inputs.insert(0, LoopInput(self, Clock, '/clock', self._on_clock,
-                                                 LOOP_QOS, host=measurement.host))
+            # simulated time from /clock: the plant publishes the /clock of a step before
+            # the sensor can answer its measurement, so the executor (arrival order) takes it
+            # before the measurement it stamps
+            self.create_subscription(Clock, '/clock', self._on_clock, LOOP_QOS)
+        self.create_subscription(Measurement, 'msbs/sensor/measurement', self._on_measurement,
+                                 LOOP_QOS)
         self.get_logger().info(f'controller ready, strategy {self._controller.strategy}')
 
     # ------------------------------------------------------------------ build
@@ -245,6 +245,8 @@ class ControllerNode(Node):
 
     def _on_measurement(self, msg: Measurement):
         """Answer one measurement with one command and one status (lockstep)."""
+        if not self._reader:
+            return                          # the lockstep plant offers the step again
         t = _seconds(msg.header.stamp)
         self._last_stamp = t
         now = None

@@ -14,8 +14,9 @@ Thin ROS shell around :class:`msbs_core.plant.Plant`. Two modes (parameter ``mod
   continues its simulated time. ``max_steps`` (0 = unlimited, settable live) pauses the plant
   at that absolute step: it integrates to step ``max_steps`` and
   publishes its ``/clock`` (time has advanced; a watcher of ``/clock`` knows the plant is there
-  and that the command of the step before was applied), but withholds that step's truth and
-  measurement until ``max_steps`` is raised. A runner can therefore change parameters of any
+  and that the command of the step before was applied; repeated every ``republish_period``
+  while paused), but withholds that step's truth and measurement until ``max_steps`` is
+  raised. A runner can therefore change parameters of any
   node at an exact step (msbs_bringup.run_scenarios), and a run reproduces exactly.
 * ``realtime``: every period of the steady clock (``msbs_ros_common.loop.LoopTick``; a late
   deadline is made up by stepping once per elapsed period, so simulated time keeps pace with
@@ -39,10 +40,11 @@ import time
 from msbs_core.params import default_params_path, load_params
 from msbs_core.plant import Plant, VARIANTS
 from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
-from msbs_ros_common.loop import LoopInput, LoopTick
+from msbs_ros_common.loop import LoopTick
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.priority import declare_realtime_priority
-from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
+from msbs_ros_common.qos import (
+    declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate)
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
 from rclpy.node import Node
@@ -125,6 +127,7 @@ class PlantNode(Node):
             description='index of the first step; simulated time starts at start_step * dt',
             integer_range=[IntegerRange(from_value=0, to_value=2 ** 31 - 1, step=1)]))
         declare_realtime_priority(self)
+        declare_wait_for_reader(self)
 
         path = self.get_parameter('params_file').value or str(default_params_path())
         self.params = load_params(path)
@@ -157,9 +160,9 @@ class PlantNode(Node):
         self.truth_pub = self.create_publisher(PlantTruth, 'msbs/plant/truth', PUBLISHER_QOS)
         self.meas_pub = self.create_publisher(Measurement, 'msbs/plant/measurement',
                                               PUBLISHER_QOS)
-        # served by msbs_ros_common.loop.spin_loop, not by the executor (docs/performance.md)
-        self.loop_inputs = [LoopInput(self, VoltageCommand, 'msbs/controller/command',
-                                      self._on_command, LOOP_QOS)]
+        self._reader = ReaderGate(self, (self.clock_pub, self.truth_pub, self.meas_pub))
+        self.create_subscription(VoltageCommand, 'msbs/controller/command', self._on_command,
+                                 LOOP_QOS)
         self.loop_tick = None
         self.create_service(Trigger, 'msbs/plant/reset', self._on_reset)
 
@@ -177,7 +180,8 @@ class PlantNode(Node):
         else:
             self._start_time = self._wall()
             self.loop_tick = LoopTick(self.params.timing.control_period, self._tick)
-        self._publish(self._plant.sample())
+        if self._reader:
+            self._publish(self._plant.sample())
         self.get_logger().info(
             f'plant_node: {self.mode}, variant {self._plant.variant}, dt '
             f'{self.params.timing.control_period} s, parameters {path}')
@@ -376,7 +380,13 @@ class PlantNode(Node):
 
     def _republish(self):
         if self._waiting_first:
-            self._publish(self._plant.sample())
+            if self._reader:
+                self._publish(self._plant.sample())
+            return
+        if self._withheld is not None:
+            # paused at max_steps: the /clock of the pause again, for a reader that matched
+            # after it (no history is kept for late readers; the recorder drops the repeat)
+            self.clock_pub.publish(self._withheld[1])
             return
         overdue = self._wall() - self._last_advance >= self._cfg['republish_period']
         if overdue and self._withheld is None and not self._limit_reached():
@@ -389,6 +399,9 @@ class PlantNode(Node):
 
     def _tick(self):
         if self._limit_reached():
+            return
+        if not self._reader:
+            self._start_time = self._wall()         # the fail-safe counts from the start
             return
         now = self._wall()
         last = self._latest_command_time

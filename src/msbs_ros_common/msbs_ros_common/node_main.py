@@ -10,41 +10,33 @@ from msbs_ros_common.shutdown import process_stop_request, StopRequest
 import rclpy
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-__all__ = ['FLUSH_TIMEOUT', 'SPIN_PERIOD', 'flush_publishers', 'run_node', 'serve']
+__all__ = ['FLUSH_TIMEOUT', 'flush_publishers', 'run_node', 'run_nodes', 'serve']
 
-#: Longest wait of the executor between two looks at the stop request [s].
-SPIN_PERIOD = 0.05
 #: Longest wait at shutdown for the matched reliable readers (the recorder) to acknowledge
 #: every message already published [s].
 FLUSH_TIMEOUT = 2.0
 
 
-def serve(node: Node, stop: StopRequest) -> None:
+def serve(nodes: Sequence[Node], stop: StopRequest) -> None:
     """
-    Serve ``node`` in this thread until ``stop`` is requested or its context shuts down.
+    Serve ``nodes`` in this thread until ``stop`` is requested or their context shuts down.
 
-    A node with a ``loop_inputs`` attribute (list of :class:`msbs_ros_common.loop.LoopInput`,
-    and optionally a ``loop_tick``) is served by :func:`msbs_ros_common.loop.spin_loop`, any
-    other by a ``SingleThreadedExecutor`` woken at least every :data:`SPIN_PERIOD`.
+    One :func:`msbs_ros_common.loop.spin_loop` for all of them: a node's ``loop_tick``
+    (:class:`msbs_ros_common.loop.LoopTick`, the real-time plant) is called on its period, a
+    node's ``settle`` (a count of messages taken) lets the executor take what is still queued
+    after the stop.
     """
-    loop_inputs = getattr(node, 'loop_inputs', None)
-    if loop_inputs:
-        spin_loop(node, loop_inputs, tick=getattr(node, 'loop_tick', None),
-                  should_stop=lambda: stop.requested)
-        return
-    executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
-    try:
-        while node.context.ok() and not stop.requested:
-            executor.spin_once(timeout_sec=SPIN_PERIOD)
-    finally:
-        executor.remove_node(node)
-        executor.shutdown(timeout_sec=0)
+    ticks = [node.loop_tick for node in nodes if getattr(node, 'loop_tick', None) is not None]
+    settles = [node.settle for node in nodes if getattr(node, 'settle', None) is not None]
+    if len(ticks) > 1:
+        raise ValueError('at most one node of a process may have a loop_tick')
+    spin_loop(nodes, tick=ticks[0] if ticks else None, should_stop=lambda: stop.requested,
+              settle=(lambda: sum(count() for count in settles)) if settles else None)
 
 
 def flush_publishers(node: Node, timeout: float = FLUSH_TIMEOUT) -> bool:
@@ -67,16 +59,28 @@ def flush_publishers(node: Node, timeout: float = FLUSH_TIMEOUT) -> bool:
 def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, *,
              name: str = 'msbs', stop_on: Tuple[Type[BaseException], ...] = (),
              fatal: Tuple[Type[BaseException], ...] = ()) -> int:
+    """Run one node as its own process: :func:`run_nodes` with one factory."""
+    return run_nodes([factory], args, name=name, stop_on=stop_on, fatal=fatal)
+
+
+def run_nodes(factories: Sequence[Callable[[], Node]], args: Optional[Sequence[str]] = None,
+              *, name: str = 'msbs', stop_on: Tuple[Type[BaseException], ...] = (),
+              fatal: Tuple[Type[BaseException], ...] = ()) -> int:
     """
-    Create the node, serve it until a stop is asked for, then shut down cleanly.
+    Create the nodes, serve them in one thread until a stop is asked for, then shut down.
 
     SIGINT and SIGTERM are taken over by the process's
     :class:`msbs_ros_common.shutdown.StopRequest` (if the console script has not done so before
     the imports) and rclpy is started without signal handlers: a signal ends the serving loop
     between two callbacks, never inside one, and signals during the cleanup are ignored. The
-    cleanup flushes the node's publishers (:func:`flush_publishers`), destroys the node (the
-    recorder closes its bag there) and shuts the context down. The exit code is 0 for a stop by
-    signal or by ``stop_on``.
+    cleanup flushes every node's publishers (:func:`flush_publishers`), destroys the nodes in
+    reverse order (the recorder closes its bag there) and shuts the context down. The exit code
+    is 0 for a stop by signal or by ``stop_on``.
+
+    The command-line arguments reach every node of the process as in ROS 2 composition:
+    ``--params-file`` sections apply to the node they name, ``-p name:=value`` to all nodes
+    that declare ``name``, ``-p node_name:name:=value`` to one, ``-r node_name:__node:=new``
+    renames one node.
 
     Discovery is confined to this host unless the environment says otherwise
     (:func:`msbs_ros_common.environment.apply_ros_defaults`); the domain is the caller's
@@ -86,14 +90,14 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
 
     Parameters
     ----------
-    factory : callable
-        Builds the node (called after ``rclpy.init``).
+    factories : sequence of callable
+        Build the nodes, in this order (called after ``rclpy.init``).
     args : sequence of str, optional
         Command-line arguments for ``rclpy.init``.
     name : str
         Logger name for a fatal error.
     stop_on : tuple of exception types
-        Raised from a callback to end the node normally (e.g. a recording that is complete).
+        Raised from a callback to end the process normally (e.g. a recording that is complete).
     fatal : tuple of exception types
         Configuration errors: logged as one fatal line, exit code 1. A parameter value
         refused at declaration (``rclpy.exceptions.ParameterException``) always is.
@@ -107,26 +111,27 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
     stop = process_stop_request()
     environment = apply_ros_defaults()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
+    nodes = []
     code = 0
     try:
-        node = factory()
-        node.get_logger().info(describe_ros_environment(environment))
-        apply_realtime_priority(node)
-        serve(node, stop)
+        for factory in factories:
+            nodes.append(factory())
+        nodes[0].get_logger().info(describe_ros_environment(environment))
+        for node in nodes:
+            apply_realtime_priority(node)
+        serve(nodes, stop)
     except (KeyboardInterrupt, ExternalShutdownException) + tuple(stop_on):
         pass
     except (ParameterException,) + tuple(fatal) as error:
         get_logger(name).fatal(f'{type(error).__name__}: {error}')
         code = 1
     finally:
-        if node is not None:
+        for node in nodes:
             if node.context.ok() and not flush_publishers(node):
                 node.get_logger().warn(
                     f'a reader did not acknowledge every message within {FLUSH_TIMEOUT} s')
+        for node in reversed(nodes):
             node.destroy_node()
-            for loop_input in getattr(node, 'loop_inputs', None) or ():
-                loop_input.destroy()
         if len(stop.signals) > 1:
             get_logger(name).info(
                 f'stopped on {stop.first_signal()}; {len(stop.signals) - 1} further '

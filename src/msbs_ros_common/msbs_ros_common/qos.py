@@ -1,22 +1,91 @@
 """
-QoS profiles of the msbs graph topics (docs/architecture.md).
+QoS profiles of the msbs graph topics (docs/qos.md); the gate holding output for the recorder.
 
-Publishers are reliable and keep the last ``PUBLISHER_DEPTH`` messages for late-joining readers
-(transient local): the recorder, matching the publishers of a node restarted at a segment
-boundary a moment late, or falling behind under load, still gets every message. The loop's own
-subscriptions are reliable and volatile (they must not act on history) with ``LOOP_DEPTH``.
+Publishers are reliable and volatile, with a history of ``PUBLISHER_DEPTH`` messages: a reader
+that falls behind under load (the recorder, a process of its own) is re-sent what it missed
+from that history, so nothing is lost, but a reader that joins late gets no history: ``ros2
+topic echo`` (which adopts the durability the publishers offer) starts at the current step. The
+recorder's subscriptions are reliable and volatile with the same depth. The loop's own
+subscriptions are reliable and volatile with ``LOOP_DEPTH``.
+
+Since no history is replayed, a recording must not begin before the recorder reads every
+topic: a node whose ``wait_for_reader`` parameter names a node (the recorder, ``/recorder_node``)
+publishes nothing until that node's subscriptions to every topic it publishes are discovered
+and matched (:class:`ReaderGate`); the lockstep plant offers its first step again every
+``republish_period`` meanwhile.
 """
 
 from msbs_ros_common.environment import LOOP_DEPTH, PUBLISHER_DEPTH
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ['LOOP_QOS', 'PUBLISHER_QOS', 'RECORDER_QOS']
+__all__ = ['LOOP_QOS', 'PUBLISHER_QOS', 'READER_PARAMETER', 'RECORDER_QOS', 'ReaderGate',
+           'declare_wait_for_reader']
 
 PUBLISHER_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                            history=HistoryPolicy.KEEP_LAST, depth=PUBLISHER_DEPTH,
-                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                           durability=DurabilityPolicy.VOLATILE)
 LOOP_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                       depth=LOOP_DEPTH, durability=DurabilityPolicy.VOLATILE)
 RECORDER_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                           history=HistoryPolicy.KEEP_LAST, depth=PUBLISHER_DEPTH,
-                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                          durability=DurabilityPolicy.VOLATILE)
+
+#: Name of the parameter naming the node that must read every topic before the first message.
+READER_PARAMETER = 'wait_for_reader'
+
+
+def declare_wait_for_reader(node) -> None:
+    """Declare the read-only string parameter ``wait_for_reader`` (default '': no wait)."""
+    node.declare_parameter(READER_PARAMETER, '', ParameterDescriptor(
+        type=ParameterType.PARAMETER_STRING, read_only=True,
+        description='fully qualified name of a node (the recorder: /recorder_node) that must '
+                    'read every topic this node publishes before it publishes anything; '
+                    'empty: publish at once'))
+
+
+def _full_name(namespace: str, name: str) -> str:
+    return f'{namespace.rstrip("/")}/{name}'
+
+
+class ReaderGate:
+    """
+    True once the node named by ``wait_for_reader`` reads every topic of ``publishers``.
+
+    "Reads" means: a subscription of that node on the topic is in the graph, and the publisher
+    is matched with every subscription in the graph on its topic. Once true it stays true.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The publishing node (it has declared ``wait_for_reader``).
+    publishers : sequence of rclpy.publisher.Publisher
+        The node's publishers whose messages the reader must not miss.
+
+    """
+
+    def __init__(self, node, publishers):
+        self._node = node
+        self._publishers = list(publishers)
+        reader = node.get_parameter(READER_PARAMETER).value
+        self.reader = _full_name(*reader.rsplit('/', 1)) if reader else ''
+        self._open = not self.reader
+        self._logged = False
+
+    def __bool__(self) -> bool:
+        """Return True once the reader reads every topic (always, without a reader)."""
+        if self._open:
+            return True
+        for publisher in self._publishers:
+            infos = self._node.get_subscriptions_info_by_topic(publisher.topic_name)
+            if not any(_full_name(info.node_namespace, info.node_name) == self.reader
+                       for info in infos) or publisher.get_subscription_count() < len(infos):
+                if not self._logged:
+                    self._node.get_logger().info(
+                        f'waiting for {self.reader} to read {publisher.topic_name}')
+                    self._logged = True
+                return False
+        self._open = True
+        if self._logged:
+            self._node.get_logger().info(f'{self.reader} reads every topic: publishing')
+        return True

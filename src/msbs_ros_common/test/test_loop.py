@@ -1,4 +1,4 @@
-"""spin_loop delivers the loop input in order, services the executor, and keeps tick deadlines."""
+"""spin_loop delivers messages in order, answers services between them, keeps tick deadlines."""
 
 import os
 import threading
@@ -12,7 +12,7 @@ from rclpy.node import Node
 from std_msgs.msg import Int32
 from std_srvs.srv import Trigger
 
-from msbs_ros_common.loop import LoopInput, LoopTick, spin_loop
+from msbs_ros_common.loop import LoopTick, spin_loop
 from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS, RECORDER_QOS
 
 DOMAIN_ID = 160 + os.getpid() % 20
@@ -45,7 +45,7 @@ def test_loop_input_messages_arrive_in_order_and_the_service_is_answered(context
         response.success = True
         return response
     node.create_service(Trigger, 'loop_test/trigger', on_trigger)
-    loop_input = LoopInput(node, Int32, 'loop_test/data', on_message, RECORDER_QOS)
+    node.create_subscription(Int32, 'loop_test/data', on_message, RECORDER_QOS)
     pub = talker.create_publisher(Int32, 'loop_test/data', PUBLISHER_QOS)
     client = talker.create_client(Trigger, 'loop_test/trigger')
 
@@ -67,10 +67,9 @@ def test_loop_input_messages_arrive_in_order_and_the_service_is_answered(context
         assert time.monotonic() < deadline, f'{len(got)} messages, service {answered}'
     try:
         with pytest.raises(_Stop):
-            spin_loop(node, [loop_input], tick=LoopTick(0.01, check))
+            spin_loop([node], tick=LoopTick(0.01, check))
     finally:
         thread.join(timeout=30.0)
-        loop_input.destroy()
         talker.destroy_node()
         node.destroy_node()
     assert got == sorted(got) and len(got) == 200 and got[-1] == 199
@@ -103,7 +102,7 @@ def test_a_late_tick_is_made_up_by_one_call_per_elapsed_period(context, monkeypa
     clock = _SteppedClock(step=1e-4)
     monkeypatch.setattr(loop_module, 'time', clock)
     node = Node('loop_ticks', context=context)
-    loop_input = LoopInput(node, Int32, 'loop_test/unused', lambda msg: None, LOOP_QOS)
+    node.create_subscription(Int32, 'loop_test/unused', lambda msg: None, LOOP_QOS)
     period = 0.01
     start = clock.now
     calls = []
@@ -119,9 +118,8 @@ def test_a_late_tick_is_made_up_by_one_call_per_elapsed_period(context, monkeypa
     tick = LoopTick(period, on_tick)
     try:
         with pytest.raises(_Stop):
-            spin_loop(node, [loop_input], tick=tick)
+            spin_loop([node], tick=tick)
     finally:
-        loop_input.destroy()
         node.destroy_node()
     # deadlines +10 ... +50 ms fall inside the 55 ms: the one due at +10 is served when the
     # loop regains control, four make-up calls follow back to back (late by more than a

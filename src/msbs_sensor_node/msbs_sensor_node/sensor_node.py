@@ -15,10 +15,10 @@ from msbs_core.sensor import (
     CHANNELS, SensorModel, SensorParameterError, SensorParams, STUCK_MODES,
     params_from_flat, params_to_flat, sample_ratio)
 from msbs_interfaces.msg import Measurement
-from msbs_ros_common.loop import LoopInput
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.priority import declare_realtime_priority
-from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
+from msbs_ros_common.qos import (
+    declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate)
 from rclpy.node import Node
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
@@ -110,6 +110,7 @@ class SensorNode(Node):
                 description='control period of the loop [s] (the plant step)', read_only=True,
                 floating_point_range=_float_range(1e-6, 1.0)))
         declare_realtime_priority(self)
+        declare_wait_for_reader(self)
         control_period = self.get_parameter('control_period').value
         defaults = params_to_flat(SensorParams())
         self._names = tuple(defaults)
@@ -120,9 +121,8 @@ class SensorNode(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._publisher = self.create_publisher(Measurement, OUTPUT_TOPIC, PUBLISHER_QOS)
-        # served by msbs_ros_common.loop.spin_loop, not by the executor (docs/performance.md)
-        self.loop_inputs = [LoopInput(self, Measurement, INPUT_TOPIC, self._on_measurement,
-                                      LOOP_QOS)]
+        self._reader = ReaderGate(self, (self._publisher,))
+        self.create_subscription(Measurement, INPUT_TOPIC, self._on_measurement, LOOP_QOS)
         self.get_logger().info(
             'sensor model: effective pitch %.3g m, %d control steps per sample, latency %d '
             'samples, seed %d' % (params.effective_pitch, sample_ratio(params, control_period),
@@ -162,6 +162,8 @@ class SensorNode(Node):
             '%s=%r' % (p.name, p.value) for p in parameters))
 
     def _on_measurement(self, msg):
+        if not self._reader:
+            return                          # the lockstep plant offers the step again
         last = self._model.last_step
         if last is not None and msg.step < last:
             self.get_logger().warning(
