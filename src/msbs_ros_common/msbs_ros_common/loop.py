@@ -13,7 +13,9 @@ as under ``rclpy.spin``.
 
 An optional :class:`LoopTick` calls a function once per period of the steady clock (the
 real-time plant): the executor's wait ends at the next deadline; a late deadline is made up by
-calling the function once per elapsed period (``late_ticks`` counts them).
+calling the function once per elapsed period (``late_ticks`` counts them), with the executor
+delivering up to ``EVENTS_PER_LATE_TICK`` events between two made-up calls, so that the other
+nodes of the process answer each step.
 """
 
 from dataclasses import dataclass
@@ -25,8 +27,11 @@ from rclpy.node import Node
 
 __all__ = ['LoopTick', 'WAKE_PERIOD', 'spin_loop']
 
-#: Largest number of missed periods made up at once by a late LoopTick.
+#: Largest number of missed periods made up by a late LoopTick (beyond it they are dropped).
 MAX_CATCH_UP = 200
+#: Events the executor delivers between two made-up ticks (a step's messages of the composed
+#: graph: sensor input, /clock and measurement of the controller, the plant's command).
+EVENTS_PER_LATE_TICK = 4
 #: Longest wait of the executor between two looks at the stop request [s].
 WAKE_PERIOD = 0.05
 #: At stop, the executor is served on until this many waits of SETTLE_WAIT in a row
@@ -87,12 +92,21 @@ def spin_loop(nodes: Sequence[Node], *, tick: Optional[LoopTick] = None,
                 continue
             now = clock()
             if now >= next_tick:
-                behind = int((now - next_tick) // tick.period)
-                if behind:
-                    tick.late_ticks += behind
-                for _ in range(min(behind, MAX_CATCH_UP) + 1):
-                    tick.callback()
-                next_tick += (behind + 1) * tick.period
+                late = now - next_tick
+                if late >= tick.period:
+                    tick.late_ticks += 1
+                if late >= MAX_CATCH_UP * tick.period:     # too far behind: drop the rest
+                    skipped = int(late // tick.period)
+                    tick.late_ticks += skipped
+                    next_tick += skipped * tick.period
+                tick.callback()
+                next_tick += tick.period
+                if clock() >= next_tick:
+                    # behind: the other nodes of the process answer this tick before the
+                    # next made-up one (in one thread they would starve otherwise)
+                    # (a wait of one period at most: it ends with the first event delivered)
+                    for _ in range(EVENTS_PER_LATE_TICK):
+                        executor.spin_once(timeout_sec=tick.period)
                 continue
             executor.spin_once(timeout_sec=min(next_tick - now, WAKE_PERIOD))
         if settle is not None and context.ok():
