@@ -19,7 +19,7 @@ import math
 import signal
 import time
 
-from msbs_core.environment import PUBLISHER_DEPTH
+from msbs_ros_common.environment import PUBLISHER_DEPTH
 from msbs_core.params import default_params_path
 from msbs_interfaces.msg import ControllerStatus, Measurement, PlantTruth, VoltageCommand
 from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
@@ -46,12 +46,14 @@ def _loop(graph, probe, *, steps, sensor=None, bag=None):
     status = probe.collect(ControllerStatus, 'msbs/controller/status', PUBLISHER_QOS,
                            keep=lambda m: (m.step, m.measurement_valid,
                                            m.invalid_measurements, not non_finite_fields(m)))
+    reader = {}
     if bag is not None:
         graph.start('recorder_node', {'output_dir': str(bag), 'scenario': 'reliability'})
+        reader = {'wait_for_reader': '/recorder_node'}  # no message before the recorder reads
     graph.start('plant_node', {'mode': 'lockstep', 'initial_pitch_deg': 0.57,
-                               'republish_period': 0.05, 'max_steps': steps})
-    graph.start('sensor_node', {**IDEAL_SENSOR, **(sensor or {})})
-    graph.start('controller_node', {'strategy': 'geometric', 'use_sim_time': True})
+                               'republish_period': 0.05, 'max_steps': steps, **reader})
+    graph.start('sensor_node', {**IDEAL_SENSOR, **(sensor or {}), **reader})
+    graph.start('controller_node', {'strategy': 'geometric', 'use_sim_time': True, **reader})
     return truth, status
 
 

@@ -63,12 +63,14 @@ def _truth_row(msg):
 def _start_loop(graph, tmp_path, *, mode, strategy='geometric', plant=None, sensor=None,
                 controller=None, recorder=None):
     """Start recorder, plant, sensor and controller; return {node name: its parameters}."""
+    reader = {'wait_for_reader': '/recorder_node'}      # no message before the recorder reads
     parameters = {
         'recorder_node': {'output_dir': str(tmp_path / 'bag'), 'scenario': 'faults',
                           **(recorder or {})},
-        'plant_node': {'mode': mode, 'republish_period': 0.05, **(plant or {})},
-        'sensor_node': {**IDEAL_SENSOR, **(sensor or {})},
-        'controller_node': {'strategy': strategy, 'use_sim_time': True, **(controller or {})},
+        'plant_node': {'mode': mode, 'republish_period': 0.05, **reader, **(plant or {})},
+        'sensor_node': {**IDEAL_SENSOR, **reader, **(sensor or {})},
+        'controller_node': {'strategy': strategy, 'use_sim_time': True, **reader,
+                            **(controller or {})},
     }
     for name, values in parameters.items():
         graph.start(name, values)
@@ -141,7 +143,7 @@ def _bag_steps(path, topic):
 def test_a_killed_nodes_subscription_is_dropped_within_the_participant_lease(graph, probe):
     # Fast DDS keeps a SIGKILLed reader matched until its participant lease expires, and the
     # reliable writers hold unacknowledged messages for it meanwhile (R4): the project's profile
-    # (msbs_core/config/fastdds_profile.xml) sets 5 s instead of Fast DDS's 20 s
+    # (msbs_ros_common/config/fastdds_profile.xml) sets 5 s instead of Fast DDS's 20 s
     publisher = probe.publisher(Measurement, 'msbs/plant/measurement', PUBLISHER_QOS)
     graph.start('sensor_node', IDEAL_SENSOR)
     probe.wait_for_subscribers(publisher, 1, timeout=30.0)

@@ -26,11 +26,10 @@ from msbs_core.node_parameters import (
     CONTROLLER_NODE_PARAMETERS, DEFAULT_STRATEGY, GAIN_GROUPS, MISMATCH_NAMES)
 from msbs_core.params import default_params_path, load_params
 from msbs_interfaces.msg import ControllerStatus, Measurement, VoltageCommand
-from msbs_ros_common.loop import LoopInput
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, rejection
 from msbs_ros_common.priority import declare_realtime_priority
-from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
+from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate
 from msbs_ros_common.stamps import stamp_from_seconds, stamp_to_seconds
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -53,6 +52,7 @@ class ControllerNode(Node):
         super().__init__('controller_node', **kwargs)
         self._specs = declare_parameters(self, CONTROLLER_NODE_PARAMETERS)
         declare_realtime_priority(self)
+        declare_wait_for_reader(self)
         self._controller = self._build_controller()
         self._switches_logged = 0
         self._last_stamp = 0.0
@@ -62,16 +62,15 @@ class ControllerNode(Node):
                                                  PUBLISHER_QOS)
         self.status_pub = self.create_publisher(ControllerStatus, 'msbs/controller/status',
                                                 PUBLISHER_QOS)
-        # served by msbs_ros_common.loop.spin_loop, not by the executor (docs/performance.md)
-        measurement = LoopInput(self, Measurement, 'msbs/sensor/measurement',
-                                self._on_measurement, LOOP_QOS)
-        self.loop_inputs = [measurement]
+        self._reader = ReaderGate(self, (self.command_pub, self.status_pub))
         self._sim_now = None
         if self.get_parameter('use_sim_time').value:
-            # simulated time from /clock, taken before the measurement it stamps; the node's
-            # own clock follows /clock only when the executor is serviced (every 5 ms)
-            self.loop_inputs.insert(0, LoopInput(self, Clock, '/clock', self._on_clock,
-                                                 LOOP_QOS, host=measurement.host))
+            # simulated time from /clock: the plant publishes the /clock of a step before
+            # the sensor can answer its measurement, so the executor (arrival order) takes it
+            # before the measurement it stamps
+            self.create_subscription(Clock, '/clock', self._on_clock, LOOP_QOS)
+        self.create_subscription(Measurement, 'msbs/sensor/measurement', self._on_measurement,
+                                 LOOP_QOS)
         self.get_logger().info(f'controller ready, strategy {self._controller.strategy}')
 
     # ------------------------------------------------------------------ build
@@ -157,6 +156,8 @@ class ControllerNode(Node):
 
     def _on_measurement(self, msg: Measurement):
         """Answer one measurement with one command and one status (lockstep)."""
+        if not self._reader:
+            return                          # the lockstep plant offers the step again
         t = stamp_to_seconds(msg.header.stamp)
         self._last_stamp = t
         now = None

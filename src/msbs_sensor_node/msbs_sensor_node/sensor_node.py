@@ -16,11 +16,10 @@ from msbs_core.sensor import (
     SensorModel, SensorParameterError, params_from_flat, sample_ratio)
 from msbs_core.sensor_params import SENSOR_NODE_PARAMETERS
 from msbs_interfaces.msg import Measurement
-from msbs_ros_common.loop import LoopInput
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, ParameterValueError, rejection
 from msbs_ros_common.priority import declare_realtime_priority
-from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
+from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate
 from msbs_ros_common.stamps import stamp_to_seconds
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
@@ -39,6 +38,7 @@ class SensorNode(Node):
         super().__init__('sensor_node', **kwargs)
         self._specs = declare_parameters(self, SENSOR_NODE_PARAMETERS)
         declare_realtime_priority(self)
+        declare_wait_for_reader(self)
         control_period = self.get_parameter('control_period').value
         self._names = tuple(name for name in self._specs if name != 'control_period')
         params = self._params_from_node()
@@ -46,9 +46,8 @@ class SensorNode(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._publisher = self.create_publisher(Measurement, OUTPUT_TOPIC, PUBLISHER_QOS)
-        # served by msbs_ros_common.loop.spin_loop, not by the executor (docs/performance.md)
-        self.loop_inputs = [LoopInput(self, Measurement, INPUT_TOPIC, self._on_measurement,
-                                      LOOP_QOS)]
+        self._reader = ReaderGate(self, (self._publisher,))
+        self.create_subscription(Measurement, INPUT_TOPIC, self._on_measurement, LOOP_QOS)
         self.get_logger().info(
             'sensor model: effective pitch %.3g m, %d control steps per sample, latency %d '
             'samples, seed %d' % (params.effective_pitch, sample_ratio(params, control_period),
@@ -87,6 +86,8 @@ class SensorNode(Node):
             '%s=%r' % (p.name, p.value) for p in parameters))
 
     def _on_measurement(self, msg):
+        if not self._reader:
+            return                          # the lockstep plant offers the step again
         last = self._model.last_step
         if last is not None and msg.step < last:
             self.get_logger().warning(
