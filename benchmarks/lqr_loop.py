@@ -23,7 +23,7 @@ def _closed_loop_deriv(p, gain, x_op, u_op, v_max, q, x):
     u = np.empty(2)
     for j in range(2):
         u[j] = min(max(u_op[j] - np.dot(gain[j], xv), -v_max), v_max)
-    return np.array(nonlinear_deriv(p, x[0], x[1], x[2], x[3], x[4], x[5], u[0], u[1], q))
+    return np.array(nonlinear_deriv(p, (x[0], x[1], x[2], x[3], x[4], x[5]), u[0], u[1], q))
 
 
 @kernel

@@ -563,7 +563,7 @@ def bench_offline(cfg, *, workers: int = 2):
     # (benchmarks/lqr_loop.py; the first call compiles or loads the cache, the second is timed)
     from lqr_loop import lqr_rk4 as rk4
     from msbs_core.physics import fast_model
-    args = (fast_model(params).vector, *law, params.aero.dynamic_pressure,
+    args = (fast_model(params).config, *law, params.aero.dynamic_pressure,
             np.array(x0, dtype=float), len(t_eval), h, params.timing.substeps)
     rk4(*args)
     t0 = time.perf_counter()

@@ -359,14 +359,14 @@ def _pair_g_array(fm, pair: str, z_end: np.ndarray, theta: np.ndarray) -> np.nda
     from msbs_core.physics import MIN_DISTANCE, dipole_field
 
     field = python_source(dipole_field)
-    x_coil, sign = (fm.x_f, 1.0) if pair == 'front' else (fm.x_r, -1.0)
+    x_coil, sign = (fm.config.x_front, 1.0) if pair == 'front' else (fm.config.x_rear, -1.0)
     out = np.full(np.shape(z_end), np.nan)
     ok = np.isfinite(z_end) & np.isfinite(theta)
-    z, hc = z_end[ok], fm.half * np.cos(theta[ok])
+    z, hc = z_end[ok], fm.config.half_length * np.cos(theta[ok])
     dxa = hc - x_coil
     dxb = -hc - x_coil
-    d_u = np.maximum(fm.gap_u - z, MIN_DISTANCE)
-    d_l = np.maximum(fm.gap_l + z, MIN_DISTANCE)
+    d_u = np.maximum(fm.config.gap_upper - z, MIN_DISTANCE)
+    d_l = np.maximum(fm.config.gap_lower + z, MIN_DISTANCE)
     out[ok] = sign * ((field(dxa, d_u) - field(dxb, d_u)) + (field(dxa, d_l) - field(dxb, d_l)))
     return out
 
@@ -399,10 +399,11 @@ def core_force_function(params) -> ForceFunction:
         z_front = np.asarray(z_front, dtype=float)
         z_rear = np.asarray(z_rear, dtype=float)
         theta = np.arcsin(np.clip((z_front - z_rear) / length, -1.0, 1.0))
-        return (fm.k_m * np.asarray(i_front, dtype=float) * _pair_g_array(fm, 'front', z_front,
-                                                                          theta),
-                fm.k_m * np.asarray(i_rear, dtype=float) * _pair_g_array(fm, 'rear', z_rear,
-                                                                         theta))
+        k_m = fm.config.k_m
+        return (k_m * np.asarray(i_front, dtype=float) * _pair_g_array(fm, 'front', z_front,
+                                                                       theta),
+                k_m * np.asarray(i_rear, dtype=float) * _pair_g_array(fm, 'rear', z_rear,
+                                                                      theta))
 
     return force
 

@@ -92,7 +92,7 @@ def solve_equilibrium(params: MsbsParams, *, z_cm: float = 0.0, pitch: float = 0
     if not math.isfinite(q) or q < 0.0:
         raise NoEquilibriumError(f'invalid dynamic pressure {dynamic_pressure!r}')
     fm = fast_model(params)
-    h = fm.half
+    h = fm.config.half_length
     ze1 = z_cm + h * math.sin(pitch)
     ze5 = z_cm - h * math.sin(pitch)
     s = params.stops
@@ -103,12 +103,12 @@ def solve_equilibrium(params: MsbsParams, *, z_cm: float = 0.0, pitch: float = 0
                 f'({s.z_min:.6g} m, {s.z_max:.6g} m)')
     lift, moment = aero_loads(pitch, q, params)
     hc = h * math.cos(pitch)
-    total = fm.mass * fm.g - lift          # F_f + F_b (Eq. 5, first row)
+    total = fm.config.mass * fm.config.gravity - lift          # F_f + F_b (Eq. 5, first row)
     diff = -moment / hc                    # F_f - F_b (Eq. 5, second row)
     forces = np.array([0.5 * (total + diff), 0.5 * (total - diff)])
-    g_f = fm._g(hc, ze1, fm.x_f)
-    g_b = -fm._g(hc, ze5, fm.x_r)
-    gains = np.array([fm.k_m * g_f, fm.k_m * g_b])  # k_vfi, k_vbi (Eq. 9/10) [N/A]
+    g_f = fm._g(hc, ze1, fm.config.x_front)
+    g_b = -fm._g(hc, ze5, fm.config.x_rear)
+    gains = np.array([fm.config.k_m * g_f, fm.config.k_m * g_b])  # k_vfi, k_vbi (Eq. 9/10) [N/A]
     if np.any(gains <= 0.0):
         raise NoEquilibriumError('a coil pair has no lifting authority at this pose')
     currents = forces / gains

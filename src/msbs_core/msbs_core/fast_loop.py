@@ -59,8 +59,8 @@ def closed_loop(start, given, stop, events, p, dt, substeps, q, x, u_applied, se
         One past the last step.
     events : ndarray of int64
         Steps the caller runs itself (sorted): the loop returns at them.
-    p : ndarray
-        Plant parameter vector (:attr:`~msbs_core.physics.FastModel.vector`).
+    p : PlantConfig
+        The plant's configuration (:func:`~msbs_core.physics.plant_config`).
     dt : float
         Control period [s].
     substeps : int
@@ -138,9 +138,8 @@ def closed_loop(start, given, stop, events, p, dt, substeps, q, x, u_applied, se
                                u_applied[1])[:2]
         u_applied[0] = u_f
         u_applied[1] = u_b
-        x0, x1, x2, x3, x4, x5 = nonlinear_integrate(p, x[0], x[1], x[2], x[3], x[4], x[5],
-                                                     u_f, u_b, q[k], dt / substeps,
-                                                     substeps)
+        x0, x1, x2, x3, x4, x5 = nonlinear_integrate(p, (x[0], x[1], x[2], x[3], x[4], x[5]),
+                                                     u_f, u_b, q[k], dt / substeps, substeps)
         if not (np.isfinite(x0) and np.isfinite(x1) and np.isfinite(x2) and np.isfinite(x3)
                 and np.isfinite(x4) and np.isfinite(x5)):
             return DIVERGED - k

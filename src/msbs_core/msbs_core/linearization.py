@@ -108,15 +108,15 @@ class LinearModel:
 def _stiffnesses(params: MsbsParams, eq: Equilibrium):
     """Return (k_fi, k_fz, k_bi, k_bz) at an equilibrium from Eq. 6-10."""
     fm = fast_model(params)
-    h = fm.half
+    h = fm.config.half_length
     th = eq.pitch
     ze1 = eq.z_cm + h * math.sin(th)
     ze5 = eq.z_cm - h * math.sin(th)
-    k_fi = fm.k_m * pair_g(params, 'front', ze1, th)
-    k_bi = fm.k_m * pair_g(params, 'rear', ze5, th)
+    k_fi = fm.config.k_m * pair_g(params, 'front', ze1, th)
+    k_bi = fm.config.k_m * pair_g(params, 'rear', ze5, th)
     scale = params.coils.stiffness_scale
-    k_fz = scale * fm.k_m * eq.currents[0] * pair_g_dz(params, 'front', ze1, th)
-    k_bz = scale * fm.k_m * eq.currents[1] * pair_g_dz(params, 'rear', ze5, th)
+    k_fz = scale * fm.config.k_m * eq.currents[0] * pair_g_dz(params, 'front', ze1, th)
+    k_bz = scale * fm.config.k_m * eq.currents[1] * pair_g_dz(params, 'rear', ze5, th)
     return float(k_fi), float(k_fz), float(k_bi), float(k_bz)
 
 

@@ -21,8 +21,8 @@ input ``u = [u_vf, u_vb]`` [V]. Decisions (see ``docs/plant.md``):
 * Aerodynamic loads: F_L = q S (CL0 + CL_alpha theta), M = q S c (Cm0 + Cm_alpha theta).
 
 The hot path is a set of module-level kernels (:mod:`msbs_core.jit`: compiled with numba, or
-plain Python with ``MSBS_JIT=0``) on floats and a packed parameter vector ``p`` (the ``P_*``
-indices below, built by :class:`FastModel`): :func:`dipole_field`, :func:`pair_field`,
+plain Python with ``MSBS_JIT=0``) on floats and the plant's configuration record ``cfg`` (a
+:class:`PlantConfig`, built by :func:`plant_config`): :func:`dipole_field`, :func:`pair_field`,
 :func:`end_kinematics`, :func:`pair_forces`, :func:`stop_force`, :func:`aero_force`,
 :func:`nonlinear_loads`, :func:`nonlinear_deriv`, :func:`plant_input` (saturation and
 rejection of a command) and :func:`nonlinear_integrate` (one RK4 control period in one
@@ -42,7 +42,7 @@ from .params import MsbsParams
 __all__ = [
     'FastModel',
     'Loads',
-    'N_PARAMS',
+    'PlantConfig',
     'VOLTAGE_LIMIT_TOLERANCE',
     'aero_force',
     'aero_loads',
@@ -60,6 +60,7 @@ __all__ = [
     'pair_forces',
     'pair_g',
     'pair_g_dz',
+    'plant_config',
     'plant_input',
     'rk4_hold',
     'state_derivative',
@@ -78,35 +79,81 @@ MIN_DISTANCE = 1e-3
 #: far below any voltage a control law resolves).
 VOLTAGE_LIMIT_TOLERANCE = 1e-6
 
-# Packed parameter vector ``p`` of the kernels (float64, length N_PARAMS), built by
-# FastModel.__init__ as ``FastModel.vector``; the index constants name its entries.
-P_MASS = 0         #: m, model mass [kg]
-P_INERTIA = 1      #: J, pitch moment of inertia [kg m^2]
-P_HALF = 2         #: L_per / 2, half the magnet length [m]
-P_K_M = 3          #: k_m, force constant of Eq. 6 [N m^3/A]
-P_GAP_U = 4        #: gap of the upper coils above z = 0 [m]
-P_GAP_L = 5        #: gap of the lower coils below z = 0 [m]
-P_X_F = 6          #: horizontal position of the front coil pair [m]
-P_X_R = 7          #: horizontal position of the rear coil pair [m]
-P_R_F = 8          #: resistance of the front pair [ohm] (Eq. 15)
-P_R_B = 9          #: resistance of the rear pair [ohm] (Eq. 16)
-P_L_F = 10         #: inductance of the front pair [H] (Eq. 15)
-P_L_B = 11         #: inductance of the rear pair [H] (Eq. 16)
-P_V_MAX = 12       #: amplifier voltage limit [V]
-P_I_MAX = 13       #: amplifier current clamp [A]
-P_Z_MIN = 14       #: lower stop height [m]
-P_Z_MAX = 15       #: upper stop height [m]
-P_K_C = 16         #: stop stiffness [N/m]
-P_C_C = 17         #: stop damping [N s/m]
-P_DEPTH = 18       #: penetration over which the stop damping ramps in [m]
-P_AREA = 19        #: aerodynamic reference area S [m^2]
-P_CHORD = 20       #: aerodynamic reference length c [m]
-P_CL0 = 21         #: CL0
-P_CLA = 22         #: CL_alpha [1/rad]
-P_CM0 = 23         #: Cm0
-P_CMA = 24         #: Cm_alpha [1/rad]
-P_G = 25           #: gravity [m/s^2]
-N_PARAMS = 26      #: length of the parameter vector
+
+class PlantConfig(NamedTuple):
+    """
+    Configuration of the nonlinear plant as the kernels read it (SI units).
+
+    Built from an :class:`~msbs_core.params.MsbsParams` by :func:`plant_config`; immutable,
+    passed to every kernel of this module as ``cfg``.
+    """
+
+    #: m, model mass [kg]
+    mass: float
+    #: J, pitch moment of inertia [kg m^2]
+    inertia: float
+    #: L_per / 2, half the magnet length [m]
+    half_length: float
+    #: k_m, force constant of Eq. 6 [N m^3/A]
+    k_m: float
+    #: Gap of the upper coils above z = 0 [m]
+    gap_upper: float
+    #: Gap of the lower coils below z = 0 [m]
+    gap_lower: float
+    #: Horizontal position of the front coil pair [m]
+    x_front: float
+    #: Horizontal position of the rear coil pair [m]
+    x_rear: float
+    #: Resistance of the front pair [ohm] (Eq. 15)
+    r_front: float
+    #: Resistance of the rear pair [ohm] (Eq. 16)
+    r_rear: float
+    #: Inductance of the front pair [H] (Eq. 15)
+    l_front: float
+    #: Inductance of the rear pair [H] (Eq. 16)
+    l_rear: float
+    #: Amplifier voltage limit [V]
+    v_max: float
+    #: Amplifier current clamp [A]
+    i_max: float
+    #: Lower stop height [m]
+    z_min: float
+    #: Upper stop height [m]
+    z_max: float
+    #: Stop stiffness [N/m]
+    stop_stiffness: float
+    #: Stop damping [N s/m]
+    stop_damping: float
+    #: Penetration over which the stop damping ramps in [m]
+    damping_depth: float
+    #: Aerodynamic reference area S [m^2]
+    area: float
+    #: Aerodynamic reference length c [m]
+    chord: float
+    #: CL0
+    cl0: float
+    #: CL_alpha [1/rad]
+    cl_alpha: float
+    #: Cm0
+    cm0: float
+    #: Cm_alpha [1/rad]
+    cm_alpha: float
+    #: Gravity [m/s^2]
+    gravity: float
+
+
+def plant_config(params: MsbsParams) -> PlantConfig:
+    """Return the :class:`PlantConfig` of a parameter set (every field a float)."""
+    m, c, s, a = params.model, params.coils, params.stops, params.aero
+    cfg = PlantConfig(
+        mass=m.mass, inertia=m.pitch_inertia, half_length=0.5 * m.magnet_length, k_m=c.k_m,
+        gap_upper=c.gap_upper, gap_lower=c.gap_lower, x_front=c.x_front, x_rear=c.x_rear,
+        r_front=c.resistance_front, r_rear=c.resistance_rear, l_front=c.inductance_front,
+        l_rear=c.inductance_rear, v_max=c.v_max, i_max=c.i_max, z_min=s.z_min, z_max=s.z_max,
+        stop_stiffness=s.stiffness, stop_damping=s.damping, damping_depth=s.damping_depth,
+        area=a.reference_area, chord=a.reference_length, cl0=a.cl0, cl_alpha=a.cl_alpha,
+        cm0=a.cm0, cm_alpha=a.cm_alpha, gravity=params.gravity)
+    return PlantConfig._make(float(v) for v in cfg)
 
 
 @kernel
@@ -173,71 +220,71 @@ def pair_field(hc, z_end, x_coil, gap_u, gap_l):
 
 
 @kernel
-def end_kinematics(p, z, th, zd, thd):
+def end_kinematics(cfg, z, th, zd, thd):
     """
     Return ``(hc, z_e1, z_e5, dz_e1/dt, dz_e5/dt)`` of a state (exact Eq. 13).
 
     ``hc = (L/2) cos(theta)``; z_e1,5 = z_o +- (L/2) sin(theta), dz_e1,5/dt = dz_o/dt +- hc
     dtheta/dt.
     """
-    h = p[P_HALF]
+    h = cfg.half_length
     sn = math.sin(th)
     hc = h * math.cos(th)
     return hc, z + h * sn, z - h * sn, zd + hc * thd, zd - hc * thd
 
 
 @kernel
-def pair_forces(p, hc, ze1, ze5, i_f, i_b):
+def pair_forces(cfg, hc, ze1, ze5, i_f, i_b):
     """
     Return the electromagnetic forces ``(F_f, F_b)`` [N] of the two coil pairs (Eq. 6).
 
     F_f = k_m I_vf G(z_e1), F_b = -k_m I_vb G(z_e5): the rear pair's polarity is reversed so
     that a positive I_vb lifts.
     """
-    k_m = p[P_K_M]
-    f_f = k_m * i_f * pair_field(hc, ze1, p[P_X_F], p[P_GAP_U], p[P_GAP_L])
-    f_b = -k_m * i_b * pair_field(hc, ze5, p[P_X_R], p[P_GAP_U], p[P_GAP_L])
+    k_m = cfg.k_m
+    f_f = k_m * i_f * pair_field(hc, ze1, cfg.x_front, cfg.gap_upper, cfg.gap_lower)
+    f_b = -k_m * i_b * pair_field(hc, ze5, cfg.x_rear, cfg.gap_upper, cfg.gap_lower)
     return f_f, f_b
 
 
 @kernel
-def stop_force(p, z_end, zd_end):
+def stop_force(cfg, z_end, zd_end):
     """
     Return ``(force, in_contact)`` of the mechanical stop at one end.
 
     Penalty spring-damper: force = k pen -+ c dz_end/dt [N], up positive, never pulling; the
     damping ramps in linearly over the first ``damping_depth`` of penetration.
     """
-    depth = p[P_DEPTH]
-    c_c = p[P_C_C]
-    pen = p[P_Z_MIN] - z_end
+    depth = cfg.damping_depth
+    c_c = cfg.stop_damping
+    pen = cfg.z_min - z_end
     if pen > 0.0:
         c = c_c if pen >= depth else c_c * pen / depth
-        f = p[P_K_C] * pen - c * zd_end
+        f = cfg.stop_stiffness * pen - c * zd_end
         return (f if f > 0.0 else 0.0), True
-    pen = z_end - p[P_Z_MAX]
+    pen = z_end - cfg.z_max
     if pen > 0.0:
         c = c_c if pen >= depth else c_c * pen / depth
-        f = p[P_K_C] * pen + c * zd_end
+        f = cfg.stop_stiffness * pen + c * zd_end
         return (-f if f > 0.0 else 0.0), True
     return 0.0, False
 
 
 @kernel
-def aero_force(p, th, q):
+def aero_force(cfg, th, q):
     """
     Return ``(F_L [N], M [N m])`` at pitch ``th`` [rad] (alpha = theta), q [Pa].
 
     F_L = q S (CL0 + CL_alpha alpha) (Eq. 3), M = q S c (Cm0 + Cm_alpha alpha).
     """
-    qs = q * p[P_AREA]
-    return qs * (p[P_CL0] + p[P_CLA] * th), qs * p[P_CHORD] * (p[P_CM0] + p[P_CMA] * th)
+    qs = q * cfg.area
+    return qs * (cfg.cl0 + cfg.cl_alpha * th), qs * cfg.chord * (cfg.cm0 + cfg.cm_alpha * th)
 
 
 @kernel
-def nonlinear_loads(p, z, th, zd, thd, i_f, i_b, q):
+def nonlinear_loads(cfg, x, q):
     """
-    Return the end kinematics and all loads at a state, as one tuple.
+    Return the end kinematics and all loads at a state ``x`` (6-tuple) under ``q`` [Pa].
 
     Returns
     -------
@@ -247,41 +294,44 @@ def nonlinear_loads(p, z, th, zd, thd, i_f, i_b, q):
         eight are the fields of :class:`Loads`).
 
     """
-    hc, ze1, ze5, zd1, zd5 = end_kinematics(p, z, th, zd, thd)
-    f_f, f_b = pair_forces(p, hc, ze1, ze5, i_f, i_b)
-    c_f, in_f = stop_force(p, ze1, zd1)
-    c_b, in_b = stop_force(p, ze5, zd5)
-    lift, moment = aero_force(p, th, q)
+    z, th, zd, thd, i_f, i_b = x
+    hc, ze1, ze5, zd1, zd5 = end_kinematics(cfg, z, th, zd, thd)
+    f_f, f_b = pair_forces(cfg, hc, ze1, ze5, i_f, i_b)
+    c_f, in_f = stop_force(cfg, ze1, zd1)
+    c_b, in_b = stop_force(cfg, ze5, zd5)
+    lift, moment = aero_force(cfg, th, q)
     return ze1, ze5, zd1, zd5, f_f, f_b, c_f, c_b, in_f, in_b, lift, moment
 
 
 @kernel
-def nonlinear_deriv(p, z, th, zd, thd, i_f, i_b, u_f, u_b, q):
+def nonlinear_deriv(cfg, x, u_f, u_b, q):
     """
     Return the state derivative as a 6-tuple of floats (Eq. 5, 6, 13, 15, 16).
 
-    ``u_f``, ``u_b`` are the applied (already saturated) voltages [V], ``q`` the dynamic
-    pressure [Pa], ``p`` the parameter vector (:attr:`FastModel.vector`).
+    ``x`` is the state ``(z_o, theta, dz_o/dt, dtheta/dt, I_vf, I_vb)``, ``u_f``, ``u_b``
+    the applied (already saturated) voltages [V], ``q`` the dynamic pressure [Pa], ``cfg``
+    the :class:`PlantConfig`.
     """
+    z, th, zd, thd, i_f, i_b = x
     # exact kinematics of Eq. 13
-    hc, ze1, ze5, zd1, zd5 = end_kinematics(p, z, th, zd, thd)
+    hc, ze1, ze5, zd1, zd5 = end_kinematics(cfg, z, th, zd, thd)
     # Eq. 6 at both coils of each pair
-    f_f, f_b = pair_forces(p, hc, ze1, ze5, i_f, i_b)
+    f_f, f_b = pair_forces(cfg, hc, ze1, ze5, i_f, i_b)
     # mechanical stops
-    z_min = p[P_Z_MIN]
-    z_max = p[P_Z_MAX]
+    z_min = cfg.z_min
+    z_max = cfg.z_max
     if ze1 < z_min or ze1 > z_max or ze5 < z_min or ze5 > z_max:
-        f_f += stop_force(p, ze1, zd1)[0]
-        f_b += stop_force(p, ze5, zd5)[0]
-    lift, moment = aero_force(p, th, q)
+        f_f += stop_force(cfg, ze1, zd1)[0]
+        f_b += stop_force(cfg, ze5, zd5)[0]
+    lift, moment = aero_force(cfg, th, q)
     # Eq. 5 with the exact lever arm (virtual work)
-    zdd = (f_f + f_b + lift) / p[P_MASS] - p[P_G]
-    thdd = ((f_f - f_b) * hc + moment) / p[P_INERTIA]
+    zdd = (f_f + f_b + lift) / cfg.mass - cfg.gravity
+    thdd = ((f_f - f_b) * hc + moment) / cfg.inertia
     # coil electrics, Eq. 15/16
-    di_f = (u_f - p[P_R_F] * i_f) / p[P_L_F]
-    di_b = (u_b - p[P_R_B] * i_b) / p[P_L_B]
+    di_f = (u_f - cfg.r_front * i_f) / cfg.l_front
+    di_b = (u_b - cfg.r_rear * i_b) / cfg.l_rear
     # amplifier current clamp: the current cannot be driven beyond +-i_max
-    i_max = p[P_I_MAX]
+    i_max = cfg.i_max
     if (i_f >= i_max and di_f > 0.0) or (i_f <= -i_max and di_f < 0.0):
         di_f = 0.0
     if (i_b >= i_max and di_b > 0.0) or (i_b <= -i_max and di_b < 0.0):
@@ -290,7 +340,7 @@ def nonlinear_deriv(p, z, th, zd, thd, i_f, i_b, u_f, u_b, q):
 
 
 @kernel
-def plant_input(p, u_f, u_b, held_f, held_b):
+def plant_input(cfg, u_f, u_b, held_f, held_b):
     """
     Return the voltages the amplifier applies for a command (the plant's input handling).
 
@@ -301,8 +351,8 @@ def plant_input(p, u_f, u_b, held_f, held_b):
 
     Parameters
     ----------
-    p : numpy.ndarray
-        Parameter vector (:attr:`FastModel.vector`).
+    cfg : PlantConfig
+        The plant's configuration.
     u_f, u_b : float
         Commanded voltages [V] (NaN for a command that is not a pair of numbers).
     held_f, held_b : float
@@ -318,7 +368,7 @@ def plant_input(p, u_f, u_b, held_f, held_b):
 
     """
     if math.isfinite(u_f) and math.isfinite(u_b):
-        v_max = p[P_V_MAX]
+        v_max = cfg.v_max
         a_f = u_f
         if a_f < -v_max:
             a_f = -v_max
@@ -335,7 +385,7 @@ def plant_input(p, u_f, u_b, held_f, held_b):
 
 
 @kernel
-def nonlinear_integrate(p, x0, x1, x2, x3, x4, x5, u_f, u_b, q, dt, substeps):
+def nonlinear_integrate(cfg, x, u_f, u_b, q, dt, substeps):
     """
     Integrate :func:`nonlinear_deriv` over ``substeps`` fixed RK4 steps of ``dt``, input held.
 
@@ -344,10 +394,10 @@ def nonlinear_integrate(p, x0, x1, x2, x3, x4, x5, u_f, u_b, q, dt, substeps):
 
     Parameters
     ----------
-    p : numpy.ndarray
-        Parameter vector (:attr:`FastModel.vector`).
-    x0, x1, x2, x3, x4, x5 : float
-        Initial state ``[z_o, theta, dz_o/dt, dtheta/dt, I_vf, I_vb]``.
+    cfg : PlantConfig
+        The plant's configuration.
+    x : tuple of 6 floats
+        Initial state ``(z_o, theta, dz_o/dt, dtheta/dt, I_vf, I_vb)``.
     u_f, u_b : float
         Applied (saturated) voltages [V], held (ZOH).
     q : float
@@ -363,21 +413,22 @@ def nonlinear_integrate(p, x0, x1, x2, x3, x4, x5, u_f, u_b, q, dt, substeps):
         Final state.
 
     """
-    hi = p[P_I_MAX]
+    x0, x1, x2, x3, x4, x5 = x
+    hi = cfg.i_max
     lo = -hi
     hdt = 0.5 * dt
     sdt = dt / 6.0
     for _ in range(substeps):
-        a0, a1, a2, a3, a4, a5 = nonlinear_deriv(p, x0, x1, x2, x3, x4, x5, u_f, u_b, q)
+        a0, a1, a2, a3, a4, a5 = nonlinear_deriv(cfg, (x0, x1, x2, x3, x4, x5), u_f, u_b, q)
         b0, b1, b2, b3, b4, b5 = nonlinear_deriv(
-            p, x0 + hdt * a0, x1 + hdt * a1, x2 + hdt * a2, x3 + hdt * a3, x4 + hdt * a4,
-            x5 + hdt * a5, u_f, u_b, q)
+            cfg, (x0 + hdt * a0, x1 + hdt * a1, x2 + hdt * a2, x3 + hdt * a3, x4 + hdt * a4,
+                  x5 + hdt * a5), u_f, u_b, q)
         c0, c1, c2, c3, c4, c5 = nonlinear_deriv(
-            p, x0 + hdt * b0, x1 + hdt * b1, x2 + hdt * b2, x3 + hdt * b3, x4 + hdt * b4,
-            x5 + hdt * b5, u_f, u_b, q)
+            cfg, (x0 + hdt * b0, x1 + hdt * b1, x2 + hdt * b2, x3 + hdt * b3, x4 + hdt * b4,
+                  x5 + hdt * b5), u_f, u_b, q)
         d0, d1, d2, d3, d4, d5 = nonlinear_deriv(
-            p, x0 + dt * c0, x1 + dt * c1, x2 + dt * c2, x3 + dt * c3, x4 + dt * c4,
-            x5 + dt * c5, u_f, u_b, q)
+            cfg, (x0 + dt * c0, x1 + dt * c1, x2 + dt * c2, x3 + dt * c3, x4 + dt * c4,
+                  x5 + dt * c5), u_f, u_b, q)
         x0 += sdt * (a0 + 2.0 * (b0 + c0) + d0)
         x1 += sdt * (a1 + 2.0 * (b1 + c1) + d1)
         x2 += sdt * (a2 + 2.0 * (b2 + c2) + d2)
@@ -434,12 +485,12 @@ def pair_g(params: MsbsParams, pair: str, z_end: float, theta: float = 0.0) -> f
     """
     fm = fast_model(params)
     if pair == 'front':
-        x_coil, sign = fm.x_f, 1.0
+        x_coil, sign = fm.config.x_front, 1.0
     elif pair == 'rear':
-        x_coil, sign = fm.x_r, -1.0
+        x_coil, sign = fm.config.x_rear, -1.0
     else:
         raise ValueError(f"pair must be 'front' or 'rear', got {pair!r}")
-    hc = fm.half * math.cos(theta)
+    hc = fm.config.half_length * math.cos(theta)
     return sign * fm._g(hc, float(z_end), x_coil)
 
 
@@ -493,11 +544,11 @@ class Loads(NamedTuple):
 
 class FastModel:
     """
-    Parameters of the nonlinear plant as floats and as the kernels' vector, with methods.
+    The plant's :class:`PlantConfig` with methods for Python callers.
 
     Build one with :func:`fast_model` (cached per parameter set). The methods delegate to the
     module's kernels (:func:`nonlinear_deriv`, :func:`nonlinear_integrate`, ...) with
-    :attr:`vector`.
+    :attr:`config`.
 
     Parameters
     ----------
@@ -506,54 +557,15 @@ class FastModel:
 
     Attributes
     ----------
-    vector : numpy.ndarray, shape (N_PARAMS,)
-        The packed float64 parameter vector of the kernels (indices ``P_*``); shared by all
-        users of the cached model: do not modify.
+    config : PlantConfig
+        The kernels' configuration record (:func:`plant_config`).
 
     """
 
     def __init__(self, params: MsbsParams):
-        """Copy the parameters into plain floats and into the kernels' vector."""
-        m, c, s, a = params.model, params.coils, params.stops, params.aero
+        """Build the configuration record of ``params``."""
         self.params = params
-        self.mass = m.mass
-        self.inertia = m.pitch_inertia
-        self.half = 0.5 * m.magnet_length
-        self.k_m = c.k_m
-        self.gap_u = c.gap_upper
-        self.gap_l = c.gap_lower
-        self.x_f = c.x_front
-        self.x_r = c.x_rear
-        self.r_f = c.resistance_front
-        self.r_b = c.resistance_rear
-        self.l_f = c.inductance_front
-        self.l_b = c.inductance_rear
-        self.v_max = c.v_max
-        self.i_max = c.i_max
-        self.z_min = s.z_min
-        self.z_max = s.z_max
-        self.k_c = s.stiffness
-        self.c_c = s.damping
-        self.depth = s.damping_depth
-        self.area = a.reference_area
-        self.chord = a.reference_length
-        self.cl0 = a.cl0
-        self.cla = a.cl_alpha
-        self.cm0 = a.cm0
-        self.cma = a.cm_alpha
-        self.g = params.gravity
-        vector = np.empty(N_PARAMS)
-        for index, value in ((P_MASS, self.mass), (P_INERTIA, self.inertia),
-                             (P_HALF, self.half), (P_K_M, self.k_m), (P_GAP_U, self.gap_u),
-                             (P_GAP_L, self.gap_l), (P_X_F, self.x_f), (P_X_R, self.x_r),
-                             (P_R_F, self.r_f), (P_R_B, self.r_b), (P_L_F, self.l_f),
-                             (P_L_B, self.l_b), (P_V_MAX, self.v_max), (P_I_MAX, self.i_max),
-                             (P_Z_MIN, self.z_min), (P_Z_MAX, self.z_max), (P_K_C, self.k_c),
-                             (P_C_C, self.c_c), (P_DEPTH, self.depth), (P_AREA, self.area),
-                             (P_CHORD, self.chord), (P_CL0, self.cl0), (P_CLA, self.cla),
-                             (P_CM0, self.cm0), (P_CMA, self.cma), (P_G, self.g)):
-            vector[index] = value
-        self.vector = vector
+        self.config = plant_config(params)
 
     def end_loads(self, z, th, zd, thd, i_f, i_b, q):
         """
@@ -567,16 +579,12 @@ class FastModel:
             Dynamic pressure [Pa].
 
         """
-        return Loads(*nonlinear_loads(self.vector, float(z), float(th), float(zd), float(thd),
-                                      float(i_f), float(i_b), float(q))[4:])
+        x = (float(z), float(th), float(zd), float(thd), float(i_f), float(i_b))
+        return Loads(*nonlinear_loads(self.config, x, float(q))[4:])
 
     def _g(self, hc, z_end, x_coil):
         """Return b(front pole) - b(rear pole) summed over both coils of a pair (Eq. 6)."""
-        return pair_field(hc, z_end, x_coil, self.gap_u, self.gap_l)
-
-    def _contact(self, z_end, zd_end):
-        """Return (stop force [N] up positive, in contact) of one end (:func:`stop_force`)."""
-        return stop_force(self.vector, z_end, zd_end)
+        return pair_field(hc, z_end, x_coil, self.config.gap_upper, self.config.gap_lower)
 
     def deriv(self, z, th, zd, thd, i_f, i_b, u_f, u_b, q):
         """
@@ -585,7 +593,7 @@ class FastModel:
         ``u_f``, ``u_b`` are the applied (already saturated) voltages [V], ``q`` the
         dynamic pressure [Pa]; see :func:`nonlinear_deriv`.
         """
-        return nonlinear_deriv(self.vector, z, th, zd, thd, i_f, i_b, u_f, u_b, q)
+        return nonlinear_deriv(self.config, (z, th, zd, thd, i_f, i_b), u_f, u_b, q)
 
     def integrate(self, x, u_f, u_b, q, duration, substeps):
         """
@@ -612,9 +620,8 @@ class FastModel:
             Final state.
 
         """
-        x0, x1, x2, x3, x4, x5 = (float(v) for v in x)
-        return nonlinear_integrate(self.vector, x0, x1, x2, x3, x4, x5, float(u_f), float(u_b),
-                                   float(q), duration / substeps, int(substeps))
+        return nonlinear_integrate(self.config, tuple(float(v) for v in x), float(u_f),
+                                   float(u_b), float(q), duration / substeps, int(substeps))
 
 
 def rk4_hold(f, x, u_f, u_b, q, dt, substeps, *, currents, current_bounds):
@@ -731,8 +738,9 @@ def state_derivative(x, u, params: MsbsParams, *, dynamic_pressure=None,
     q = _dynamic_pressure(params, dynamic_pressure)
     u_f, u_b = float(u[0]), float(u[1])
     if saturate:
-        u_f = min(max(u_f, -fm.v_max), fm.v_max)
-        u_b = min(max(u_b, -fm.v_max), fm.v_max)
+        v_max = fm.config.v_max
+        u_f = min(max(u_f, -v_max), v_max)
+        u_b = min(max(u_b, -v_max), v_max)
     return np.array(fm.deriv(*(float(v) for v in x), u_f, u_b, q))
 
 
@@ -765,7 +773,7 @@ def aero_loads(theta: float, dynamic_pressure: float, params: MsbsParams):
 
     F_L = q S (CL0 + CL_alpha alpha) (Eq. 3), M = q S c (Cm0 + Cm_alpha alpha).
     """
-    return aero_force(fast_model(params).vector, float(theta), float(dynamic_pressure))
+    return aero_force(fast_model(params).config, float(theta), float(dynamic_pressure))
 
 
 def end_positions(x, params: MsbsParams) -> np.ndarray:

@@ -24,7 +24,7 @@ from .equilibrium import NoEquilibriumError, solve_equilibrium
 from .linearization import analytic_linear_model, LinearModel
 from .params import MsbsParams
 from .jit import python_source
-from .physics import (aero_force, fast_model, nonlinear_integrate, nonlinear_loads,
+from .physics import (aero_force, fast_model, PlantConfig, nonlinear_integrate, nonlinear_loads,
                       plant_input, rk4_hold, stop_force)
 
 __all__ = ['Plant', 'PlantDivergedError', 'PlantSample', 'VARIANTS']
@@ -134,7 +134,7 @@ class _LinearFast:
         """Copy the LTI model into floats."""
         fm = fast_model(params)
         self.fm = fm
-        self._p = tuple(float(v) for v in fm.vector)
+        self._p = fm.config
         if np.any(lin.A[[0, 2, 3, 5]] != _kinematic_rows(lin.A[2, 2], lin.A[5, 5])):
             raise ValueError('linear variant expects the structure of Eq. 22 in A')
         self.a1 = [float(v) for v in lin.A[1]]
@@ -174,11 +174,11 @@ class _LinearFast:
         out4 = a4[0] * d0 + a4[1] * d1 + a4[2] * d2 + a4[3] * d3 + a4[4] * d4 + a4[5] * d5
         out2 = self.a22 * d2 + self.b_f * (u_f - self.u_f0)
         out5 = self.a55 * d5 + self.b_b * (u_b - self.u_b0)
-        fm = self.fm
         x_op = self.x_op
         ze1 = x_op[0] + d0
         ze5 = x_op[3] + d3
-        if ze1 < fm.z_min or ze1 > fm.z_max or ze5 < fm.z_min or ze5 > fm.z_max:
+        cfg = self._p
+        if ze1 < cfg.z_min or ze1 > cfg.z_max or ze5 < cfg.z_min or ze5 > cfg.z_max:
             c_f = _stop_force_py(self._p, ze1, x_op[1] + d1)[0]
             c_b = _stop_force_py(self._p, ze5, x_op[4] + d4)[0]
             out1 += (self.p + self.q) * c_f + (self.p - self.q) * c_b
@@ -189,7 +189,7 @@ class _LinearFast:
             d_moment = moment - self.moment_op
             out1 += self.p * d_lift + self.h_j * d_moment
             out4 += self.p * d_lift - self.h_j * d_moment
-        i_max = fm.i_max
+        i_max = cfg.i_max
         i_f = x_op[2] + d2
         i_b = x_op[5] + d5
         if (i_f >= i_max and out2 > 0.0) or (i_f <= -i_max and out2 < 0.0):
@@ -200,7 +200,7 @@ class _LinearFast:
 
     def integrate(self, d, u_f, u_b, q, duration, substeps):
         """Integrate the deviation with fixed-step RK4, input held; return a 6-list."""
-        i_max = self.fm.i_max
+        i_max = self._p.i_max
         i_f0 = self.x_op[2]
         i_b0 = self.x_op[5]
         return rk4_hold(self.deriv, d, u_f, u_b, q, duration / substeps, substeps,
@@ -252,7 +252,7 @@ class Plant:
         self._check_q(q0)
         self._q0 = float(q0)
         self._fm = fast_model(params)
-        self._p = self._fm.vector
+        self._p = self._fm.config
         self._lin = None
         self._lin_fast = None
         if variant == 'linear':
@@ -299,8 +299,8 @@ class Plant:
         return self._u
 
     @property
-    def kernel_vector(self) -> np.ndarray:
-        """Return the parameter vector of the physics kernels (``FastModel.vector``; read only)."""
+    def kernel_config(self) -> PlantConfig:
+        """Return the configuration record of the physics kernels (``FastModel.config``)."""
         return self._p
 
     def dynamic_pressure_schedule(self, n: int) -> np.ndarray:
@@ -422,9 +422,8 @@ class Plant:
         else:
             self._rejected += 1
         if self.variant == 'nonlinear':
-            x0, x1, x2, x3, x4, x5 = self._x
-            x = nonlinear_integrate(self._p, x0, x1, x2, x3, x4, x5, self._u[0], self._u[1],
-                                    self._q, self.dt / self.substeps, self.substeps)
+            x = nonlinear_integrate(self._p, tuple(self._x), self._u[0], self._u[1], self._q,
+                                    self.dt / self.substeps, self.substeps)
         else:
             x = self._lin_fast.integrate(self._x, self._u[0], self._u[1], self._q, self.dt,
                                          self.substeps)
@@ -448,12 +447,11 @@ class Plant:
 
     def sample(self) -> PlantSample:
         """Return the sample of the current step (state, loads, flags)."""
-        fm = self._fm
         q = self._q
         if self.variant == 'nonlinear':
             z, th, zd, thd, i_f, i_b = self._x
             (ze1, ze5, zd1, zd5, f_f, f_b, c_f, c_b, in_f, in_b, lift,
-             moment) = nonlinear_loads(self._p, z, th, zd, thd, i_f, i_b, q)
+             moment) = nonlinear_loads(self._p, tuple(self._x), q)
         else:
             z, th, zd, thd, i_f, i_b = self._state_tuple()
             lf = self._lin_fast
@@ -467,7 +465,7 @@ class Plant:
             c_f, in_f = lf.contact(ze1, zd1)
             c_b, in_b = lf.contact(ze5, zd5)
             lift, moment = lf.aero(th, q)
-        lim = fm.i_max * (1.0 - 1e-12)
+        lim = self._p.i_max * (1.0 - 1e-12)
         sat_f, sat_b = self._sat
         # positional, in the field order of PlantSample (cheaper than keywords)
         return PlantSample(

@@ -235,7 +235,7 @@ def _simulate_compiled(plant: Plant, sensor_params: SensorParams, controller: Co
     events = _switch_steps(pending, n, dt)
     start, given, code_from = 0, False, [(0, controller.strategy_code)]
     while True:
-        k = closed_loop(start, given, n, events, plant.kernel_vector, dt, plant.substeps, q, x,
+        k = closed_loop(start, given, n, events, plant.kernel_config, dt, plant.substeps, q, x,
                         u_applied, sensor, controller.strategy_code, controller.arrays, truth,
                         z_true, contact, measured, valid, voltage, demand, sat, failsafe, xhat)
         if k == n:

@@ -184,19 +184,22 @@ def random_cases(n=400, seed=7):
             for k in range(n)]
 
 
-def test_parameter_vector_holds_the_fast_model_attributes_at_its_indices():
-    names = {'P_MASS': 'mass', 'P_INERTIA': 'inertia', 'P_HALF': 'half', 'P_K_M': 'k_m',
-             'P_GAP_U': 'gap_u', 'P_GAP_L': 'gap_l', 'P_X_F': 'x_f', 'P_X_R': 'x_r',
-             'P_R_F': 'r_f', 'P_R_B': 'r_b', 'P_L_F': 'l_f', 'P_L_B': 'l_b',
-             'P_V_MAX': 'v_max', 'P_I_MAX': 'i_max', 'P_Z_MIN': 'z_min', 'P_Z_MAX': 'z_max',
-             'P_K_C': 'k_c', 'P_C_C': 'c_c', 'P_DEPTH': 'depth', 'P_AREA': 'area',
-             'P_CHORD': 'chord', 'P_CL0': 'cl0', 'P_CLA': 'cla', 'P_CM0': 'cm0',
-             'P_CMA': 'cma', 'P_G': 'g'}
-    indices = sorted(getattr(physics, n) for n in names)
-    assert indices == list(range(physics.N_PARAMS)) and FM.vector.shape == (physics.N_PARAMS,)
-    assert FM.vector.dtype == np.float64
-    for const, attr in names.items():
-        assert FM.vector[getattr(physics, const)] == getattr(FM, attr), const
+def test_plant_config_holds_the_parameters_in_si_units_as_floats():
+    cfg = FM.config
+    m, c, st, a = PARAMS.model, PARAMS.coils, PARAMS.stops, PARAMS.aero
+    expected = {
+        'mass': m.mass, 'inertia': m.pitch_inertia, 'half_length': m.magnet_length / 2,
+        'k_m': c.k_m, 'gap_upper': c.gap_upper, 'gap_lower': c.gap_lower,
+        'x_front': c.x_front, 'x_rear': c.x_rear, 'r_front': c.resistance_front,
+        'r_rear': c.resistance_rear, 'l_front': c.inductance_front,
+        'l_rear': c.inductance_rear, 'v_max': c.v_max, 'i_max': c.i_max, 'z_min': st.z_min,
+        'z_max': st.z_max, 'stop_stiffness': st.stiffness, 'stop_damping': st.damping,
+        'damping_depth': st.damping_depth, 'area': a.reference_area,
+        'chord': a.reference_length, 'cl0': a.cl0, 'cl_alpha': a.cl_alpha, 'cm0': a.cm0,
+        'cm_alpha': a.cm_alpha, 'gravity': PARAMS.gravity}
+    assert set(cfg._fields) == set(expected)
+    for name, value in expected.items():
+        assert type(getattr(cfg, name)) is float and getattr(cfg, name) == value, name
 
 
 @pytest.mark.skipif(not jit.ENABLED, reason='numba not available or MSBS_JIT=0')
@@ -206,7 +209,7 @@ def test_kernels_are_compiled():
 
 
 def test_compiled_kernels_equal_their_python_source_bit_for_bit():
-    p = FM.vector
+    p = FM.config
     py = {k.__name__: jit.python_source(k) for k in KERNELS}
     contact = clamped = 0
     for x, u_f, u_b, q in random_cases():
@@ -214,41 +217,42 @@ def test_compiled_kernels_equal_their_python_source_bit_for_bit():
         ends = end_kinematics(p, z, th, zd, thd)
         assert bits(ends) == bits(py['end_kinematics'](p, z, th, zd, thd))
         hc, ze1, ze5, zd1, zd5 = ends
-        for ze, xc in ((ze1, FM.x_f), (ze5, FM.x_r)):
-            assert bits(pair_field(hc, ze, xc, FM.gap_u, FM.gap_l)) == bits(
-                py['pair_field'](hc, ze, xc, FM.gap_u, FM.gap_l))
-            assert bits(dipole_field(hc - xc, FM.gap_u - ze)) == bits(
-                py['dipole_field'](hc - xc, FM.gap_u - ze))
+        for ze, xc in ((ze1, FM.config.x_front), (ze5, FM.config.x_rear)):
+            assert bits(pair_field(hc, ze, xc, FM.config.gap_upper, FM.config.gap_lower)) == bits(
+                py['pair_field'](hc, ze, xc, FM.config.gap_upper, FM.config.gap_lower))
+            assert bits(dipole_field(hc - xc, FM.config.gap_upper - ze)) == bits(
+                py['dipole_field'](hc - xc, FM.config.gap_upper - ze))
         assert bits(pair_forces(p, hc, ze1, ze5, i_f, i_b)) == bits(
             py['pair_forces'](p, hc, ze1, ze5, i_f, i_b))
         for ze, zde in ((ze1, zd1), (ze5, zd5)):
             assert bits(stop_force(p, ze, zde)) == bits(py['stop_force'](p, ze, zde))
         assert bits(aero_force(p, th, q)) == bits(py['aero_force'](p, th, q))
-        ld = nonlinear_loads(p, z, th, zd, thd, i_f, i_b, q)
-        assert bits(ld) == bits(py['nonlinear_loads'](p, z, th, zd, thd, i_f, i_b, q))
-        dx = nonlinear_deriv(p, *x, u_f, u_b, q)
-        assert bits(dx) == bits(py['nonlinear_deriv'](p, *x, u_f, u_b, q))
+        ld = nonlinear_loads(p, x, q)
+        assert bits(ld) == bits(py['nonlinear_loads'](p, x, q))
+        dx = nonlinear_deriv(p, tuple(x), u_f, u_b, q)
+        assert bits(dx) == bits(py['nonlinear_deriv'](p, x, u_f, u_b, q))
         contact += ld[8] or ld[9]
-        clamped += (abs(i_f) >= FM.i_max and dx[4] == 0.0) or (
-            abs(i_b) >= FM.i_max and dx[5] == 0.0)
+        clamped += (abs(i_f) >= FM.config.i_max and dx[4] == 0.0) or (
+            abs(i_b) >= FM.config.i_max and dx[5] == 0.0)
     # the random cases do cover the stops and the amplifier clamp
     assert contact > 100 and clamped > 20
 
 
 def test_pair_field_floors_the_coil_distance():
-    hc = FM.half
-    z_end = FM.gap_u - 0.2 * MIN_DISTANCE  # nearer the upper coil than the floor allows
-    dxa, dxb = hc - FM.x_f, -hc - FM.x_f
-    d_l = FM.gap_l + z_end
+    hc = FM.config.half_length
+    z_end = FM.config.gap_upper - 0.2 * MIN_DISTANCE  # nearer the upper coil than the floor allows
+    dxa, dxb = hc - FM.config.x_front, -hc - FM.config.x_front
+    d_l = FM.config.gap_lower + z_end
     expected = 0.0
     expected += dipole_field(dxa, MIN_DISTANCE) - dipole_field(dxb, MIN_DISTANCE)
     expected += dipole_field(dxa, d_l) - dipole_field(dxb, d_l)
     for f in (pair_field, jit.python_source(pair_field)):
-        assert f(hc, z_end, FM.x_f, FM.gap_u, FM.gap_l) == expected
+        cfg = FM.config
+        assert f(hc, z_end, cfg.x_front, cfg.gap_upper, cfg.gap_lower) == expected
 
 
 def test_plant_input_saturates_or_rejects_and_compiled_equals_python_source():
-    v = FM.v_max
+    v = FM.config.v_max
     py = jit.python_source(plant_input)
     # a command at the limit (a controller that clipped itself) reached it: saturated
     cases = {(3.0, -4.0): (3.0, -4.0, False, False, True),
@@ -261,14 +265,14 @@ def test_plant_input_saturates_or_rejects_and_compiled_equals_python_source():
              (math.nan, 1.0): (7.0, -2.0, False, False, False),
              (1.0, -math.inf): (7.0, -2.0, False, False, False)}
     for (u_f, u_b), expected in cases.items():
-        out = plant_input(FM.vector, u_f, u_b, 7.0, -2.0)
-        assert bits(out) == bits(expected) == bits(py(FM.vector, u_f, u_b, 7.0, -2.0))
+        out = plant_input(FM.config, u_f, u_b, 7.0, -2.0)
+        assert bits(out) == bits(expected) == bits(py(FM.config, u_f, u_b, 7.0, -2.0))
 
 
 def integrate_cases():
     """Return integrate cases: random ones plus runs that drive the currents into the clamp."""
     cases = random_cases(n=120, seed=11)
-    i_max, v_max = FM.i_max, FM.v_max
+    i_max, v_max = FM.config.i_max, FM.config.v_max
     cases += [((0.0, 0.01, 0.0, 0.0, 0.999 * i_max, -0.999 * i_max), v_max, -v_max, 0.0),
               ((0.0, 0.0, 0.0, 0.0, i_max, i_max), v_max, v_max, 3000.0)]
     return cases
@@ -276,20 +280,20 @@ def integrate_cases():
 
 @pytest.mark.parametrize('substeps', [1, 4])
 def test_compiled_integrate_equals_python_source_and_rk4_hold(substeps):
-    p = FM.vector
+    p = FM.config
     dt = PARAMS.timing.control_period / substeps
     py_integrate = jit.python_source(nonlinear_integrate)
-    bounds = (-FM.i_max, FM.i_max, -FM.i_max, FM.i_max)
+    bounds = (-FM.config.i_max, FM.config.i_max, -FM.config.i_max, FM.config.i_max)
     clamped = 0
     for x, u_f, u_b, q in integrate_cases():
-        out = nonlinear_integrate(p, *x, u_f, u_b, q, dt, substeps)
-        assert bits(out) == bits(py_integrate(p, *x, u_f, u_b, q, dt, substeps))
+        out = nonlinear_integrate(p, tuple(x), u_f, u_b, q, dt, substeps)
+        assert bits(out) == bits(py_integrate(p, x, u_f, u_b, q, dt, substeps))
         ref = rk4_hold(FM.deriv, x, u_f, u_b, q, dt, substeps, currents=(4, 5),
                        current_bounds=bounds)
         assert bits(out) == bits(tuple(ref))
         assert bits(FM.integrate(x, u_f, u_b, q, dt * substeps, substeps)) == bits(out)
-        assert abs(out[4]) <= FM.i_max and abs(out[5]) <= FM.i_max
-        clamped += abs(out[4]) == FM.i_max or abs(out[5]) == FM.i_max
+        assert abs(out[4]) <= FM.config.i_max and abs(out[5]) <= FM.config.i_max
+        clamped += abs(out[4]) == FM.config.i_max or abs(out[5]) == FM.config.i_max
     assert clamped >= 2
 
 
@@ -299,11 +303,11 @@ from msbs_core import jit
 from msbs_core.params import load_params
 from msbs_core.physics import fast_model, nonlinear_deriv, nonlinear_integrate, nonlinear_loads
 assert not jit.ENABLED
-p = fast_model(load_params()).vector
+p = fast_model(load_params()).config
 out = []
 for x, u_f, u_b, q in json.load(sys.stdin):
-    r = (nonlinear_deriv(p, *x, u_f, u_b, q) + nonlinear_loads(p, *x, q)
-         + nonlinear_integrate(p, *x, u_f, u_b, q, 1.25e-4, 4))
+    r = (nonlinear_deriv(p, tuple(x), u_f, u_b, q) + nonlinear_loads(p, tuple(x), q)
+         + nonlinear_integrate(p, tuple(x), u_f, u_b, q, 1.25e-4, 4))
     out.append([v if isinstance(v, bool) else float(v).hex() for v in r])
 json.dump(out, sys.stdout)
 """
@@ -320,8 +324,8 @@ def test_compiled_kernels_equal_an_interpreted_run_bit_for_bit():
     run = subprocess.run([sys.executable, '-c', _INTERPRETED], input=json.dumps(cases),
                          capture_output=True, text=True, env=env, timeout=120, check=True)
     interpreted = json.loads(run.stdout)
-    p = FM.vector
+    p = FM.config
     for (x, u_f, u_b, q), ref in zip(cases, interpreted, strict=True):
-        r = (nonlinear_deriv(p, *x, u_f, u_b, q) + nonlinear_loads(p, *x, q)
-             + nonlinear_integrate(p, *x, u_f, u_b, q, 1.25e-4, 4))
+        r = (nonlinear_deriv(p, tuple(x), u_f, u_b, q) + nonlinear_loads(p, tuple(x), q)
+             + nonlinear_integrate(p, tuple(x), u_f, u_b, q, 1.25e-4, 4))
         assert list(bits(r)) == ref

@@ -266,7 +266,7 @@ def test_dynamic_pressure_schedule_foresees_the_stepped_values():
                                           for _ in range(39)]
     assert schedule.tolist() == stepped and stepped[14] == 0.0 and stepped[15] == 3000.0
     assert plant.applied_voltage == (1.0, 1.0)
-    assert plant.kernel_vector is fast_model(p).vector
+    assert plant.kernel_config is fast_model(p).config
     assert Plant(PARAMS).dynamic_pressure_schedule(3).tolist() == [0.0, 0.0, 0.0]
 
 
@@ -282,7 +282,7 @@ def test_nonlinear_step_is_one_rk4_period_and_the_sample_forces_follow_eq_6():
     plant = Plant(PARAMS)
     x = list(plant.state)
     u = (plant.sample().voltage_front, plant.sample().voltage_rear)
-    bounds = (-fm.i_max, fm.i_max, -fm.i_max, fm.i_max)
+    bounds = (-fm.config.i_max, fm.config.i_max, -fm.config.i_max, fm.config.i_max)
     rng = np.random.default_rng(5)
     seen_contact = seen_limit = False
     for k in range(600):
@@ -292,7 +292,7 @@ def test_nonlinear_step_is_one_rk4_period_and_the_sample_forces_follow_eq_6():
         if k % 97 == 3:
             cmd = [math.nan, 0.0]
         if all(math.isfinite(v) for v in cmd):
-            u = tuple(min(max(v, -fm.v_max), fm.v_max) for v in cmd)
+            u = tuple(min(max(v, -fm.config.v_max), fm.config.v_max) for v in cmd)
         x = rk4_hold(fm.deriv, x, u[0], u[1], 0.0, DT / plant.substeps, plant.substeps,
                      currents=(4, 5), current_bounds=bounds)
         s = plant.step(cmd)
