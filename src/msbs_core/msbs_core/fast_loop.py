@@ -71,7 +71,7 @@ def closed_loop(start, given, stop, events, p, dt, substeps, q, x, u_applied, se
         Plant state; updated.
     u_applied : ndarray, shape (2,)
         Voltages applied over the last period [V]; updated.
-    sensor : tuple
+    sensor : SensorArrays
         The :class:`~msbs_core.sensor.SensorArrays` of the run.
     strategy : int
         Active strategy code.
@@ -121,9 +121,10 @@ def closed_loop(start, given, stop, events, p, dt, substeps, q, x, u_applied, se
             z_true[k, 0] = ze1
             z_true[k, 1] = ze5
             contact[k] = stop_force(p, ze1, zd1)[1] or stop_force(p, ze5, zd5)[1]
-            sensor_step_drawn(sensor[0], sensor[1], sensor[2], sensor[3], sensor[4],
-                              sensor[5], sensor[6], sensor[7], sensor[8], k, t, ze1, ze5,
-                              x[4], x[5], measured[k], measured_valid[k])
+            sensor_step_drawn(sensor.cfg, sensor.state, sensor.draws, k, t,
+                              (ze1, ze5, x[4], x[5]))
+            measured[k] = sensor.state.values
+            measured_valid[k] = sensor.state.valid
             if next_event < events.shape[0] and events[next_event] == k:
                 return k
             y[:] = measured[k]

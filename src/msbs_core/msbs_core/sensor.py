@@ -34,25 +34,11 @@ taking the draws from pre-drawn arrays). :class:`SensorModel` calls :func:`senso
 and a compiled closed loop call :func:`sensor_step_drawn` with the draws of
 :func:`sensor_arrays`, which are the numbers :class:`SensorModel` would draw, in its order.
 
-Array layout (the indices are the module constants named here):
-
-- ``cfg``, float64 (``CFG_SIZE``,): ``C_BIAS`` + 0/1 position bias front/rear [m],
-  ``C_POSITION_STD`` [m], ``C_PITCH`` effective pitch (0: no quantization) [m],
-  ``C_Z_MIN``/``C_Z_MAX`` field of view [m], ``C_CURRENT_STD`` [A], ``C_CURRENT_RES`` ADC
-  resolution (0: ideal converter) [A], ``C_CURRENT_HALF_CODES`` 2**(b-1) [-],
-  ``C_CURRENT_HALF_RANGE`` range/2 [A], ``C_DROPOUT`` dropout probability [-],
-  ``C_STUCK_START`` + channel fault start time [s], ``C_STUCK_VALUE`` + channel value of a
-  ``fixed`` fault [m or A].
-- ``icfg``, int64 (``ICFG_SIZE``,): ``I_RATIO`` M, ``I_LATENCY`` latency [samples],
-  ``I_STUCK_MODE`` + channel fault mode code (``STUCK_OFF``, ``STUCK_HOLD``, ``STUCK_FIXED``:
-  the index in :data:`STUCK_MODES`).
-- State: ``history_values`` float64 and ``history_valid`` bool, both (``HISTORY_SIZE``, 4), a
-  ring of the last samples; ``held_values`` float64 and ``held_valid`` bool, both (4,), what a
-  ``hold`` fault repeats; ``istate``, int64 (``ISTATE_SIZE``,): ``S_HEAD`` ring row of the
-  newest sample, ``S_COUNT`` samples in the ring, ``S_PERIOD`` period index ``step // M`` of
-  the newest sample (-1: none, the next step samples), ``S_HELD`` + channel 1 if the channel's
-  held value is set, ``S_NORMALS_USED``/``S_UNIFORMS_USED`` rows of the pre-drawn arrays
-  consumed by :func:`sensor_step_drawn`.
+Records (:class:`SensorConfig`, :class:`SensorState`, :class:`SensorDraws`, made by
+:func:`sensor_config`, :func:`sensor_state` and :func:`sensor_arrays`): the configuration is an
+immutable NamedTuple in SI units, the state a NamedTuple of arrays (the sample ring, the held
+values of ``hold`` faults, the reading of the last step) and of one structured record of
+integer counters (``state.counters.head`` ...).
 """
 
 import math
@@ -69,10 +55,13 @@ __all__ = [
     'CHANNELS',
     'STUCK_MODES',
     'SensorArrays',
+    'SensorConfig',
+    'SensorDraws',
     'SensorModel',
     'SensorParameterError',
     'SensorParams',
     'SensorReading',
+    'SensorState',
     'SensorStepError',
     'SensorTrace',
     'StuckFault',
@@ -82,8 +71,10 @@ __all__ = [
     'quantize',
     'sample_ratio',
     'sensor_arrays',
+    'sensor_config',
     'sensor_due',
     'sensor_run',
+    'sensor_state',
     'sensor_step',
     'sensor_step_drawn',
     'simulate_sensor',
@@ -93,30 +84,88 @@ __all__ = [
 _RATIO_TOLERANCE = 1e-9
 
 #: Number of channels (:data:`CHANNELS`).
-N_CHANNELS = 4
+N_CHANNELS = len(CHANNELS)
 #: Rows of the sample history ring (the largest latency plus the newest sample).
 HISTORY_SIZE = LATENCY_SAMPLES_MAX + 1
 
-#: Indices into ``cfg`` (float64 sensor configuration); ``C_BIAS``, ``C_STUCK_START`` and
-#: ``C_STUCK_VALUE`` start blocks of 2, 4 and 4 entries.
-(C_BIAS, C_POSITION_STD, C_PITCH, C_Z_MIN, C_Z_MAX, C_CURRENT_STD, C_CURRENT_RES,
- C_CURRENT_HALF_CODES, C_CURRENT_HALF_RANGE, C_DROPOUT) = (0, 2, 3, 4, 5, 6, 7, 8, 9, 10)
-C_STUCK_START = 11
-C_STUCK_VALUE = C_STUCK_START + N_CHANNELS
-CFG_SIZE = C_STUCK_VALUE + N_CHANNELS
-
-#: Indices into ``icfg`` (int64 sensor configuration); ``I_STUCK_MODE`` starts 4 entries.
-I_RATIO, I_LATENCY, I_STUCK_MODE = 0, 1, 2
-ICFG_SIZE = I_STUCK_MODE + N_CHANNELS
-
-#: Stuck-at fault mode codes in ``icfg`` (index in :data:`STUCK_MODES`).
+#: Stuck-at fault mode codes of :attr:`SensorConfig.stuck_mode` (index in :data:`STUCK_MODES`).
 STUCK_OFF = STUCK_MODES.index('off')
 STUCK_HOLD = STUCK_MODES.index('hold')
 STUCK_FIXED = STUCK_MODES.index('fixed')
 
-#: Indices into ``istate`` (int64 sensor state); ``S_HELD`` starts 4 entries.
-S_HEAD, S_COUNT, S_PERIOD, S_NORMALS_USED, S_UNIFORMS_USED, S_HELD = 0, 1, 2, 3, 4, 5
-ISTATE_SIZE = S_HELD + N_CHANNELS
+#: Integer counters of :attr:`SensorState.counters` (a structured record).
+COUNTERS = np.dtype([
+    ('head', np.int64),            # ring row of the newest sample
+    ('count', np.int64),           # samples in the ring
+    ('period', np.int64),          # step // M of the newest sample (-1: none, next step samples)
+    ('normals_used', np.int64),    # rows of SensorDraws.normals consumed
+    ('uniforms_used', np.int64),   # entries of SensorDraws.uniforms consumed
+])
+
+
+class SensorConfig(NamedTuple):
+    """Configuration of the sensor kernels (SI units), made by :func:`sensor_config`."""
+
+    #: Position bias (front, rear) [m].
+    position_bias: tuple
+    #: Position noise standard deviation [m].
+    position_noise_std: float
+    #: Effective pitch of the position quantization [m] (0: none).
+    effective_pitch: float
+    #: Field of view, lower edge [m].
+    z_min: float
+    #: Field of view, upper edge [m].
+    z_max: float
+    #: Current noise standard deviation [A].
+    current_noise_std: float
+    #: ADC resolution [A] (0: ideal converter).
+    current_resolution: float
+    #: 2**(b-1) of a b-bit ADC [-] (0 for the ideal converter).
+    current_half_codes: float
+    #: Half the current range of the ideal converter [A].
+    current_half_range: float
+    #: Probability that a step drops every channel [-].
+    dropout_probability: float
+    #: M = sample_period / control_period [-].
+    sample_ratio: int
+    #: Latency [samples].
+    latency_samples: int
+    #: Stuck-at fault mode code per channel (:data:`STUCK_OFF` ...).
+    stuck_mode: tuple
+    #: Fault start time per channel [s].
+    stuck_start: tuple
+    #: Value of a ``fixed`` fault per channel [m or A].
+    stuck_value: tuple
+
+
+class SensorState(NamedTuple):
+    """State of a sensor (arrays and a record, updated in place), made by :func:`sensor_state`."""
+
+    #: Sample history ring, float64 (``HISTORY_SIZE``, 4).
+    history_values: np.ndarray
+    #: Validity of the history ring, bool (``HISTORY_SIZE``, 4).
+    history_valid: np.ndarray
+    #: Values held by ``hold`` faults, float64 (4,).
+    held_values: np.ndarray
+    #: Validity held by ``hold`` faults, bool (4,).
+    held_valid: np.ndarray
+    #: The channel's held value is set, bool (4,).
+    holding: np.ndarray
+    #: Reported values of the last step (NaN where invalid), float64 (4,).
+    values: np.ndarray
+    #: Validity of the last step's values, bool (4,).
+    valid: np.ndarray
+    #: Integer counters (:data:`COUNTERS`), a ``numpy.record``.
+    counters: np.record
+
+
+class SensorDraws(NamedTuple):
+    """Pre-drawn random numbers of a sensor run (:func:`sensor_arrays`)."""
+
+    #: Standard normal draws of the noise stream, one row per sensor sample, (n_samples, 4).
+    normals: np.ndarray
+    #: Uniform draws of the dropout stream, one per step, (n_steps,).
+    uniforms: np.ndarray
 
 
 class SensorStepError(ValueError):
@@ -169,30 +218,14 @@ class SensorArrays(NamedTuple):
     """
     Configuration, fresh state and pre-drawn random numbers of a sensor run.
 
-    Layout in the module docstring; made by :func:`sensor_arrays`. One step of a compiled
-    loop is ``sensor_step_drawn(*a, k, t_k, z_front, z_rear, i_front, i_rear, out_values,
-    out_valid)``, i.e. ``sensor_step_drawn(a.cfg, a.icfg, a.history_values, a.history_valid,
-    a.held_values, a.held_valid, a.istate, a.normals, a.uniforms, k, ...)``.
+    Made by :func:`sensor_arrays`. One step of a compiled loop is
+    ``sensor_step_drawn(a.cfg, a.state, a.draws, k, t_k, (z_front, z_rear, i_front, i_rear))``;
+    the reading is then in ``a.state.values`` / ``a.state.valid``.
     """
 
-    #: float64 configuration, shape (``CFG_SIZE``,).
-    cfg: np.ndarray
-    #: int64 configuration, shape (``ICFG_SIZE``,).
-    icfg: np.ndarray
-    #: Sample history ring, float64 (``HISTORY_SIZE``, 4).
-    history_values: np.ndarray
-    #: Validity of the history ring, bool (``HISTORY_SIZE``, 4).
-    history_valid: np.ndarray
-    #: Values held by ``hold`` faults, float64 (4,).
-    held_values: np.ndarray
-    #: Validity held by ``hold`` faults, bool (4,).
-    held_valid: np.ndarray
-    #: int64 state, shape (``ISTATE_SIZE``,).
-    istate: np.ndarray
-    #: Standard normal draws of the noise stream, one row per sensor sample, (n_samples, 4).
-    normals: np.ndarray
-    #: Uniform draws of the dropout stream, one per step, (n_steps,).
-    uniforms: np.ndarray
+    cfg: SensorConfig
+    state: SensorState
+    draws: SensorDraws
 
 
 def quantize(x, step):
@@ -247,37 +280,37 @@ def _streams(seed):
         np.random.Generator(np.random.PCG64(dropout_seed))
 
 
-def _pack_params(params: SensorParams, ratio: int):
-    """Return the configuration arrays ``(cfg, icfg)`` of ``params`` and the ratio M."""
-    cfg = np.zeros(CFG_SIZE)
-    cfg[C_BIAS:C_BIAS + 2] = params.position_bias
-    cfg[C_POSITION_STD] = params.position_noise_std
-    cfg[C_PITCH] = params.effective_pitch
-    cfg[C_Z_MIN], cfg[C_Z_MAX] = params.field_of_view
-    cfg[C_CURRENT_STD] = params.current_noise_std
-    cfg[C_CURRENT_RES] = params.current_resolution
-    if params.current_adc_bits > 0:
-        cfg[C_CURRENT_HALF_CODES] = 2.0 ** (params.current_adc_bits - 1)
-    cfg[C_CURRENT_HALF_RANGE] = params.current_range / 2
-    cfg[C_DROPOUT] = params.dropout_probability
-    icfg = np.zeros(ICFG_SIZE, dtype=np.int64)
-    icfg[I_RATIO] = ratio
-    icfg[I_LATENCY] = params.latency_samples
-    for index, fault in enumerate(params.stuck_at):
-        cfg[C_STUCK_START + index] = fault.start_time
-        cfg[C_STUCK_VALUE + index] = fault.value
-        icfg[I_STUCK_MODE + index] = STUCK_MODES.index(fault.mode)
-    return cfg, icfg
+def sensor_config(params: SensorParams, ratio: int) -> SensorConfig:
+    """Return the :class:`SensorConfig` of ``params`` with the sample ratio M."""
+    faults = params.stuck_at
+    return SensorConfig(
+        position_bias=tuple(float(v) for v in params.position_bias),
+        position_noise_std=float(params.position_noise_std),
+        effective_pitch=float(params.effective_pitch),
+        z_min=float(params.field_of_view[0]), z_max=float(params.field_of_view[1]),
+        current_noise_std=float(params.current_noise_std),
+        current_resolution=float(params.current_resolution),
+        current_half_codes=(2.0 ** (params.current_adc_bits - 1)
+                            if params.current_adc_bits > 0 else 0.0),
+        current_half_range=float(params.current_range / 2),
+        dropout_probability=float(params.dropout_probability),
+        sample_ratio=int(ratio), latency_samples=int(params.latency_samples),
+        stuck_mode=tuple(STUCK_MODES.index(f.mode) for f in faults),
+        stuck_start=tuple(float(f.start_time) for f in faults),
+        stuck_value=tuple(float(f.value) for f in faults))
 
 
-def _initial_state():
-    """Return a fresh state: history_values, history_valid, held_values, held_valid, istate."""
-    istate = np.zeros(ISTATE_SIZE, dtype=np.int64)
-    istate[S_HEAD] = HISTORY_SIZE - 1
-    istate[S_PERIOD] = -1
-    return (np.full((HISTORY_SIZE, N_CHANNELS), np.nan),
-            np.zeros((HISTORY_SIZE, N_CHANNELS), dtype=bool),
-            np.full(N_CHANNELS, np.nan), np.zeros(N_CHANNELS, dtype=bool), istate)
+def sensor_state() -> SensorState:
+    """Return a fresh :class:`SensorState`: empty ring, no held values, the next step samples."""
+    counters = np.rec.array(np.zeros(1, dtype=COUNTERS))[0]
+    counters.head = HISTORY_SIZE - 1
+    counters.period = -1
+    return SensorState(
+        history_values=np.full((HISTORY_SIZE, N_CHANNELS), np.nan),
+        history_valid=np.zeros((HISTORY_SIZE, N_CHANNELS), dtype=bool),
+        held_values=np.full(N_CHANNELS, np.nan), held_valid=np.zeros(N_CHANNELS, dtype=bool),
+        holding=np.zeros(N_CHANNELS, dtype=bool), values=np.full(N_CHANNELS, np.nan),
+        valid=np.zeros(N_CHANNELS, dtype=bool), counters=counters)
 
 
 @kernel
@@ -289,16 +322,16 @@ def _quantize(x, step):
 
 
 @kernel
-def process_sample(cfg, z_front, z_rear, i_front, i_rear, draws, out_values, out_valid):
+def process_sample(cfg, clean, draws, out_values, out_valid):
     """
     Turn one clean sample and its 4 standard normal draws into values and validity (step 2).
 
     Parameters
     ----------
-    cfg : ndarray, shape (CFG_SIZE,)
-        float64 configuration.
-    z_front, z_rear, i_front, i_rear : float
-        Clean end heights [m] and coil-pair currents [A].
+    cfg : SensorConfig
+        Configuration.
+    clean : tuple of 4 floats
+        Clean end heights [m] and coil-pair currents [A], :data:`CHANNELS` order.
     draws : ndarray, shape (4,)
         Standard normal numbers, :data:`CHANNELS` order.
     out_values : ndarray, shape (4,)
@@ -308,19 +341,17 @@ def process_sample(cfg, z_front, z_rear, i_front, i_rear, draws, out_values, out
 
     """
     for channel in range(2):
-        clean = z_front if channel == 0 else z_rear
-        z = _quantize(clean + cfg[C_BIAS + channel] + cfg[C_POSITION_STD] * draws[channel],
-                      cfg[C_PITCH])
-        ok = math.isfinite(z) and z >= cfg[C_Z_MIN] and z <= cfg[C_Z_MAX]
+        z = _quantize(clean[channel] + cfg.position_bias[channel]
+                      + cfg.position_noise_std * draws[channel], cfg.effective_pitch)
+        ok = math.isfinite(z) and z >= cfg.z_min and z <= cfg.z_max
         out_values[channel] = z if ok else np.nan
         out_valid[channel] = ok
-    resolution = cfg[C_CURRENT_RES]
-    half = cfg[C_CURRENT_HALF_CODES]
+    resolution = cfg.current_resolution
+    half = cfg.current_half_codes
     for channel in range(2, N_CHANNELS):
-        clean = i_front if channel == 2 else i_rear
-        current = clean + cfg[C_CURRENT_STD] * draws[channel]
+        current = clean[channel] + cfg.current_noise_std * draws[channel]
         if resolution == 0.0:
-            ok = math.isfinite(current) and abs(current) <= cfg[C_CURRENT_HALF_RANGE]
+            ok = math.isfinite(current) and abs(current) <= cfg.current_half_range
         else:
             code = np.rint(current / resolution)
             ok = math.isfinite(code) and code >= -half and code <= half - 1.0
@@ -330,117 +361,109 @@ def process_sample(cfg, z_front, z_rear, i_front, i_rear, draws, out_values, out
 
 
 @kernel
-def sensor_due(icfg, istate, step):
+def sensor_due(cfg, state, step):
     """Return whether control step ``step`` takes a new sensor sample (step 1)."""
-    return step // icfg[I_RATIO] != istate[S_PERIOD]
+    return step // cfg.sample_ratio != state.counters.period
 
 
 @kernel
-def sensor_step(cfg, icfg, history_values, history_valid, held_values, held_valid, istate,
-                step, t, z_front, z_rear, i_front, i_rear, draws, new_sample, uniform,
-                out_values, out_valid):
+def sensor_step(cfg, state, step, t, clean, draws, uniform):
     """
     Compute the reading of one control step and advance the state (steps 1-5), in place.
 
     Parameters
     ----------
-    cfg, icfg : ndarray
-        Configuration (module docstring).
-    history_values, history_valid, held_values, held_valid, istate : ndarray
-        State (module docstring); updated.
+    cfg : SensorConfig
+        Configuration.
+    state : SensorState
+        State; updated. The reading is written to ``state.values`` / ``state.valid``.
     step : int
         Control step index k >= 0.
     t : float
         Time of the step [s].
-    z_front, z_rear, i_front, i_rear : float
+    clean : tuple of 4 floats
         Clean values of the step [m, m, A, A].
     draws : ndarray, shape (4,)
-        The 4 standard normal draws of the new sample; unused unless ``new_sample``.
-    new_sample : bool
-        The step takes a sample (``sensor_due(icfg, istate, step)``).
+        The 4 standard normal draws of a new sample; unused unless the step samples
+        (:func:`sensor_due`).
     uniform : float
         The step's uniform draw of the dropout stream, in [0, 1).
-    out_values : ndarray, shape (4,)
-        Written: reported values, NaN where invalid.
-    out_valid : ndarray of bool, shape (4,)
-        Written: validity flags.
 
     """
-    size = history_values.shape[0]
-    if new_sample:
-        head = (istate[S_HEAD] + 1) % size
-        process_sample(cfg, z_front, z_rear, i_front, i_rear, draws, history_values[head],
-                       history_valid[head])
-        istate[S_HEAD] = head
-        if istate[S_COUNT] < size:
-            istate[S_COUNT] += 1
-        istate[S_PERIOD] = step // icfg[I_RATIO]
-    lag = icfg[I_LATENCY]
-    if istate[S_COUNT] > lag:
-        row = (istate[S_HEAD] - lag) % size
+    counters = state.counters
+    out_values = state.values
+    out_valid = state.valid
+    size = state.history_values.shape[0]
+    if sensor_due(cfg, state, step):
+        head = (counters.head + 1) % size
+        process_sample(cfg, clean, draws, state.history_values[head],
+                       state.history_valid[head])
+        counters.head = head
+        if counters.count < size:
+            counters.count += 1
+        counters.period = step // cfg.sample_ratio
+    lag = cfg.latency_samples
+    if counters.count > lag:
+        row = (counters.head - lag) % size
         for channel in range(N_CHANNELS):
-            out_values[channel] = history_values[row, channel]
-            out_valid[channel] = history_valid[row, channel]
+            out_values[channel] = state.history_values[row, channel]
+            out_valid[channel] = state.history_valid[row, channel]
     else:
         for channel in range(N_CHANNELS):
             out_values[channel] = np.nan
             out_valid[channel] = False
     for channel in range(N_CHANNELS):
-        mode = icfg[I_STUCK_MODE + channel]
-        if mode == STUCK_OFF or not t >= cfg[C_STUCK_START + channel]:
+        mode = cfg.stuck_mode[channel]
+        if mode == STUCK_OFF or not t >= cfg.stuck_start[channel]:
             continue
         if mode == STUCK_FIXED:
-            out_values[channel] = cfg[C_STUCK_VALUE + channel]
+            out_values[channel] = cfg.stuck_value[channel]
             out_valid[channel] = True
         else:
-            if istate[S_HELD + channel] == 0:
-                held_values[channel] = out_values[channel]
-                held_valid[channel] = out_valid[channel]
-                istate[S_HELD + channel] = 1
-            out_values[channel] = held_values[channel]
-            out_valid[channel] = held_valid[channel]
-    if uniform < cfg[C_DROPOUT]:
+            if not state.holding[channel]:
+                state.held_values[channel] = out_values[channel]
+                state.held_valid[channel] = out_valid[channel]
+                state.holding[channel] = True
+            out_values[channel] = state.held_values[channel]
+            out_valid[channel] = state.held_valid[channel]
+    if uniform < cfg.dropout_probability:
         for channel in range(N_CHANNELS):
             out_values[channel] = np.nan
             out_valid[channel] = False
 
 
 @kernel
-def sensor_step_drawn(cfg, icfg, history_values, history_valid, held_values, held_valid,
-                      istate, normals, uniforms, step, t, z_front, z_rear, i_front, i_rear,
-                      out_values, out_valid):
+def sensor_step_drawn(cfg, state, draws, step, t, clean):
     """
     Run :func:`sensor_step`, taking the draws from pre-drawn arrays (:func:`sensor_arrays`).
 
-    The next row of ``normals`` is used when the step samples and the next entry of
-    ``uniforms`` always; ``istate[S_NORMALS_USED]`` and ``istate[S_UNIFORMS_USED]`` count
+    The next row of ``draws.normals`` is used when the step samples and the next entry of
+    ``draws.uniforms`` always; ``state.counters.normals_used`` / ``uniforms_used`` count
     them. Raises IndexError when an array is exhausted.
     """
-    new_sample = sensor_due(icfg, istate, step)
-    row = istate[S_NORMALS_USED]
-    if new_sample:
-        if row >= normals.shape[0]:
+    counters = state.counters
+    row = counters.normals_used
+    if sensor_due(cfg, state, step):
+        if row >= draws.normals.shape[0]:
             raise IndexError('sensor_step_drawn: normals exhausted')
-        istate[S_NORMALS_USED] = row + 1
+        counters.normals_used = row + 1
     elif row > 0:
         row -= 1    # unused by sensor_step; any row of the right type
-    index = istate[S_UNIFORMS_USED]
-    if index >= uniforms.shape[0]:
+    index = counters.uniforms_used
+    if index >= draws.uniforms.shape[0]:
         raise IndexError('sensor_step_drawn: uniforms exhausted')
-    istate[S_UNIFORMS_USED] = index + 1
-    sensor_step(cfg, icfg, history_values, history_valid, held_values, held_valid, istate,
-                step, t, z_front, z_rear, i_front, i_rear, normals[row], new_sample,
-                uniforms[index], out_values, out_valid)
+    counters.uniforms_used = index + 1
+    sensor_step(cfg, state, step, t, clean, draws.normals[row], draws.uniforms[index])
 
 
 @kernel
-def sensor_run(cfg, icfg, history_values, history_valid, held_values, held_valid, istate,
-               normals, uniforms, steps, times, truth, out_values, out_valid):
+def sensor_run(cfg, state, draws, steps, times, truth, out_values, out_valid):
     """Run :func:`sensor_step_drawn` for every row of ``truth`` (N, 4); writes (N, 4) rows."""
     for k in range(truth.shape[0]):
-        sensor_step_drawn(cfg, icfg, history_values, history_valid, held_values, held_valid,
-                          istate, normals, uniforms, steps[k], times[k], truth[k, 0],
-                          truth[k, 1], truth[k, 2], truth[k, 3], out_values[k], out_valid[k])
+        sensor_step_drawn(cfg, state, draws, steps[k], times[k],
+                          (truth[k, 0], truth[k, 1], truth[k, 2], truth[k, 3]))
+        out_values[k] = state.values
+        out_valid[k] = state.valid
 
 
 def _sample_count(steps, ratio):
@@ -452,11 +475,11 @@ def _sample_count(steps, ratio):
 
 
 def _arrays(params: SensorParams, ratio: int, steps) -> SensorArrays:
-    cfg, icfg = _pack_params(params, ratio)
     noise_rng, dropout_rng = _streams(params.seed)
     normals = noise_rng.standard_normal((_sample_count(steps, ratio), N_CHANNELS))
     uniforms = dropout_rng.random(steps.shape[0])
-    return SensorArrays(cfg, icfg, *_initial_state(), normals, uniforms)
+    return SensorArrays(sensor_config(params, ratio), sensor_state(),
+                        SensorDraws(normals, uniforms))
 
 
 def sensor_arrays(params: SensorParams, control_period: float, n_steps: int) -> SensorArrays:
@@ -509,11 +532,9 @@ class SensorModel:
     def __init__(self, params: SensorParams, *, control_period: float):
         ratio = sample_ratio(params, control_period)
         self._params = params
-        self._cfg, self._icfg = _pack_params(params, ratio)
+        self._cfg = sensor_config(params, ratio)
         self._control_period = float(control_period)
         self._no_draws = np.zeros(N_CHANNELS)
-        self._out_values = np.empty(N_CHANNELS)
-        self._out_valid = np.empty(N_CHANNELS, dtype=bool)
         self.reset()
 
     @property
@@ -534,8 +555,7 @@ class SensorModel:
     def reset(self):
         """Restart the sensor: re-seed the streams, empty the history, clear held faults."""
         self._noise_rng, self._dropout_rng = _streams(self._params.seed)
-        (self._history_values, self._history_valid, self._held_values, self._held_valid,
-         self._istate) = _initial_state()
+        self._state = sensor_state()
         self._last_step = None
         self._last_reading = None
 
@@ -557,14 +577,14 @@ class SensorModel:
         ratio = sample_ratio(params, self._control_period)
         old = self._params
         self._params = params
-        self._cfg, self._icfg = _pack_params(params, ratio)
+        self._cfg = sensor_config(params, ratio)
         if params.seed != old.seed:
             self._noise_rng, self._dropout_rng = _streams(params.seed)
         if params.sample_period != old.sample_period:
-            self._istate[S_PERIOD] = -1
+            self._state.counters.period = -1
         for index, (new_fault, old_fault) in enumerate(zip(params.stuck_at, old.stuck_at)):
             if new_fault != old_fault:
-                self._istate[S_HELD + index] = 0
+                self._state.holding[index] = False
 
     def sample(self, step: int, t: float, z_front: float, z_rear: float,
                i_front: float, i_rear: float) -> SensorReading:
@@ -600,14 +620,13 @@ class SensorModel:
                 raise SensorStepError('step %d after step %d: steps must not go backwards'
                                       % (step, self._last_step))
         t = float(t)
-        new_sample = sensor_due(self._icfg, self._istate, step)
+        state = self._state
+        new_sample = sensor_due(self._cfg, state, step)
         draws = self._noise_rng.standard_normal(N_CHANNELS) if new_sample else self._no_draws
-        values, valid = self._out_values, self._out_valid
-        sensor_step(self._cfg, self._icfg, self._history_values, self._history_valid,
-                    self._held_values, self._held_valid, self._istate, step, t,
-                    float(z_front), float(z_rear), float(i_front), float(i_rear), draws,
-                    new_sample, self._dropout_rng.random(), values, valid)
-        reading = SensorReading(*values.tolist(), *valid.tolist(), step, t)
+        sensor_step(self._cfg, state, step, t,
+                    (float(z_front), float(z_rear), float(i_front), float(i_rear)), draws,
+                    self._dropout_rng.random())
+        reading = SensorReading(*state.values.tolist(), *state.valid.tolist(), step, t)
         self._last_step = step
         self._last_reading = reading
         return reading

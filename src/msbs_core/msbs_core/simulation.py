@@ -224,7 +224,7 @@ def _simulate_compiled(plant: Plant, sensor_params: SensorParams, controller: Co
     x = np.array(plant.state)
     u_applied = np.array(plant.applied_voltage)
     q = plant.dynamic_pressure_schedule(n)
-    sensor = tuple(sensor_arrays(sensor_params, dt, n))
+    sensor = sensor_arrays(sensor_params, dt, n)
     truth, xhat = np.zeros((n, 6)), np.full((n, 6), np.nan)
     z_true = np.zeros((n, 2))
     measured, valid = np.zeros((n, 4)), np.zeros((n, 4), dtype=bool)

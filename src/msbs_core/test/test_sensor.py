@@ -12,9 +12,9 @@ import pytest
 import msbs_core
 from msbs_core import jit
 from msbs_core.sensor import (
-    HISTORY_SIZE, N_CHANNELS, process_sample, S_NORMALS_USED, S_UNIFORMS_USED, sensor_arrays,
-    sensor_due, sensor_run, sensor_step, sensor_step_drawn, SensorModel, SensorParameterError,
-    SensorParams, SensorStepError, StuckFault, quantize, simulate_sensor)
+    HISTORY_SIZE, N_CHANNELS, process_sample, sensor_arrays, sensor_due, sensor_run,
+    sensor_step, sensor_step_drawn, SensorModel, SensorParameterError, SensorParams,
+    SensorStepError, StuckFault, quantize, simulate_sensor)
 
 DT = 0.5e-3
 OFF = StuckFault()
@@ -500,18 +500,19 @@ def _drive(arrays, truth, steps=None, times=None):
     values = np.empty((count, N_CHANNELS))
     valid = np.empty((count, N_CHANNELS), dtype=bool)
     for k in range(count):
-        sensor_step_drawn(*arrays, int(steps[k]), float(times[k]), *truth[k], values[k],
-                          valid[k])
+        sensor_step_drawn(*arrays, int(steps[k]), float(times[k]),
+                          tuple(float(v) for v in truth[k]))
+        values[k], valid[k] = arrays.state.values, arrays.state.valid
     return values, valid
 
 
-def _compiled_loop(cfg, icfg, history_values, history_valid, held_values, held_valid, istate,
-                   normals, uniforms, truth, dt, values, valid):
+def _compiled_loop(arrays, truth, dt, values, valid):
     """Closed-loop style driver: the kernel called from a compiled loop."""
     for k in range(truth.shape[0]):
-        sensor_step_drawn(cfg, icfg, history_values, history_valid, held_values, held_valid,
-                          istate, normals, uniforms, k, k * dt, truth[k, 0], truth[k, 1],
-                          truth[k, 2], truth[k, 3], values[k], valid[k])
+        sensor_step_drawn(arrays.cfg, arrays.state, arrays.draws, k, k * dt,
+                          (truth[k, 0], truth[k, 1], truth[k, 2], truth[k, 3]))
+        values[k] = arrays.state.values
+        valid[k] = arrays.state.valid
 
 
 _compiled_loop = jit.kernel(_compiled_loop)
@@ -524,24 +525,24 @@ def test_pre_drawn_arrays_drive_the_kernel_exactly_like_the_model(ratio):
     truth = _reference_truth(count)
     expected_values, expected_valid = _step_by_step(params, truth)
     arrays = sensor_arrays(params, DT, count)
-    assert arrays.normals.shape == (-(-count // ratio), N_CHANNELS)
-    assert arrays.uniforms.shape == (count,)
-    assert arrays.history_values.shape == (HISTORY_SIZE, N_CHANNELS)
+    assert arrays.draws.normals.shape == (-(-count // ratio), N_CHANNELS)
+    assert arrays.draws.uniforms.shape == (count,)
+    assert arrays.state.history_values.shape == (HISTORY_SIZE, N_CHANNELS)
     values, valid = _drive(arrays, truth)
     assert_array_equal(values, expected_values)
     assert_array_equal(valid, expected_valid)
-    assert arrays.istate[S_NORMALS_USED] == arrays.normals.shape[0]
-    assert arrays.istate[S_UNIFORMS_USED] == count
+    assert arrays.state.counters.normals_used == arrays.draws.normals.shape[0]
+    assert arrays.state.counters.uniforms_used == count
     # the same from a compiled loop
     arrays = sensor_arrays(params, DT, count)
     values = np.empty((count, N_CHANNELS))
     valid = np.empty((count, N_CHANNELS), dtype=bool)
-    _compiled_loop(*arrays, truth, DT, values, valid)
+    _compiled_loop(arrays, truth, DT, values, valid)
     assert_array_equal(values, expected_values)
     assert_array_equal(valid, expected_valid)
     # the draws really are the model's: other draws give other readings
     arrays = sensor_arrays(params, DT, count)
-    arrays.normals[:] = arrays.normals[::-1].copy()
+    arrays.draws.normals[:] = arrays.draws.normals[::-1].copy()
     other, _ = _drive(arrays, truth)
     assert not np.array_equal(other, expected_values, equal_nan=True)
 
@@ -579,7 +580,7 @@ def test_compiled_kernels_equal_their_python_source(changes):
         results = []
         for function in (process_sample, jit.python_source(process_sample)):
             values, valid = np.empty(N_CHANNELS), np.empty(N_CHANNELS, dtype=bool)
-            function(arrays.cfg, *row, normals, values, valid)
+            function(arrays.cfg, tuple(float(v) for v in row), normals, values, valid)
             results.append((values, valid))
         assert_array_equal(results[0][0], results[1][0])
         assert_array_equal(results[0][1], results[1][1])
@@ -591,11 +592,12 @@ def test_compiled_kernels_equal_their_python_source(changes):
         values = np.empty((len(truth), N_CHANNELS))
         valid = np.empty((len(truth), N_CHANNELS), dtype=bool)
         function(*arrays, steps, steps * DT, truth, values, valid)
-        runs.append((values, valid, arrays.istate.copy(), arrays.held_values.copy()))
+        runs.append((values, valid, tuple(arrays.state.counters),
+                     arrays.state.held_values.copy()))
     for compiled, interpreted in zip(*runs):
         assert_array_equal(compiled, interpreted)
     for function in (sensor_step, sensor_due):
         assert jit.python_source(function) is not function
     state = sensor_arrays(params, DT, 1)
     for function in (sensor_due, jit.python_source(sensor_due)):
-        assert function(state.icfg, state.istate, 0)
+        assert function(state.cfg, state.state, 0)
