@@ -277,8 +277,8 @@ def estimate_loads(t, z_front, z_rear, i_front, i_rear, *, mass: float, inertia:
     filt = load_filter(dt, z_f, z_r, cutoff=cutoff)
     edge = int(math.ceil(EDGE_PERIODS / (filt.cutoff * dt)))
     z_o = 0.5 * (z_f + z_r)
-    sin_theta = np.clip((z_f - z_r) / magnet_length, -1.0, 1.0)
-    theta = np.arcsin(sin_theta)
+    from msbs_core.physics import pitch_from_ends_array  # ROS-free; imported lazily
+    theta = pitch_from_ends_array(z_f, z_r, magnet_length)              # inverse of Eq. 13
     f_f, f_b = (np.asarray(f, dtype=float) for f in force_fn(z_f, z_r, i_f, i_r))
     z_acc = _second_difference(z_o, dt)
     theta_acc = _second_difference(theta, dt)
@@ -390,7 +390,7 @@ def core_force_function(params) -> ForceFunction:
         a position is NaN.
 
     """
-    from msbs_core.physics import fast_model  # ROS-free; imported lazily
+    from msbs_core.physics import fast_model, pitch_from_ends_array  # ROS-free; imported lazily
 
     fm = fast_model(params)
     length = params.model.magnet_length
@@ -398,7 +398,7 @@ def core_force_function(params) -> ForceFunction:
     def force(z_front, z_rear, i_front, i_rear):
         z_front = np.asarray(z_front, dtype=float)
         z_rear = np.asarray(z_rear, dtype=float)
-        theta = np.arcsin(np.clip((z_front - z_rear) / length, -1.0, 1.0))
+        theta = pitch_from_ends_array(z_front, z_rear, length)
         k_m = fm.config.k_m
         return (k_m * np.asarray(i_front, dtype=float) * _pair_g_array(fm, 'front', z_front,
                                                                        theta),

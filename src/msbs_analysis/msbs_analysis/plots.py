@@ -165,7 +165,8 @@ def plot_pitch(run: Run, path, *, magnet_length: Optional[float] = None) -> Path
     if 'pitch' in data.fields:
         pitch = data['pitch']
     elif magnet_length:
-        pitch = np.arcsin(np.clip((data['z_front'] - data['z_rear']) / magnet_length, -1, 1))
+        from msbs_core.physics import pitch_from_ends_array  # the inverse of Eq. 13
+        pitch = pitch_from_ends_array(data['z_front'], data['z_rear'], float(magnet_length))
         kind = f'Eq. 13 from measured ends, L = {magnet_length} m'
     else:
         raise ValueError('no pitch in the run and no magnet_length given')

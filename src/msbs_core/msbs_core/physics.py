@@ -61,6 +61,8 @@ __all__ = [
     'pair_g',
     'pair_g_dz',
     'plant_config',
+    'pitch_from_ends',
+    'pitch_from_ends_array',
     'plant_input',
     'rk4_hold',
     'state_derivative',
@@ -231,6 +233,63 @@ def end_kinematics(cfg, z, th, zd, thd):
     sn = math.sin(th)
     hc = h * math.cos(th)
     return hc, z + h * sn, z - h * sn, zd + hc * thd, zd - hc * thd
+
+
+@kernel
+def pitch_from_ends(z_front, z_rear, length):
+    """
+    Return the pitch of the end heights, theta = asin((z_e1 - z_e5) / L_per) [rad].
+
+    The exact inverse of Eq. 13 (the ratio clipped to [-1, 1]). The one pitch-from-ends
+    function of the project: the geometric law's attitude feature and reference (where the
+    paper writes arctan, Eq. 31/33), the controller's operating point, the state estimate's
+    pitch and the analysis call it (arrays through :func:`pitch_from_ends_array`).
+
+    Parameters
+    ----------
+    z_front, z_rear : float
+        End heights z_e1, z_e5 [m].
+    length : float
+        L_per, the distance between the suspension points [m].
+
+    """
+    ratio = (z_front - z_rear) / length
+    if ratio > 1.0:
+        ratio = 1.0
+    elif ratio < -1.0:
+        ratio = -1.0
+    return math.asin(ratio)
+
+
+@kernel
+def _pitch_from_ends_loop(z_front, z_rear, length, out):
+    for k in range(out.shape[0]):
+        out[k] = pitch_from_ends(z_front[k], z_rear[k], length)
+
+
+def pitch_from_ends_array(z_front, z_rear, length) -> np.ndarray:
+    """
+    Return :func:`pitch_from_ends` elementwise on arrays of end heights [rad].
+
+    Parameters
+    ----------
+    z_front, z_rear : array_like
+        End heights [m], broadcast together.
+    length : float
+        L_per [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        The pitch, shape of the broadcast inputs.
+
+    """
+    z_front, z_rear = np.broadcast_arrays(np.asarray(z_front, dtype=float),
+                                          np.asarray(z_rear, dtype=float))
+    out = np.empty(z_front.size)
+    _pitch_from_ends_loop(np.ascontiguousarray(z_front).ravel(),
+                          np.ascontiguousarray(z_rear).ravel(), float(length), out)
+    return out.reshape(z_front.shape)
 
 
 @kernel
@@ -853,7 +912,7 @@ def state_from_xv(xv, params: MsbsParams) -> np.ndarray:
         raise ValueError(f'X_v must have 6 components, got shape {xv.shape}')
     length = params.model.magnet_length
     z = 0.5 * (xv[..., 0] + xv[..., 3])
-    th = np.arcsin(np.clip((xv[..., 0] - xv[..., 3]) / length, -1.0, 1.0))
+    th = pitch_from_ends_array(xv[..., 0], xv[..., 3], length)
     zd = 0.5 * (xv[..., 1] + xv[..., 4])
     thd = (xv[..., 1] - xv[..., 4]) / (length * np.cos(th))
     return np.stack([z, th, zd, thd, xv[..., 2], xv[..., 5]], axis=-1)

@@ -102,29 +102,30 @@ def test_current_loop_tracks_a_demand_with_its_bandwidth_on_an_ideal_coil():
     assert 1 <= steps_to_63 <= 4
 
 
-def test_geometric_features_use_the_arctan_of_eq_33_not_a_small_angle_form():
+def test_geometric_features_use_the_arcsin_inverse_of_eq_13_not_a_small_angle_form():
     length = 0.4
     zc, theta = geometric_features(0.003, -0.001, length)
     assert zc == pytest.approx(0.001, rel=1e-15)
-    # arctan(0.01) by its series 0.01 - 0.01^3/3 + 0.01^5/5 (hand-worked, not math.atan)
-    assert theta == pytest.approx(0.01 - 1e-6 / 3 + 1e-10 / 5, rel=1e-13)
+    # arcsin(0.01) by its series 0.01 + 0.01^3/6 + 3 0.01^5/40 (hand-worked, not math.asin)
+    assert theta == pytest.approx(0.01 + 1e-6 / 6 + 3e-10 / 40, rel=1e-13)
     f1 = feature_matrix(length)
     assert np.allclose(f1 @ [0.003, -0.001], [0.001, 0.004 / length])
 
 
-def test_geometric_pitch_of_eq_33_differs_from_the_exact_inverse_of_eq_13_by_half_theta_cubed():
+def test_geometric_pitch_recovers_the_pitch_of_ends_placed_by_eq_13():
     # ends placed by the exact kinematics of Eq. 13, z_e1,5 = z_c +- (L/2) sin(theta): the
-    # exact inverse is asin((z_e1 - z_e5)/L); the paper's arctan (Eq. 33) reads
+    # feature is the exact inverse, where the paper's arctan (Eq. 33) would read
     # atan(sin(theta)) = theta - theta^3/2 + O(theta^5) (docs/control.md, section 4)
     length, z_c = 0.4, 0.001
-    for degrees in (0.57, 3.0):
+    for degrees in (0.57, 3.0, 20.0):
         exact = math.radians(degrees)
         z_front = z_c + 0.5 * length * math.sin(exact)
         z_rear = z_c - 0.5 * length * math.sin(exact)
-        assert math.asin((z_front - z_rear) / length) == pytest.approx(exact, rel=1e-12)
         zc, theta = geometric_features(z_front, z_rear, length)
         assert zc == pytest.approx(z_c, rel=1e-12)
-        assert exact - theta == pytest.approx(0.5 * exact ** 3, rel=0.01)
+        assert theta == pytest.approx(exact, rel=1e-12)
+        assert exact - math.atan((z_front - z_rear) / length) == pytest.approx(
+            0.5 * exact ** 3, rel=0.1)
 
 
 def test_geometric_allocation_is_differential():

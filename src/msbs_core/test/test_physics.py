@@ -11,8 +11,8 @@ from msbs_core.params import load_params, override_params
 from msbs_core.physics import (
     aero_force, aero_loads, dipole_field, end_kinematics, end_positions, fast_model, loads,
     MIN_DISTANCE, nonlinear_deriv, nonlinear_integrate, nonlinear_loads, pair_field,
-    pair_forces, pair_g, pair_g_dz, plant_input, rk4_hold, state_derivative, state_from_xv,
-    stop_force, xv_from_state)
+    pair_forces, pair_g, pair_g_dz, pitch_from_ends, pitch_from_ends_array, plant_input,
+    rk4_hold, state_derivative, state_from_xv, stop_force, xv_from_state)
 import numpy as np
 import pytest
 
@@ -329,3 +329,20 @@ def test_compiled_kernels_equal_an_interpreted_run_bit_for_bit():
         r = (nonlinear_deriv(p, tuple(x), u_f, u_b, q) + nonlinear_loads(p, tuple(x), q)
              + nonlinear_integrate(p, tuple(x), u_f, u_b, q, 1.25e-4, 4))
         assert list(bits(r)) == ref
+
+
+@pytest.mark.parametrize('theta', [0.0, 0.00995, -0.2, 0.6, 1.2])
+def test_pitch_from_ends_inverts_eq_13_where_arctan_does_not(theta):
+    length = PARAMS.model.magnet_length
+    z_o = 1.5e-3
+    z_e1 = z_o + length / 2 * math.sin(theta)                 # Eq. 13 as printed
+    z_e5 = z_o - length / 2 * math.sin(theta)
+    for function in (pitch_from_ends, jit.python_source(pitch_from_ends)):
+        assert function(z_e1, z_e5, length) == pytest.approx(theta, abs=1e-15, rel=1e-13)
+    if abs(theta) >= 0.2:     # the paper's arctan form of Eq. 33 is off by ~theta^3 / 2
+        assert abs(math.atan((z_e1 - z_e5) / length) - theta) > 1e-3
+    # arrays elementwise, the ratio clipped at +-1 (ends further apart than L_per)
+    out = pitch_from_ends_array(np.array([z_e1, length, -2.0 * length]),
+                                np.array([z_e5, 0.0, 0.0]), length)
+    assert out[0] == pytest.approx(theta, abs=1e-15, rel=1e-13)
+    assert out[1] == math.pi / 2 and out[2] == -math.pi / 2

@@ -33,6 +33,7 @@ from ..equilibrium import NoEquilibriumError
 from ..jit import kernel
 from ..linearization import analytic_linear_model
 from ..params import MsbsParams
+from ..physics import pitch_from_ends
 from . import STRATEGIES
 from .current_loop import CurrentLoop
 from .estimator import kalman_push_input, kalman_update, SteadyStateKalman
@@ -460,7 +461,7 @@ class Controller:
         if abs(ratio) >= 1.0:
             raise SetpointError(f'setpoints {(front, rear)} imply an impossible pitch')
         z_cm = 0.5 * (front + rear)
-        pitch = math.asin(ratio)                                         # inverse of Eq. 13
+        pitch = float(pitch_from_ends(front, rear, self.length))         # inverse of Eq. 13
         try:
             lin = analytic_linear_model(self.params, z_cm=z_cm, pitch=pitch)
         except NoEquilibriumError as error:

@@ -2,7 +2,8 @@
 Decoupling by geometric feature transformation (Eq. 30-37).
 
 The measured end heights are transformed into the centre-of-mass height and the pitch
-(Eq. 32/33, exact arctan), the references likewise (Eq. 30/31); a PID on each feature
+(Eq. 32/33; the pitch by :func:`~msbs_core.physics.pitch_from_ends`, the exact inverse of
+Eq. 13, where the paper writes arctan), the references likewise (Eq. 30/31); a PID on each feature
 (Eq. 35/36) gives u_c,z and u_c,theta, allocated differentially to the two coil pairs,
 u_l = u_c,z + u_c,theta and u_r = u_c,z - u_c,theta (Section 3.3), as current-deviation
 demands for the inner current loop.
@@ -16,6 +17,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..jit import kernel
+from ..physics import pitch_from_ends, pitch_from_ends_array
 from .gains import GeometricGains
 from .pid import Pid, pid_step
 
@@ -54,7 +56,10 @@ def geometric_features(z_front, z_rear, magnet_length: float) -> np.ndarray:
     z_front = np.asarray(z_front, dtype=float)
     z_rear = np.asarray(z_rear, dtype=float)
     z_c = 0.5 * (z_front + z_rear)                                     # Eq. 30/32
-    theta = np.arctan((z_front - z_rear) / float(magnet_length))       # Eq. 31/33
+    if z_front.ndim == 0 and z_rear.ndim == 0:                         # Eq. 33 (exact)
+        theta = pitch_from_ends(float(z_front), float(z_rear), float(magnet_length))
+    else:
+        theta = pitch_from_ends_array(z_front, z_rear, magnet_length)
     return np.array([z_c, theta])
 
 
@@ -70,9 +75,9 @@ def geometric_step(gains, limits, state, has_prev, alloc_limits, length, dt, z, 
     [A], ``error`` (Eq. 37, measured minus reference) and ``features`` [z_c, theta].
     """
     features[0] = 0.5 * (z[0] + z[1])                                 # Eq. 32
-    features[1] = np.arctan((z[0] - z[1]) / length)                  # Eq. 33
+    features[1] = pitch_from_ends(z[0], z[1], length)                # Eq. 33 (exact)
     error[0] = features[0] - 0.5 * (reference[0] + reference[1])     # Eq. 30, 37
-    error[1] = features[1] - np.arctan((reference[0] - reference[1]) / length)   # Eq. 31
+    error[1] = features[1] - pitch_from_ends(reference[0], reference[1], length)  # Eq. 31
     control_error = -error
     unclipped = np.empty(2)
     saturated = np.empty(2, dtype=np.bool_)

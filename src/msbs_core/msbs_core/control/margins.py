@@ -10,8 +10,8 @@ The loop is built from the same pieces as the running graph, all at the control 
   sample taken ``latency_samples`` samples before the newest, docs/sensor.md);
 * controller, the kernels' equations in state-space form: per-end PID (Eq. 38/39, backward-
   Euler derivative on the measurement, forward-Euler integrator) or the geometric feature
-  PIDs (Eq. 30-37, linearised arctan, differential allocation), each followed by the inner PI
-  current loop on the measured current; or, for ``feedback_decoupling``, the latency-
+  PIDs (Eq. 30-37, linearised pitch of the ends, differential allocation), each followed by the
+  inner PI current loop on the measured current; or, for ``feedback_decoupling``, the latency-
   compensated steady-state Kalman filter followed by Eq. 27 with the nominal K_vn of Eq. 29.
   The model-based parts use the controller's parameters (possibly a mismatched copy).
 
@@ -42,6 +42,7 @@ import numpy as np
 
 from ..linearization import analytic_linear_model
 from ..params import load_params, MsbsParams
+from ..physics import pitch_from_ends
 from . import STRATEGIES
 from .estimator import measurement_matrix, SteadyStateKalman
 from .feedback_decoupling import FeedbackDecouplingController
@@ -137,7 +138,7 @@ def plant_model(params: MsbsParams, *, setpoints: Tuple[float, float] = (0.0, 0.
 def _operating_point(params: MsbsParams, setpoints):
     front, rear = (float(s) for s in setpoints)
     length = params.model.magnet_length
-    return {'z_cm': 0.5 * (front + rear), 'pitch': math.asin((front - rear) / length)}
+    return {'z_cm': 0.5 * (front + rear), 'pitch': float(pitch_from_ends(front, rear, length))}
 
 
 def sensor_delay(latency_steps: int, dt: float, channels: int = 4) -> control.StateSpace:
@@ -205,7 +206,8 @@ def outer_law_model(strategy: str, gains: ControllerGains, controller_params: Ms
     Return the pid or geometric law, measured end heights -> current-deviation demands.
 
     ``pid``: one PID per end (Eq. 38/39). ``geometric``: z_c = (z_1 + z_5) / 2 and
-    theta = arctan((z_1 - z_5) / L_per) (Eq. 32/33, linearised at the set-point), a PID per
+    theta = asin((z_1 - z_5) / L_per) (Eq. 33 as the exact inverse of Eq. 13, linearised at the
+    set-point, :func:`~msbs_core.physics.pitch_from_ends`), a PID per
     feature (Eq. 35/36), allocation [u_cz + u_ctheta, u_cz - u_ctheta].
 
     Returns
@@ -222,7 +224,7 @@ def outer_law_model(strategy: str, gains: ControllerGains, controller_params: Ms
         raise MarginError(f'{strategy!r} has no current-demand law (pid, geometric)')
     length = controller_params.model.magnet_length
     slope = (float(setpoints[0]) - float(setpoints[1])) / length
-    dtheta = 1.0 / (length * (1.0 + slope * slope))            # d arctan(x / L) / dx
+    dtheta = 1.0 / (length * math.sqrt(1.0 - slope * slope))   # d asin(x / L) / dx
     features = _static([[0.5, 0.5], [dtheta, -dtheta]], dt)
     geo = gains.geometric
     pids = _block_diag([pid_model(geo.z_channel(), dt), pid_model(geo.theta_channel(), dt)])
