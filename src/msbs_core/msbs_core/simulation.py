@@ -219,25 +219,22 @@ def _switch_steps(pending, n, dt):
 def _simulate_compiled(plant: Plant, sensor_params: SensorParams, controller: Controller,
                        n: int, pending) -> SimulationResult:
     """Run :func:`simulate` with :func:`msbs_core.fast_loop.closed_loop`."""
-    from .fast_loop import closed_loop, DIVERGED
+    from .fast_loop import closed_loop, DIVERGED, LoopRecord, PlantRun
     dt = plant.dt
-    x = np.array(plant.state)
-    u_applied = np.array(plant.applied_voltage)
-    q = plant.dynamic_pressure_schedule(n)
+    run = PlantRun(plant.kernel_config, dt, plant.substeps, plant.dynamic_pressure_schedule(n),
+                   np.array(plant.state), np.array(plant.applied_voltage))
     sensor = sensor_arrays(sensor_params, dt, n)
-    truth, xhat = np.zeros((n, 6)), np.full((n, 6), np.nan)
-    z_true = np.zeros((n, 2))
-    measured, valid = np.zeros((n, 4)), np.zeros((n, 4), dtype=bool)
-    voltage, demand = np.zeros((n, 2)), np.zeros((n, 2))
-    sat = np.zeros((n, 2), dtype=bool)
-    failsafe, contact = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    record = LoopRecord(
+        truth=np.zeros((n, 6)), z_true=np.zeros((n, 2)), contact=np.zeros(n, dtype=bool),
+        measured=np.zeros((n, 4)), measured_valid=np.zeros((n, 4), dtype=bool),
+        voltage=np.zeros((n, 2)), demand=np.zeros((n, 2)), saturated=np.zeros((n, 2), dtype=bool),
+        failsafe=np.zeros(n, dtype=bool), state_estimate=np.full((n, 6), np.nan))
+    truth, z_true, contact, measured, valid, voltage, demand, sat, failsafe, xhat = record
     strategy = np.zeros(n, dtype=np.int64)
     events = _switch_steps(pending, n, dt)
     start, given, code_from = 0, False, [(0, controller.strategy_code)]
     while True:
-        k = closed_loop(start, given, n, events, plant.kernel_config, dt, plant.substeps, q, x,
-                        u_applied, sensor, controller.strategy_code, controller.arrays, truth,
-                        z_true, contact, measured, valid, voltage, demand, sat, failsafe, xhat)
+        k = closed_loop(start, given, n, events, run, sensor, controller.arrays, record)
         if k == n:
             break
         if k < 0:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from msbs_core import jit
-from msbs_core.control.controller import Controller, controller_step
+from msbs_core.control.controller import Controller, controller_step, Measurement, step_output
 from msbs_core.params import load_params, override_params
 from msbs_core.sensor import SensorParams, StuckFault
 from msbs_core.simulation import _switch_steps, simulate
@@ -113,17 +113,16 @@ def test_switch_steps_are_the_first_steps_at_or_after_the_request():
 def test_controller_step_declines_a_stale_measurement_without_changing_anything():
     ctrl = Controller(PARAMS, strategy='geometric', max_measurement_age=0.001)
     y = np.array([0.0, 0.0, *ctrl.bias])
-    out = [np.empty(2), np.empty(2), np.empty(2, dtype=bool), np.empty(2),
-           np.empty(4, dtype=bool)]
-    assert controller_step(ctrl.strategy_code, *ctrl.arrays, 0.0, np.nan, y,
-                           np.ones(4, dtype=bool), 1, *out) == 0
-    before = [np.copy(a) for a in (ctrl.arrays[1], ctrl.estimator.arrays[4])]
+    assert controller_step(*ctrl.arrays, Measurement(0.0, np.nan, y, np.ones(4, dtype=bool), 1),
+                           step_output()) == 0
+    before = [np.copy(a) for a in (ctrl.arrays.state, ctrl.estimator.arrays[4])]
     # no valid positions for longer than the age: stale, declined, nothing touched
     invalid = np.array([False, False, True, True])
-    assert controller_step(ctrl.strategy_code, *ctrl.arrays, 0.005, np.nan, y, invalid, 1,
-                           *out) == 1
-    assert all(np.array_equal(b, a, equal_nan=True)
-               for b, a in zip(before, (ctrl.arrays[1], ctrl.estimator.arrays[4])))
+    assert controller_step(*ctrl.arrays, Measurement(0.005, np.nan, y, invalid, 1),
+                           step_output()) == 1
+    after = (ctrl.arrays.state, ctrl.estimator.arrays[4])
+    assert before[0].tobytes() == np.copy(after[0]).tobytes()
+    assert np.array_equal(before[1], after[1], equal_nan=True)
 
 
 def test_interpreted_kernels_give_the_compiled_run(tmp_path):

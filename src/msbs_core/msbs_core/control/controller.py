@@ -45,9 +45,15 @@ from .pid import G_OUT, OUT_VOLTAGE, Pid, pid_step
 __all__ = [
     'ControlOutput',
     'Controller',
+    'ControllerArrays',
+    'ControllerConfig',
+    'ControllerParts',
     'ControllerStepError',
+    'CONTROLLER_STATE',
     'EstimatorSettings',
+    'Measurement',
     'SetpointError',
+    'StepOutput',
     'SwitchRecord',
     'CAPTURE_BAND',
     'CAPTURE_MAX_TIME',
@@ -65,6 +71,7 @@ __all__ = [
     'load_observer_step',
     'measurement_age',
     'run_strategy',
+    'step_output',
 ]
 
 #: Transfer at a strategy switch (docs/control.md, "Switching"): the incoming law starts
@@ -110,38 +117,113 @@ LOAD_OBSERVER_TIME = 0.05
 PID, FEEDBACK_DECOUPLING, GEOMETRIC = (STRATEGIES.index(name) for name in
                                        ('pid', 'feedback_decoupling', 'geometric'))
 
-#: Layout of a controller's configuration vector (float64), see :attr:`Controller.arrays`.
-C_DT, C_V_MAX, C_LOAD_GAIN, C_MAX_AGE = range(4)
-C_PLAUSIBLE = 4            # 4 entries: bound on |reading| per channel
-C_U_OP = 8                 # 2 entries: operating-point voltages [V]
-C_BIAS = 10                # 2 entries: bias currents [A]
-C_SETPOINT = 12            # 2 entries: target end heights [m]
-C_R_DEV = 14               # 2 entries: setpoints as deviations from the operating point [m]
-C_SIZE = 16
 
-#: Layout of a controller's state vector (float64, updated in place by the kernels).
-S_T_VALID = 0              # time of the last valid pair of positions [s] (NaN: none yet)
-S_FAILSAFE = 1             # the fail-safe output is active (0/1)
-S_NEEDS_INIT = 2           # the strategy restarts from the measured state at the next fresh step
-S_INVALID = 3              # steps with an unused channel
-S_STALE = 4                # stale steps
-S_LAST_VOLTAGE = 5         # 2 entries: last voltage output [V]
-S_LOAD_LP = 7              # 6 entries: load observer, low-passed estimated X_v deviation
-S_PENDING = 13             # a switch is pending: every step goes to the general path (0/1)
-S_SIZE = 14
+class ControllerConfig(NamedTuple):
+    """
+    Configuration of the controller kernels (SI units; pairs are [front, rear]).
+
+    The arrays are updated in place when the model is re-linearised (new setpoints).
+    """
+
+    #: Control period [s].
+    dt: float
+    #: Amplifier voltage limit [V].
+    v_max: float
+    #: Load observer low-pass gain per step, 1 - exp(-dt / LOAD_OBSERVER_TIME) [-].
+    load_gain: float
+    #: Fail-safe threshold on the age of the last valid positions [s].
+    max_age: float
+    #: Bound on |reading| per channel [m, m, A, A], shape (4,).
+    plausible: np.ndarray
+    #: Operating-point voltages [V], shape (2,).
+    u_op: np.ndarray
+    #: Bias currents [A], shape (2,).
+    bias: np.ndarray
+    #: Target end heights [m], shape (2,).
+    setpoint: np.ndarray
+    #: Setpoints as deviations from the operating point [m], shape (2,).
+    r_dev: np.ndarray
+
+
+#: The controller kernels' state record (``numpy.record`` of this dtype, updated in place).
+CONTROLLER_STATE = np.dtype([
+    ('t_valid', np.float64),        # time of the last valid pair of positions [s] (NaN: none)
+    ('failsafe', np.bool_),         # the fail-safe output is active
+    ('needs_init', np.bool_),       # the strategy restarts from the measured state next step
+    ('pending', np.bool_),          # a switch is pending: every step goes to the general path
+    ('strategy', np.int64),         # active strategy code (index in STRATEGIES)
+    ('invalid', np.int64),          # steps with an unused channel
+    ('stale', np.int64),            # stale steps
+    ('last_voltage', np.float64, (2,)),   # last voltage output [V]
+    ('load_lp', np.float64, (6,)),  # load observer: low-passed estimated X_v deviation
+])
+
+
+class ControllerParts(NamedTuple):
+    """The components' arrays: :attr:`SteadyStateKalman.arrays`, :attr:`Pid.arrays` ..."""
+
+    estimator: tuple
+    pid: tuple
+    geometric: tuple
+    current_loop: tuple
+    decoupling: tuple
+
+
+class ControllerArrays(NamedTuple):
+    """What the kernels need of a :class:`Controller` (:attr:`Controller.arrays`)."""
+
+    cfg: ControllerConfig
+    state: np.record
+    parts: ControllerParts
+
+
+class Measurement(NamedTuple):
+    """One measurement as :func:`controller_step` takes it."""
+
+    #: Stamp [s].
+    t: float
+    #: The caller's clock [s], NaN for none.
+    now: float
+    #: Readings [z_front, z_rear, I_front, I_rear] [m, m, A, A], shape (4,).
+    y: np.ndarray
+    #: Their validity flags, bool (4,).
+    valid: np.ndarray
+    #: Control periods since the previous step (>= 1).
+    gap: int
+
+
+class StepOutput(NamedTuple):
+    """Arrays the controller kernels write (one step)."""
+
+    #: Voltage [V], (2,).
+    voltage: np.ndarray
+    #: Total current demand [A] (NaN under feedback_decoupling, voltage-output pid), (2,).
+    demand: np.ndarray
+    #: The voltage was clipped at +-v_max, bool (2,).
+    saturated: np.ndarray
+    #: Errors in the strategy's coordinates, (2,).
+    errors: np.ndarray
+    #: Channels used, bool (4,).
+    used: np.ndarray
+
+
+def step_output() -> StepOutput:
+    """Return fresh (uninitialised) :class:`StepOutput` arrays."""
+    return StepOutput(np.empty(2), np.empty(2), np.empty(2, dtype=bool), np.empty(2),
+                      np.empty(4, dtype=bool))
 
 
 @kernel
-def load_observer_step(cfg, cs, x_dev):
+def load_observer_step(cfg, state, x_dev):
     """Advance the load observer's low-pass of the estimated state deviation, in place."""
-    gain = cfg[C_LOAD_GAIN]
+    gain = cfg.load_gain
+    lp = state.load_lp
     for c in range(6):
-        cs[S_LOAD_LP + c] = cs[S_LOAD_LP + c] + gain * (x_dev[c] - cs[S_LOAD_LP + c])
+        lp[c] = lp[c] + gain * (x_dev[c] - lp[c])
 
 
 @kernel
-def run_strategy(strategy, cfg, cs, pid, geometric, current_loop, decoupling, z, i, x_dev,
-                 voltage, demand, saturated, errors):
+def run_strategy(strategy, cfg, parts, z, i, x_dev, out):
     """
     Advance the strategy ``strategy`` (a code) one step in place; write its outputs.
 
@@ -149,30 +231,34 @@ def run_strategy(strategy, cfg, cs, pid, geometric, current_loop, decoupling, z,
     ----------
     strategy : int
         :data:`PID`, :data:`FEEDBACK_DECOUPLING` or :data:`GEOMETRIC`.
-    cfg, cs : ndarray
-        Configuration and state vectors (layouts ``C_*``, ``S_*``).
-    pid, geometric, current_loop, decoupling : tuple of ndarray
-        The arrays of :attr:`Pid.arrays`, :attr:`GeometricController.arrays`, the current
-        loop's :attr:`Pid.arrays` and :attr:`FeedbackDecouplingController.arrays`.
+    cfg : ControllerConfig
+        Configuration.
+    parts : ControllerParts
+        The components' arrays.
     z, i : ndarray, shape (2,)
         End heights [m] and currents [A] used (measured, or estimated where invalid).
     x_dev : ndarray, shape (6,)
         Estimated X_v deviation.
-    voltage, demand, errors : ndarray, shape (2,)
-        Written: voltage [V], total current demand [A] (NaN under feedback_decoupling and
-        under a voltage-output pid), errors in the strategy's coordinates.
-    saturated : ndarray of bool, shape (2,)
-        Written: the voltage was clipped at +-v_max.
+    out : StepOutput
+        Written: ``voltage``, ``demand``, ``saturated``, ``errors`` (``used`` untouched).
 
     """
-    dt = cfg[C_DT]
+    dt = cfg.dt
+    voltage = out.voltage
+    demand = out.demand
+    saturated = out.saturated
+    errors = out.errors
+    pid = parts.pid
+    geometric = parts.geometric
+    current_loop = parts.current_loop
     if strategy == FEEDBACK_DECOUPLING:
+        decoupling = parts.decoupling
         decoupling_step(decoupling[0], decoupling[1], decoupling[2], decoupling[3],
-                        decoupling[4], dt, cfg[C_U_OP:C_U_OP + 2], cfg[C_V_MAX], x_dev,
-                        cfg[C_R_DEV:C_R_DEV + 2], voltage, saturated, errors)
+                        decoupling[4], dt, cfg.u_op, cfg.v_max, x_dev, cfg.r_dev, voltage,
+                        saturated, errors)
         demand[:] = np.nan
         return
-    setpoint = cfg[C_SETPOINT:C_SETPOINT + 2]
+    setpoint = cfg.setpoint
     demand_dev = np.empty(2)
     unclipped = np.empty(2)
     clipped = np.empty(2, dtype=np.bool_)
@@ -189,37 +275,40 @@ def run_strategy(strategy, cfg, cs, pid, geometric, current_loop, decoupling, z,
                        geometric[5], dt, z, setpoint, demand_dev, feature_demand, errors,
                        features)                                       # Eq. 30-37
     if voltage_output:              # Eq. 38/39 with u the coil voltage: no current loop
-        v_max = cfg[C_V_MAX]
+        v_max = cfg.v_max
         for c in range(2):
-            v = cfg[C_U_OP + c] + demand_dev[c]
+            v = cfg.u_op[c] + demand_dev[c]
             voltage[c] = min(max(v, -v_max), v_max)
             saturated[c] = clipped[c] or voltage[c] != v     # the PID's limit is +-v_max
         demand[:] = np.nan
         return
     for c in range(2):
-        demand[c] = cfg[C_BIAS + c] + demand_dev[c]
+        demand[c] = cfg.bias[c] + demand_dev[c]
     pid_step(current_loop[0], current_loop[1], current_loop[2], current_loop[3], dt,
              demand - i, np.zeros(2), voltage, unclipped, saturated)
 
 
 @kernel
-def measurement_age(cfg, cs, t, now, y, valid, ok):
+def measurement_age(cfg, state, meas, ok):
     """
     Judge a measurement: write the channels fit for use, return (t_valid, age) [s].
 
     A channel is fit when flagged valid and physically plausible (|reading| within the
-    ``C_PLAUSIBLE`` bound; NaN is not); none is when, with the caller's clock ``now`` (NaN for
-    none), the stamp ``t`` lies more than ``max_measurement_age`` in the future. ``t_valid``
+    ``cfg.plausible`` bound; NaN is not); none is when, with the caller's clock ``now`` (NaN
+    for none), the stamp ``t`` lies more than ``max_measurement_age`` in the future. ``t_valid``
     is the time of the last valid pair of positions including this one, ``age`` how old the
     positions are, or the measurement itself by the caller's clock if that is more; the step
     is stale when ``age`` exceeds ``max_measurement_age``. Nothing is stored: the caller
-    writes ``t_valid`` to ``cs[S_T_VALID]`` when it uses the step.
+    writes ``t_valid`` to ``state.t_valid`` when it uses the step.
     """
-    max_age = cfg[C_MAX_AGE]
+    t = meas.t
+    now = meas.now
+    y = meas.y
+    max_age = cfg.max_age
     future = np.isfinite(now) and t - now > max_age      # stamped in the future
     for c in range(4):
-        ok[c] = valid[c] and abs(y[c]) <= cfg[C_PLAUSIBLE + c] and not future
-    t_valid = cs[S_T_VALID]
+        ok[c] = meas.valid[c] and abs(y[c]) <= cfg.plausible[c] and not future
+    t_valid = state.t_valid
     if np.isnan(t_valid):
         t_valid = t
     if ok[0] and ok[1] and np.isfinite(y[0]) and np.isfinite(y[1]):
@@ -231,8 +320,7 @@ def measurement_age(cfg, cs, t, now, y, valid, ok):
 
 
 @kernel
-def controller_step(strategy, cfg, cs, estimator, pid, geometric, current_loop, decoupling,
-                    t, now, y, valid, gap, voltage, demand, saturated, errors, used):
+def controller_step(cfg, state, parts, meas, out):
     """
     One control step on fresh data, in place; return 1 (nothing changed) when it is not one.
 
@@ -245,28 +333,16 @@ def controller_step(strategy, cfg, cs, estimator, pid, geometric, current_loop, 
 
     Parameters
     ----------
-    strategy : int
-        Active strategy code.
-    cfg, cs : ndarray
-        Configuration and state vectors (layouts ``C_*``, ``S_*``).
-    estimator : tuple of ndarray
-        :attr:`SteadyStateKalman.arrays`.
-    pid, geometric, current_loop, decoupling : tuple of ndarray
-        As in :func:`run_strategy`.
-    t : float
-        Stamp of the measurement [s].
-    now : float
-        The caller's clock [s], NaN for none.
-    y : ndarray, shape (4,)
-        Readings [z_front, z_rear, I_front, I_rear].
-    valid : ndarray of bool, shape (4,)
-        Their validity flags.
-    gap : int
-        Control periods since the previous step (>= 1).
-    voltage, demand, saturated, errors : ndarray, shape (2,)
-        Written as in :func:`run_strategy`.
-    used : ndarray of bool, shape (4,)
-        Written: the channels used.
+    cfg : ControllerConfig
+        Configuration.
+    state : numpy.record
+        State (:data:`CONTROLLER_STATE`; ``state.strategy`` the active strategy's code).
+    parts : ControllerParts
+        The components' arrays.
+    meas : Measurement
+        The measurement.
+    out : StepOutput
+        Written: as in :func:`run_strategy`, and ``used``, the channels used.
 
     Returns
     -------
@@ -275,38 +351,41 @@ def controller_step(strategy, cfg, cs, estimator, pid, geometric, current_loop, 
 
     """
     ok = np.empty(4, dtype=np.bool_)
-    t_valid, age = measurement_age(cfg, cs, t, now, y, valid, ok)
-    if age > cfg[C_MAX_AGE] or cs[S_NEEDS_INIT] != 0.0 or cs[S_PENDING] != 0.0:
+    t_valid, age = measurement_age(cfg, state, meas, ok)
+    if age > cfg.max_age or state.needs_init or state.pending:
         return 1
-    cs[S_T_VALID] = t_valid
+    state.t_valid = t_valid
+    estimator = parts.estimator
+    y = meas.y
+    used = out.used
     kalman_update(estimator[0], estimator[1], estimator[2], estimator[3], estimator[4],
-                  estimator[5], estimator[6], estimator[7], estimator[8], y, ok, gap, used)
+                  estimator[5], estimator[6], estimator[7], estimator[8], y, ok, meas.gap,
+                  used)
     if not (used[0] and used[1] and used[2] and used[3]):
-        cs[S_INVALID] += 1.0
+        state.invalid += 1
     x_op = estimator[3]
     x = estimator[5]
-    load_observer_step(cfg, cs, x)
+    load_observer_step(cfg, state, x)
     z_use = np.empty(2)
     i_use = np.empty(2)
     for c in range(2):
         z_use[c] = y[c] if used[c] else x_op[3 * c] + x[3 * c]
         i_use[c] = y[2 + c] if used[2 + c] else x_op[2 + 3 * c] + x[2 + 3 * c]
-    run_strategy(strategy, cfg, cs, pid, geometric, current_loop, decoupling, z_use, i_use,
-                 x, voltage, demand, saturated, errors)
+    run_strategy(state.strategy, cfg, parts, z_use, i_use, x, out)
+    voltage = out.voltage
     if np.isfinite(voltage[0]) and np.isfinite(voltage[1]):
-        cs[S_FAILSAFE] = 0.0
+        state.failsafe = False
     else:                                   # never output a non-finite voltage
         for c in range(2):
-            voltage[c] = min(max(cfg[C_U_OP + c], -cfg[C_V_MAX]), cfg[C_V_MAX])
-        demand[:] = np.nan
-        saturated[:] = False
-        errors[:] = np.nan
-        cs[S_FAILSAFE] = 1.0
-        cs[S_NEEDS_INIT] = 1.0
-    cs[S_LAST_VOLTAGE] = voltage[0]
-    cs[S_LAST_VOLTAGE + 1] = voltage[1]
-    kalman_push_input(estimator[6], estimator[7], cfg[C_U_OP:C_U_OP + 2], voltage[0],
-                      voltage[1])
+            voltage[c] = min(max(cfg.u_op[c], -cfg.v_max), cfg.v_max)
+        out.demand[:] = np.nan
+        out.saturated[:] = False
+        out.errors[:] = np.nan
+        state.failsafe = True
+        state.needs_init = True
+    state.last_voltage[0] = voltage[0]
+    state.last_voltage[1] = voltage[1]
+    kalman_push_input(estimator[6], estimator[7], cfg.u_op, voltage[0], voltage[1])
     return 0
 
 
@@ -426,15 +505,13 @@ class Controller:
         # a reading beyond twice the stop travel or twice the current limit is physically
         # impossible (a corrupt message): flagged invalid like a NaN, never fed to the filter
         travel = 2.0 * max(abs(params.stops.z_min), abs(params.stops.z_max))
-        self._cfg = np.zeros(C_SIZE)
-        self._cfg[C_DT] = self.dt
-        self._cfg[C_V_MAX] = self.v_max
-        self._cfg[C_LOAD_GAIN] = -math.expm1(-self.dt / LOAD_OBSERVER_TIME)
-        self._cfg[C_MAX_AGE] = self.max_measurement_age
-        self._cfg[C_PLAUSIBLE:C_PLAUSIBLE + 4] = (travel, travel, 2.0 * self.i_max,
-                                                  2.0 * self.i_max)
-        self._cs = np.zeros(S_SIZE)
-        self._cs[S_T_VALID] = np.nan
+        self._cfg = ControllerConfig(
+            dt=self.dt, v_max=self.v_max, load_gain=-math.expm1(-self.dt / LOAD_OBSERVER_TIME),
+            max_age=self.max_measurement_age,
+            plausible=np.array([travel, travel, 2.0 * self.i_max, 2.0 * self.i_max]),
+            u_op=np.zeros(2), bias=np.zeros(2), setpoint=np.zeros(2), r_dev=np.zeros(2))
+        self._state = np.rec.array(np.zeros(1, dtype=CONTROLLER_STATE))[0]
+        self._state.t_valid = np.nan
         self._strategy = strategy
         self._previous = ''
         self._switch_time = 0.0
@@ -449,7 +526,7 @@ class Controller:
             resistance=[params.coils.resistance_front, params.coils.resistance_rear],
             v_max=self.v_max)
         self._build_model(setpoints)
-        self._cs[S_LAST_VOLTAGE:S_LAST_VOLTAGE + 2] = self.u_op
+        self._state.last_voltage[:] = self.u_op
         self.current_loop.initialise(voltage=self.u_op, demand=self.bias, current=self.bias)
 
     # ------------------------------------------------------------------ model
@@ -474,10 +551,10 @@ class Controller:
         self.u_op = np.asarray(lin.u_op, dtype=float)
         self.bias = self.x_op[[2, 5]].copy()
         self.r_dev = self.setpoints - self.x_op[[0, 3]]
-        self._cfg[C_U_OP:C_U_OP + 2] = self.u_op
-        self._cfg[C_BIAS:C_BIAS + 2] = self.bias
-        self._cfg[C_SETPOINT:C_SETPOINT + 2] = self.setpoints
-        self._cfg[C_R_DEV:C_R_DEV + 2] = self.r_dev
+        self._cfg.u_op[:] = self.u_op
+        self._cfg.bias[:] = self.bias
+        self._cfg.setpoint[:] = self.setpoints
+        self._cfg.r_dev[:] = self.r_dev
         lo = -self.i_max - self.bias
         hi = self.i_max - self.bias
         if hasattr(self, 'pid'):
@@ -530,19 +607,29 @@ class Controller:
             raise ValueError(f'max_measurement_age must be finite and > 0, got {age!r}')
         self.max_measurement_age = age
         if hasattr(self, '_cfg'):
-            self._cfg[C_MAX_AGE] = age
+            self._cfg = self._cfg._replace(max_age=age)
 
     @property
-    def arrays(self):
+    def arrays(self) -> ControllerArrays:
         """
-        Return the arguments of :func:`controller_step` after the strategy code, up to ``t``.
+        Return the first arguments of :func:`controller_step`: (cfg, state, parts).
 
-        (cfg, cs, estimator, pid, geometric, current_loop, decoupling): the configuration
-        and state vectors and the components' arrays, all updated in place. Valid until the
-        next :meth:`set_setpoints` (which rebuilds the model-based components).
+        The configuration, the state record and the components' arrays, all updated in
+        place. Valid until the next :meth:`set_setpoints` or
+        :meth:`set_max_measurement_age` (which rebuild parts of them).
         """
-        return (self._cfg, self._cs, self.estimator.arrays, self.pid.arrays,
-                self.geometric.arrays, self.current_loop.arrays, self.decoupling.arrays)
+        return ControllerArrays(self._cfg, self._state, ControllerParts(
+            self.estimator.arrays, self.pid.arrays, self.geometric.arrays,
+            self.current_loop.arrays, self.decoupling.arrays))
+
+    @property
+    def _strategy(self) -> str:
+        return self._active
+
+    @_strategy.setter
+    def _strategy(self, name: str):
+        self._active = name
+        self._state.strategy = STRATEGIES.index(name)
 
     @property
     def strategy_code(self) -> int:
@@ -608,10 +695,10 @@ class Controller:
         self._staged = None
         if strategy == self._strategy:
             self._pending = None
-            self._cs[S_PENDING] = 0.0
+            self._state.pending = False
             return True
         self._pending = (strategy, float(t))
-        self._cs[S_PENDING] = 1.0
+        self._state.pending = True
         return True
 
     def set_gains(self, strategy: str, **gains):
@@ -641,7 +728,7 @@ class Controller:
         self.pid.set_gains([updated.pid] * 2)
         self.pid.set_limits(*self._pid_limits())
         if output_changed and self._strategy == 'pid':
-            self._cs[S_NEEDS_INIT] = 1.0    # restart bumplessly in the new output unit
+            self._state.needs_init = True    # restart bumplessly in the new output unit
         self.geometric.set_gains(updated.geometric)
         self.decoupling.set_gains(updated.feedback_decoupling)
         self.current_loop.set_gains(updated.current_loop)
@@ -691,22 +778,20 @@ class Controller:
         valid = np.asarray(valid, dtype=bool).reshape(4)
         clock = math.nan if now is None else float(now)
         gap = 1 if self._last_step is None else step - self._last_step
-        voltage, demand, errors = np.empty(2), np.empty(2), np.empty(2)
-        saturated, used = np.empty(2, dtype=bool), np.empty(4, dtype=bool)
-        cs = self._cs
+        out = step_output()
+        state = self._state
         if self._pending is not None or controller_step(
-                self.strategy_code, *self.arrays, t, clock, y, valid, gap, voltage, demand,
-                saturated, errors, used):
-            voltage, demand, saturated, errors, used = self._general_step(
-                step, t, clock, y, valid, gap)
+                *self.arrays, Measurement(t, clock, y, valid, gap), out):
+            out = self._general_step(step, t, clock, y, valid, gap)
+        voltage, demand, saturated, errors, used = out
         x_hat = self.estimator.state
         names, units = _ERRORS[self._strategy]
         features = geometric_features(x_hat[0], x_hat[3], self.length)
         output = ControlOutput(
             step=step, t=t, strategy=self._strategy, voltage=voltage, current_demand=demand,
-            voltage_saturated=saturated, failsafe_active=bool(cs[S_FAILSAFE]),
+            voltage_saturated=saturated, failsafe_active=bool(state.failsafe),
             measurement_valid=bool(np.all(used)), channels_used=used,
-            invalid_measurements=int(cs[S_INVALID]), stale_measurements=int(cs[S_STALE]),
+            invalid_measurements=int(state.invalid), stale_measurements=int(state.stale),
             error_names=names, errors=errors, error_units=units, state_estimate=x_hat,
             z_cm_estimate=float(features[0]), pitch_estimate=float(features[1]),
             previous_strategy=self._previous, last_switch_time=self._switch_time,
@@ -717,22 +802,23 @@ class Controller:
 
     def _general_step(self, step, t, clock, y, valid, gap):
         """Run a step that :func:`controller_step` declines: stale, restart or switch."""
-        cs = self._cs
+        state = self._state
         ok = np.empty(4, dtype=bool)
-        t_valid, age = measurement_age(self._cfg, cs, t, clock, y, valid, ok)
+        t_valid, age = measurement_age(self._cfg, state, Measurement(t, clock, y, valid, gap),
+                                       ok)
         est = self.estimator.update(y, ok, steps=gap)
-        load_observer_step(self._cfg, cs, self.estimator.arrays[5])
+        load_observer_step(self._cfg, state, self.estimator.arrays[5])
         used = est.used
         if not np.all(used):
-            cs[S_INVALID] += 1
-        cs[S_T_VALID] = t_valid
+            state.invalid += 1
+        state.t_valid = t_valid
         stale = age > self.max_measurement_age
         x_hat = est.state
         z_use = np.where(used[:2], y[:2], x_hat[[0, 3]])
         i_use = np.where(used[2:], y[2:], x_hat[[2, 5]])
         rate = x_hat[[1, 4]]
         if stale:
-            cs[S_STALE] += 1
+            state.stale += 1
             out = self._failsafe_output()
         else:
             if self._staged is not None and self._capture_done(t, z_use, rate):
@@ -741,27 +827,27 @@ class Controller:
             if self._pending is not None and self._switch_ready(t, i_use, rate):
                 out = self._apply_switch(step, t, z_use, i_use, rate, est.deviation)
             else:
-                if cs[S_NEEDS_INIT]:
+                if state.needs_init:
                     self._start(self._strategy, self._last_voltage, None, z_use, i_use,
                                 rate, est.deviation, restart_current_loop=True,
                                 after_failsafe=True)
-                    cs[S_NEEDS_INIT] = 0.0
+                    state.needs_init = False
                 out = self._run(self._strategy, z_use, i_use, est.deviation)
             if not np.all(np.isfinite(out[0])):
                 out = self._failsafe_output()
             else:
-                cs[S_FAILSAFE] = 0.0
-        cs[S_LAST_VOLTAGE:S_LAST_VOLTAGE + 2] = out[0]
+                state.failsafe = False
+        state.last_voltage[:] = out[0]
         self.estimator.push_input(out[0])
-        return out + (used.copy(),)
+        return StepOutput(*out, used.copy())
 
     @property
     def _last_voltage(self):
-        return self._cs[S_LAST_VOLTAGE:S_LAST_VOLTAGE + 2].copy()
+        return self._state.last_voltage.copy()
 
     def _failsafe_output(self):
-        self._cs[S_FAILSAFE] = 1.0
-        self._cs[S_NEEDS_INIT] = 1.0
+        self._state.failsafe = True
+        self._state.needs_init = True
         voltage = np.clip(self.u_op, -self.v_max, self.v_max)
         names, _ = _ERRORS[self._strategy]
         return (voltage.copy(), np.full(2, np.nan), np.zeros(2, dtype=bool),
@@ -785,11 +871,11 @@ class Controller:
         if new == 'feedback_decoupling' and old != 'geometric' and not self._settled(z, rate):
             self._staged = (new, t_request, t)          # capture with geometric first
             new = 'geometric'
-        self._cs[S_PENDING] = 0.0 if self._staged is None else 1.0
-        if self._cs[S_NEEDS_INIT]:
+        self._state.pending = self._staged is not None
+        if self._state.needs_init:
             self._start(old, self._last_voltage, None, z, i, rate, x_dev,
                         restart_current_loop=True, after_failsafe=True)
-            self._cs[S_NEEDS_INIT] = 0.0
+            self._state.needs_init = False
         outgoing = self._run(old, z, i, x_dev)
         demand_dev = None if old == 'feedback_decoupling' else outgoing[1] - self.bias
         self._start(new, outgoing[0], demand_dev, z, i, rate, x_dev,
@@ -837,8 +923,8 @@ class Controller:
 
         """
         x = self.estimator.arrays[5] if x_dev is None else np.asarray(x_dev, dtype=float)
-        lp = self._cs[S_LOAD_LP:S_LOAD_LP + 6]
-        gain = self._cfg[C_LOAD_GAIN]
+        lp = self._state.load_lp
+        gain = self._cfg.load_gain
         a = self.linear_model.A
         rows, pos, cur = [1, 4], [0, 3], [2, 5]
         acc = gain / (1.0 - gain) * (x[[1, 4]] - lp[[1, 4]]) / self.dt
@@ -868,7 +954,7 @@ class Controller:
         i = np.asarray(i, dtype=float)
         voltage = np.asarray(voltage, dtype=float)
         if after_failsafe:
-            self._cs[S_LOAD_LP:S_LOAD_LP + 6] = 0.0
+            self._state.load_lp[:] = 0.0
             load = np.zeros(2)
         else:
             load = self.load_current(x_dev)
@@ -949,10 +1035,8 @@ class Controller:
 
     def _run(self, strategy, z, i, x_dev):
         """Advance ``strategy`` one step (:func:`run_strategy`): (voltage, demand, sat, err)."""
-        voltage, demand, errors = np.empty(2), np.empty(2), np.empty(2)
-        saturated = np.empty(2, dtype=bool)
-        cfg, cs, _, pid, geometric, current_loop, decoupling = self.arrays
-        run_strategy(STRATEGIES.index(strategy), cfg, cs, pid, geometric, current_loop,
-                     decoupling, np.asarray(z, dtype=float), np.asarray(i, dtype=float),
-                     np.asarray(x_dev, dtype=float), voltage, demand, saturated, errors)
-        return voltage, demand, saturated, errors
+        out = step_output()
+        cfg, _, parts = self.arrays
+        run_strategy(STRATEGIES.index(strategy), cfg, parts, np.asarray(z, dtype=float),
+                     np.asarray(i, dtype=float), np.asarray(x_dev, dtype=float), out)
+        return out.voltage, out.demand, out.saturated, out.errors
