@@ -6,7 +6,7 @@ import pytest
 control = pytest.importorskip('control')
 
 from msbs_core.control.feedback_decoupling import (  # noqa: E402
-    decoupling_law, relative_degrees, SingularDecouplingError)
+    decoupling_law, FeedbackDecouplingController, relative_degrees, SingularDecouplingError)
 from msbs_core.control.gains import default_gains  # noqa: E402
 from msbs_core.linearization import analytic_linear_model, decoupling_matrices  # noqa: E402
 from msbs_core.params import load_params  # noqa: E402
@@ -85,3 +85,22 @@ def test_a_filtered_pid_alone_cannot_stabilise_one_over_s_cubed():
         pid = kp + ki / s + kd * n / (1 + n / s)                           # Eq. 38
         loop = control.feedback(pid / s ** 3, 1)
         assert np.any(loop.poles().real > 0.0), (kp, ki, kd, n)
+
+
+def test_update_integrates_the_error_only_while_no_voltage_is_clipped(model):
+    # conditional integration, the one rule of the law (docs/control.md, "Integration rule")
+    dt, v_max = 5e-4, 20.0
+    law = FeedbackDecouplingController(model.A, model.B, model.C,
+                                       gains=default_gains().feedback_decoupling, dt=dt)
+    u_op = np.asarray(model.u_op, dtype=float)
+    r = np.array([1e-4, -2e-4])
+    small = np.zeros(6)
+    out = law.update(small, r, u_op=u_op, v_max=v_max)
+    assert not out.saturated.any() and np.all(np.abs(out.voltage) < v_max)
+    assert np.array_equal(out.errors, -r)            # y = 0 at the operating point
+    assert np.array_equal(law.integral, dt * -r)     # integrated: I = dt e
+    before = law.integral
+    large = np.array([5e-2, 0.0, 0.0, -5e-2, 0.0, 0.0])    # a pitch error far off
+    out = law.update(large, r, u_op=u_op, v_max=v_max)
+    assert out.saturated.any() and np.max(np.abs(out.voltage)) == v_max
+    assert np.array_equal(law.integral, before)      # frozen while clipped

@@ -252,10 +252,7 @@ def run_strategy(strategy, cfg, parts, z, i, x_dev, out):
     geometric = parts.geometric
     current_loop = parts.current_loop
     if strategy == FEEDBACK_DECOUPLING:
-        decoupling = parts.decoupling
-        decoupling_step(decoupling[0], decoupling[1], decoupling[2], decoupling[3],
-                        decoupling[4], dt, cfg.u_op, cfg.v_max, x_dev, cfg.r_dev, voltage,
-                        saturated, errors)
+        decoupling_step(parts.decoupling, cfg, x_dev, cfg.r_dev, out)
         demand[:] = np.nan
         return
     setpoint = cfg.setpoint

@@ -25,6 +25,7 @@ from ..jit import kernel
 from .gains import DecouplingGains
 
 __all__ = [
+    'DecouplingArrays',
     'DecouplingLaw',
     'FeedbackDecouplingController',
     'FeedbackDecouplingOutput',
@@ -162,29 +163,40 @@ def decoupling_law(a, b, c) -> DecouplingLaw:
 
 
 class FeedbackDecouplingOutput(NamedTuple):
-    """Output of one :meth:`FeedbackDecouplingController.update`."""
+    """Output of one :meth:`FeedbackDecouplingController.update` (:func:`decoupling_step`)."""
 
-    #: Voltage deviation du from the operating point u_op [V], shape (m,).
-    voltage_deviation: np.ndarray
-    #: New input v of Eq. 27 [m/s^3], shape (p,).
-    v: np.ndarray
+    #: Voltage u_op + du clipped at +-v_max [V], shape (m,).
+    voltage: np.ndarray
+    #: The voltage was clipped, bool (m,).
+    saturated: np.ndarray
     #: Errors e_i = y_i - r_i [m], shape (p,).
-    error: np.ndarray
+    errors: np.ndarray
+
+
+class DecouplingArrays(NamedTuple):
+    """The decoupling law's arrays, as the kernels take them."""
+
+    #: Output-derivative maps c_i A^j, j = 0, 1, 2 (relative degree 2), (p, 3, n).
+    maps: np.ndarray
+    #: K_bar of Eq. 27, (m, n).
+    k_bar: np.ndarray
+    #: F_bar of Eq. 27, (m, p).
+    f_bar: np.ndarray
+    #: Nominal gains [ki, kp, kd, kdd] of Eq. 29, (4,).
+    gains: np.ndarray
+    #: Integral of e per channel [m s], (p,); updated.
+    integral: np.ndarray
 
 
 @kernel
-def decoupling_output(maps, k_bar, f_bar, k, integral, x, r, du, v, error):
+def decoupling_output(law, integral, x, r, du, v, error):
     """
     Evaluate Eq. 27 with the nominal K_vn of Eq. 29, without changing any state.
 
     Parameters
     ----------
-    maps : ndarray, shape (p, 3, n)
-        Output-derivative maps c_i A^j, j = 0, 1, 2 (relative degree 2).
-    k_bar, f_bar : ndarray, shapes (m, n), (m, p)
-        Decoupling law (Eq. 27).
-    k : ndarray, shape (4,)
-        Nominal gains [ki, kp, kd, kdd].
+    law : DecouplingArrays
+        The law (its own ``integral`` is not read).
     integral : ndarray, shape (p,)
         Integral of e per channel [m s].
     x : ndarray, shape (n,)
@@ -195,6 +207,10 @@ def decoupling_output(maps, k_bar, f_bar, k, integral, x, r, du, v, error):
         Written: voltage deviation (m,), new input v (p,) [m/s^3], e = y - r (p,) [m].
 
     """
+    maps = law.maps
+    k_bar = law.k_bar
+    f_bar = law.f_bar
+    k = law.gains
     p = maps.shape[0]
     n = x.shape[0]
     for i in range(p):
@@ -217,18 +233,38 @@ def decoupling_output(maps, k_bar, f_bar, k, integral, x, r, du, v, error):
 
 
 @kernel
-def decoupling_step(maps, k_bar, f_bar, k, integral, dt, u_op, v_max, x, r, voltage,
-                    saturated, error):
+def decoupling_step(law, cfg, x, r, out):
     """
     Advance the decoupling controller one period in place, with conditional integration.
 
-    Writes the voltage u_op + du clipped at +-v_max and which of its components were
-    clipped; the integrators of e are frozen while any component is clipped.
+    Writes ``out.voltage`` = u_op + du clipped at +-v_max, ``out.saturated`` (which of its
+    components were clipped) and ``out.errors`` (e = y - r); the integrators of e advance
+    by dt e, frozen while any component is clipped (docs/control.md, "Integration rule").
+
+    Parameters
+    ----------
+    law : DecouplingArrays
+        The law; ``law.integral`` updated.
+    cfg : record with ``dt`` [s], ``u_op`` (m,) [V] and ``v_max`` [V]
+        E.g. the controller's :class:`~msbs_core.control.controller.ControllerConfig`.
+    x : ndarray, shape (n,)
+        State deviation X_v - x_op.
+    r : ndarray, shape (p,)
+        Output references (deviations) [m].
+    out : record with arrays ``voltage``, ``saturated``, ``errors``
+        Written.
+
     """
+    u_op = cfg.u_op
+    v_max = cfg.v_max
+    voltage = out.voltage
+    saturated = out.saturated
+    error = out.errors
+    integral = law.integral
     m = u_op.shape[0]
     du = np.empty(m)
-    v = np.empty(maps.shape[0])
-    decoupling_output(maps, k_bar, f_bar, k, integral, x, r, du, v, error)
+    v = np.empty(law.maps.shape[0])
+    decoupling_output(law, integral, x, r, du, v, error)
     clipped = False
     for j in range(m):
         u = u_op[j] + du[j]
@@ -237,7 +273,7 @@ def decoupling_step(maps, k_bar, f_bar, k, integral, dt, u_op, v_max, x, r, volt
         voltage[j] = min(max(u, -v_max), v_max)
     if not clipped:
         for i in range(integral.shape[0]):
-            integral[i] = integral[i] + dt * error[i]
+            integral[i] = integral[i] + cfg.dt * error[i]
 
 
 class FeedbackDecouplingController:
@@ -277,9 +313,9 @@ class FeedbackDecouplingController:
         self._integral = np.zeros(len(self.law.relative_degrees))
 
     @property
-    def arrays(self):
-        """Return (maps, K_bar, F_bar, gains, integral): the arrays of the kernels."""
-        return self._maps, self._k_bar, self._f_bar, self._k, self._integral
+    def arrays(self) -> DecouplingArrays:
+        """Return the arrays of the kernels (the integral and gains updated in place)."""
+        return DecouplingArrays(self._maps, self._k_bar, self._f_bar, self._k, self._integral)
 
     def set_gains(self, gains: DecouplingGains):
         """Replace the nominal gains (the integral of e is kept)."""
@@ -311,8 +347,7 @@ class FeedbackDecouplingController:
         v = np.empty(p)
         error = np.empty(p)
         integral = self._integral if integral is None else integral
-        decoupling_output(self._maps, self._k_bar, self._f_bar, self._k, integral,
-                          np.asarray(x, dtype=float).reshape(-1),
+        decoupling_output(self.arrays, integral, np.asarray(x, dtype=float).reshape(-1),
                           np.asarray(r, dtype=float).reshape(p), du, v, error)
         return du, v, error
 
@@ -383,9 +418,9 @@ class FeedbackDecouplingController:
         dv = self.law.E @ np.asarray(voltage_deviation, dtype=float)
         self._integral[:] = self._integral - dv / self.gains.ki
 
-    def update(self, x, r, *, integrate: bool = True) -> FeedbackDecouplingOutput:
+    def update(self, x, r, *, u_op, v_max: float) -> FeedbackDecouplingOutput:
         """
-        Advance one control period.
+        Advance one control period (:func:`decoupling_step`, conditional integration).
 
         Parameters
         ----------
@@ -393,16 +428,29 @@ class FeedbackDecouplingController:
             Estimated state deviation X_v - x_op.
         r : array_like, shape (p,)
             Output references as deviations from the operating point [m].
-        integrate : bool
-            False freezes the integrators (conditional integration while the voltage is
-            clipped and the error drives it further into the limit).
+        u_op : array_like, shape (m,)
+            Operating-point voltages [V].
+        v_max : float
+            Amplifier voltage limit [V].
 
         Returns
         -------
         FeedbackDecouplingOutput
 
         """
-        du, v, error = self._evaluate(x, r)
-        if integrate:
-            self._integral += self.dt * error
-        return FeedbackDecouplingOutput(du, v, error)
+        u_op = np.asarray(u_op, dtype=float).reshape(self._f_bar.shape[0])
+        out = FeedbackDecouplingOutput(np.empty(u_op.shape[0]),
+                                       np.empty(u_op.shape[0], dtype=bool),
+                                       np.empty(self._maps.shape[0]))
+        cfg = _StepConfig(self.dt, u_op, float(v_max))
+        decoupling_step(self.arrays, cfg, np.asarray(x, dtype=float).reshape(-1),
+                        np.asarray(r, dtype=float).reshape(self._maps.shape[0]), out)
+        return out
+
+
+class _StepConfig(NamedTuple):
+    """What :func:`decoupling_step` reads of a configuration."""
+
+    dt: float
+    u_op: np.ndarray
+    v_max: float
