@@ -40,7 +40,7 @@ from .estimator import kalman_push_input, kalman_update, SteadyStateKalman
 from .feedback_decoupling import decoupling_step, FeedbackDecouplingController
 from .gains import ControllerGains, default_gains, DecouplingGains, GainError
 from .geometric import geometric_features, geometric_step, GeometricController
-from .pid import G_OUT, OUT_VOLTAGE, Pid, pid_step
+from .pid import OUT_VOLTAGE, Pid, pid_step
 
 __all__ = [
     'ControlOutput',
@@ -261,15 +261,13 @@ def run_strategy(strategy, cfg, parts, z, i, x_dev, out):
     clipped = np.empty(2, dtype=np.bool_)
     voltage_output = False
     if strategy == PID:
-        pid_step(pid[0], pid[1], pid[2], pid[3], dt, setpoint - z, z, demand_dev, unclipped,
-                 clipped)                                              # Eq. 38/39 per end
+        pid_step(pid, dt, setpoint - z, z, demand_dev, unclipped, clipped)   # Eq. 38/39 per end
         errors[:] = z - setpoint
-        voltage_output = pid[0][G_OUT, 0] == OUT_VOLTAGE
+        voltage_output = pid.cfg.output[0] == OUT_VOLTAGE
     else:
         features = np.empty(2)
         feature_demand = np.empty(2)
-        geometric_step(geometric[0], geometric[1], geometric[2], geometric[3], geometric[4],
-                       geometric[5], dt, z, setpoint, demand_dev, feature_demand, errors,
+        geometric_step(geometric, dt, z, setpoint, demand_dev, feature_demand, errors,
                        features)                                       # Eq. 30-37
     if voltage_output:              # Eq. 38/39 with u the coil voltage: no current loop
         v_max = cfg.v_max
@@ -281,8 +279,7 @@ def run_strategy(strategy, cfg, parts, z, i, x_dev, out):
         return
     for c in range(2):
         demand[c] = cfg.bias[c] + demand_dev[c]
-    pid_step(current_loop[0], current_loop[1], current_loop[2], current_loop[3], dt,
-             demand - i, np.zeros(2), voltage, unclipped, saturated)
+    pid_step(current_loop, dt, demand - i, np.zeros(2), voltage, unclipped, saturated)
 
 
 @kernel

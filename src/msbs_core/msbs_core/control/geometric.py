@@ -19,10 +19,11 @@ import numpy as np
 from ..jit import kernel
 from ..physics import pitch_from_ends, pitch_from_ends_array
 from .gains import GeometricGains
-from .pid import Pid, pid_step
+from .pid import Pid, PidArrays, pid_step
 
 __all__ = [
     'GeometricController',
+    'GeometricArrays',
     'GeometricOutput',
     'feature_matrix',
     'geometric_features',
@@ -64,16 +65,16 @@ def geometric_features(z_front, z_rear, magnet_length: float) -> np.ndarray:
 
 
 @kernel
-def geometric_step(gains, limits, state, has_prev, alloc_limits, length, dt, z, reference,
-                   demand, feature_demand, error, features):
+def geometric_step(geo, dt, z, reference, demand, feature_demand, error, features):
     """
     Advance the geometric controller one period in place (Eq. 30-37, Section 3.3).
 
-    ``gains, limits, state, has_prev`` are the feature PIDs' arrays (:func:`pid_step`),
-    ``alloc_limits`` (2, 2) the limits of the allocated demands (rows min, max), ``length``
-    L_per [m]. Written: ``demand`` [front, rear] [A], ``feature_demand`` [u_cz, u_ctheta]
-    [A], ``error`` (Eq. 37, measured minus reference) and ``features`` [z_c, theta].
+    ``geo`` is the :class:`GeometricArrays` (the feature PIDs, the limits of the allocated
+    demands, L_per). Written: ``demand`` [front, rear] [A], ``feature_demand`` [u_cz,
+    u_ctheta] [A], ``error`` (Eq. 37, measured minus reference) and ``features`` [z_c, theta].
     """
+    length = geo.length
+    alloc_limits = geo.alloc_limits
     features[0] = 0.5 * (z[0] + z[1])                                 # Eq. 32
     features[1] = pitch_from_ends(z[0], z[1], length)                # Eq. 33 (exact)
     error[0] = features[0] - 0.5 * (reference[0] + reference[1])     # Eq. 30, 37
@@ -81,12 +82,23 @@ def geometric_step(gains, limits, state, has_prev, alloc_limits, length, dt, z, 
     control_error = -error
     unclipped = np.empty(2)
     saturated = np.empty(2, dtype=np.bool_)
-    pid_step(gains, limits, state, has_prev, dt, control_error, features, feature_demand,
-             unclipped, saturated)                                    # Eq. 35/36
+    pid_step(geo.pid, dt, control_error, features, feature_demand, unclipped,
+             saturated)                                               # Eq. 35/36
     u_l = feature_demand[0] + feature_demand[1]                      # allocation
     u_r = feature_demand[0] - feature_demand[1]
     demand[0] = min(max(u_l, alloc_limits[0, 0]), alloc_limits[1, 0])
     demand[1] = min(max(u_r, alloc_limits[0, 1]), alloc_limits[1, 1])
+
+
+class GeometricArrays(NamedTuple):
+    """The geometric controller as :func:`geometric_step` takes it."""
+
+    #: The feature PIDs (z_c, theta).
+    pid: PidArrays
+    #: Limits of the allocated demands [A], (2, 2): rows min, max; columns front, rear.
+    alloc_limits: np.ndarray
+    #: L_per [m].
+    length: float
 
 
 class GeometricOutput(NamedTuple):
@@ -217,9 +229,9 @@ class GeometricController:
         return self.allocate(self._pid.preview(-error, features))
 
     @property
-    def arrays(self):
-        """Return the arguments of :func:`geometric_step` before ``dt`` (state in place)."""
-        return self._pid.arrays + (self._alloc, self.magnet_length)
+    def arrays(self) -> GeometricArrays:
+        """Return the :class:`GeometricArrays` of :func:`geometric_step` (state in place)."""
+        return GeometricArrays(self._pid.arrays, self._alloc, self.magnet_length)
 
     def update(self, z, reference) -> GeometricOutput:
         """
@@ -238,6 +250,6 @@ class GeometricController:
 
         """
         out = [np.empty(2) for _ in range(4)]
-        geometric_step(*self.arrays, self._pid.dt, np.asarray(z, dtype=float).reshape(2),
+        geometric_step(self.arrays, self._pid.dt, np.asarray(z, dtype=float).reshape(2),
                        np.asarray(reference, dtype=float).reshape(2), *out)
         return GeometricOutput(*out)

@@ -29,19 +29,59 @@ import numpy as np
 from ..jit import kernel
 from .gains import ANTI_WINDUP_STRATEGIES, PID_OUTPUTS, PidGains
 
-__all__ = ['OUT_VOLTAGE', 'Pid', 'PidOutput', 'pid_derivative', 'pid_step']
+__all__ = ['OUT_VOLTAGE', 'Pid', 'PidArrays', 'PidConfig', 'PidOutput', 'PidState',
+           'pid_derivative', 'pid_step']
 
-#: Rows of a PID's gain array (shape (8, n)): kp, ki, kd, N, tracking time T_t, anti-windup
-#: code (the index in :data:`ANTI_WINDUP_STRATEGIES`: 0 none, 1 back_calculation,
-#: 2 conditional_integration), output code (the index in :data:`PID_OUTPUTS`: 0 current,
-#: 1 voltage; read by the ``pid`` strategy only), setpoint weight b.
-G_KP, G_KI, G_KD, G_N, G_TT, G_AW, G_OUT, G_B = range(8)
+#: Output code of :attr:`PidConfig.output` for a coil-voltage output.
 OUT_VOLTAGE = PID_OUTPUTS.index('voltage')
-#: Rows of a PID's state array (shape (3, n)): integrator contribution I, filtered
-#: derivative D, previous measurement y_prev.
-S_I, S_D, S_Y = range(3)
+#: Anti-windup codes of :attr:`PidConfig.anti_windup` (index in ANTI_WINDUP_STRATEGIES).
 AW_BACK_CALCULATION = ANTI_WINDUP_STRATEGIES.index('back_calculation')
 AW_CONDITIONAL = ANTI_WINDUP_STRATEGIES.index('conditional_integration')
+
+
+class PidConfig(NamedTuple):
+    """Configuration of a multi-channel PID, one entry per channel (arrays, updated in place)."""
+
+    #: Proportional gain kp, (n,).
+    kp: np.ndarray
+    #: Integral gain ki [1/s], (n,).
+    ki: np.ndarray
+    #: Derivative gain kd [s], (n,).
+    kd: np.ndarray
+    #: Derivative filter coefficient N [1/s], (n,).
+    n: np.ndarray
+    #: Back-calculation tracking time T_t [s], (n,).
+    tracking_time: np.ndarray
+    #: Anti-windup code (index in ANTI_WINDUP_STRATEGIES), int64 (n,).
+    anti_windup: np.ndarray
+    #: Output code (index in PID_OUTPUTS; read by the ``pid`` strategy only), int64 (n,).
+    output: np.ndarray
+    #: Setpoint weight b of the proportional term, (n,).
+    setpoint_weight: np.ndarray
+    #: Lower output limit, (n,).
+    output_min: np.ndarray
+    #: Upper output limit, (n,).
+    output_max: np.ndarray
+
+
+class PidState(NamedTuple):
+    """State of a multi-channel PID (arrays, updated in place)."""
+
+    #: Integrator contribution I to the output, (n,).
+    integral: np.ndarray
+    #: Filtered derivative D, (n,).
+    derivative: np.ndarray
+    #: Previous measurement, (n,).
+    y_prev: np.ndarray
+    #: A previous measurement exists, bool (1,).
+    has_prev: np.ndarray
+
+
+class PidArrays(NamedTuple):
+    """A PID as :func:`pid_step` takes it."""
+
+    cfg: PidConfig
+    state: PidState
 
 
 class PidOutput(NamedTuple):
@@ -56,43 +96,37 @@ class PidOutput(NamedTuple):
 
 
 @kernel
-def pid_derivative(gains, state, has_prev, dt, k, y):
+def pid_derivative(cfg, state, dt, k, y):
     """
     Return the filtered derivative term D_k of channel ``k`` for measurement ``y``.
 
     Backward Euler of Eq. 38's kd N s / (s + N) on the measurement; before the first
     measurement the stored D is returned unchanged.
     """
-    if not has_prev[0]:
-        return state[S_D, k]
-    nt = gains[G_N, k] * dt
-    return (state[S_D, k] - gains[G_KD, k] * gains[G_N, k] * (y - state[S_Y, k])) / (1.0 + nt)
+    if not state.has_prev[0]:
+        return state.derivative[k]
+    nt = cfg.n[k] * dt
+    return (state.derivative[k] - cfg.kd[k] * cfg.n[k] * (y - state.y_prev[k])) / (1.0 + nt)
 
 
 @kernel
-def pid_proportional(gains, k, error, y):
+def pid_proportional(cfg, k, error, y):
     """Return the proportional term kp (b r - y) of channel ``k`` (r = error + y)."""
-    b = gains[G_B, k]
+    b = cfg.setpoint_weight[k]
     if b == 1.0:
-        return gains[G_KP, k] * error
-    return gains[G_KP, k] * (b * (error + y) - y)
+        return cfg.kp[k] * error
+    return cfg.kp[k] * (b * (error + y) - y)
 
 
 @kernel
-def pid_step(gains, limits, state, has_prev, dt, error, y, output, unclipped, saturated):
+def pid_step(pid, dt, error, y, output, unclipped, saturated):
     """
     Advance a multi-channel PID one control period, in place (Eq. 38/39).
 
     Parameters
     ----------
-    gains : ndarray, shape (8, n)
-        Rows ``G_KP`` .. ``G_B``.
-    limits : ndarray, shape (2, n)
-        Output limits, rows min and max.
-    state : ndarray, shape (3, n)
-        Rows ``S_I``, ``S_D``, ``S_Y``; updated.
-    has_prev : ndarray of bool, shape (1,)
-        A previous measurement exists; set.
+    pid : PidArrays
+        Configuration and state (updated).
     dt : float
         Control period [s].
     error, y : ndarray, shape (n,)
@@ -103,14 +137,16 @@ def pid_step(gains, limits, state, has_prev, dt, error, y, output, unclipped, sa
         Written: the output was clipped.
 
     """
+    cfg = pid.cfg
+    state = pid.state
     n = error.shape[0]
     for k in range(n):
-        d = pid_derivative(gains, state, has_prev, dt, k, y[k])
-        state[S_D, k] = d
-        state[S_Y, k] = y[k]
-        u = pid_proportional(gains, k, error[k], y[k]) + state[S_I, k] + d
-        lo = limits[0, k]
-        hi = limits[1, k]
+        d = pid_derivative(cfg, state, dt, k, y[k])
+        state.derivative[k] = d
+        state.y_prev[k] = y[k]
+        u = pid_proportional(cfg, k, error[k], y[k]) + state.integral[k] + d
+        lo = cfg.output_min[k]
+        hi = cfg.output_max[k]
         o = u
         if o < lo:
             o = lo
@@ -119,15 +155,15 @@ def pid_step(gains, limits, state, has_prev, dt, error, y, output, unclipped, sa
         output[k] = o
         unclipped[k] = u
         saturated[k] = o != u
-        step = dt * gains[G_KI, k] * error[k]
-        aw = int(gains[G_AW, k])
+        step = dt * cfg.ki[k] * error[k]
+        aw = cfg.anti_windup[k]
         if aw == AW_BACK_CALCULATION:
-            step += dt * (o - u) / gains[G_TT, k]
+            step += dt * (o - u) / cfg.tracking_time[k]
         elif aw == AW_CONDITIONAL and o != u:
             if (u > hi and step > 0.0) or (u < lo and step < 0.0):
                 step = 0.0
-        state[S_I, k] = state[S_I, k] + step
-    has_prev[0] = True
+        state.integral[k] = state.integral[k] + step
+    state.has_prev[0] = True
 
 
 class Pid:
@@ -153,12 +189,11 @@ class Pid:
         if not dt > 0.0:
             raise ValueError(f'dt must be > 0, got {dt!r}')
         self.dt = float(dt)
-        self._g = None
+        self._cfg = None
         self.set_gains(gains)
-        self._limits = np.zeros((2, self.n_channels))
         self.set_limits(output_min, output_max)
-        self._state = np.zeros((3, self.n_channels))
-        self._has_prev = np.zeros(1, dtype=bool)
+        n = self.n_channels
+        self._state = PidState(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(1, dtype=bool))
         self.reset()
 
     @property
@@ -167,9 +202,9 @@ class Pid:
         return len(self._gains)
 
     @property
-    def arrays(self):
-        """Return (gains, limits, state, has_prev): the arrays :func:`pid_step` updates."""
-        return self._g, self._limits, self._state, self._has_prev
+    def arrays(self) -> PidArrays:
+        """Return the configuration and state :func:`pid_step` takes (updated in place)."""
+        return PidArrays(self._cfg, self._state)
 
     def set_gains(self, gains: Sequence[PidGains]):
         """Replace the gains (the integrator contribution is kept: no kick from ki)."""
@@ -179,14 +214,21 @@ class Pid:
         if hasattr(self, '_gains') and len(gains) != len(self._gains):
             raise ValueError('the number of channels cannot change')
         self._gains = gains
-        table = np.array([[g.kp, g.ki, g.kd, g.n, g.tracking_time,
-                           ANTI_WINDUP_STRATEGIES.index(g.anti_windup),
-                           PID_OUTPUTS.index(g.output), g.setpoint_weight]
-                          for g in gains], dtype=float).T
-        if self._g is None:
-            self._g = table
+        values = dict(
+            kp=[g.kp for g in gains], ki=[g.ki for g in gains], kd=[g.kd for g in gains],
+            n=[g.n for g in gains], tracking_time=[g.tracking_time for g in gains],
+            anti_windup=[ANTI_WINDUP_STRATEGIES.index(g.anti_windup) for g in gains],
+            output=[PID_OUTPUTS.index(g.output) for g in gains],
+            setpoint_weight=[g.setpoint_weight for g in gains])
+        if self._cfg is None:
+            count = len(gains)
+            self._cfg = PidConfig(
+                **{name: np.array(v, dtype=np.int64 if name in ('anti_windup', 'output')
+                                  else float) for name, v in values.items()},
+                output_min=np.zeros(count), output_max=np.zeros(count))
         else:
-            self._g[:] = table
+            for name, v in values.items():
+                getattr(self._cfg, name)[:] = v
 
     def set_limits(self, output_min, output_max):
         """Set the output limits, arrays of shape (n,)."""
@@ -194,8 +236,8 @@ class Pid:
         hi = np.broadcast_to(np.asarray(output_max, dtype=float), (self.n_channels,)).copy()
         if not np.all(lo < hi):
             raise ValueError(f'output_min {lo} must be < output_max {hi}')
-        self._limits[0] = lo
-        self._limits[1] = hi
+        self._cfg.output_min[:] = lo
+        self._cfg.output_max[:] = hi
 
     @property
     def gains(self):
@@ -205,12 +247,13 @@ class Pid:
     @property
     def integral(self) -> np.ndarray:
         """Return the integrator contribution to the output, shape (n,)."""
-        return self._state[S_I].copy()
+        return self._state.integral.copy()
 
     def reset(self):
         """Zero the integrator and the derivative filter; forget the last measurement."""
-        self._state[:] = 0.0
-        self._has_prev[0] = False
+        for values in self._state[:3]:
+            values[:] = 0.0
+        self._state.has_prev[0] = False
 
     def initialise(self, *, output, error, measurement, rate, integral_limit=None):
         """
@@ -236,21 +279,21 @@ class Pid:
             is clipped, and the transfer is then not exactly bumpless.
 
         """
-        g = self._g
+        cfg, state = self._cfg, self._state
         output = np.asarray(output, dtype=float)
         error = np.asarray(error, dtype=float)
-        d_now = -g[G_KD] * np.asarray(rate, dtype=float)
+        d_now = -cfg.kd * np.asarray(rate, dtype=float)
         # the next update() with this measurement filters D to D / (1 + N T): pre-scale
-        self._state[S_D] = d_now * (1.0 + g[G_N] * self.dt)
-        self._state[S_Y] = np.asarray(measurement, dtype=float)
-        self._has_prev[0] = True
+        state.derivative[:] = d_now * (1.0 + cfg.n * self.dt)
+        state.y_prev[:] = np.asarray(measurement, dtype=float)
+        state.has_prev[0] = True
         y = np.asarray(measurement, dtype=float)
-        proportional = np.array([pid_proportional(g, k, float(error[k]), float(y[k]))
+        proportional = np.array([pid_proportional(cfg, k, float(error[k]), float(y[k]))
                                  for k in range(self.n_channels)])
         integral = output - proportional - d_now
         if integral_limit is not None:
             integral = np.clip(integral, -float(integral_limit), float(integral_limit))
-        self._state[S_I] = integral
+        state.integral[:] = integral
 
     def start(self, *, integral, measurement, rate):
         """
@@ -271,22 +314,22 @@ class Pid:
             Estimated dy/dt now [unit/s].
 
         """
-        g = self._g
-        d_now = -g[G_KD] * np.asarray(rate, dtype=float)
-        self._state[S_D] = d_now * (1.0 + g[G_N] * self.dt)
-        self._state[S_Y] = np.asarray(measurement, dtype=float)
-        self._has_prev[0] = True
-        self._state[S_I] = np.asarray(integral, dtype=float)
+        cfg, state = self._cfg, self._state
+        d_now = -cfg.kd * np.asarray(rate, dtype=float)
+        state.derivative[:] = d_now * (1.0 + cfg.n * self.dt)
+        state.y_prev[:] = np.asarray(measurement, dtype=float)
+        state.has_prev[0] = True
+        state.integral[:] = np.asarray(integral, dtype=float)
 
     def preview(self, error, measurement) -> np.ndarray:
         """Return the unclipped output update() would give, without changing the state."""
         error = np.asarray(error, dtype=float)
         y = np.asarray(measurement, dtype=float)
-        d = np.array([pid_derivative(self._g, self._state, self._has_prev, self.dt, k,
-                                     float(y[k])) for k in range(self.n_channels)])
-        p = np.array([pid_proportional(self._g, k, float(error[k]), float(y[k]))
+        d = np.array([pid_derivative(self._cfg, self._state, self.dt, k, float(y[k]))
                       for k in range(self.n_channels)])
-        return p + self._state[S_I] + d
+        p = np.array([pid_proportional(self._cfg, k, float(error[k]), float(y[k]))
+                      for k in range(self.n_channels)])
+        return p + self._state.integral + d
 
     def update(self, error, measurement) -> PidOutput:
         """
@@ -310,6 +353,5 @@ class Pid:
         output = np.empty(n)
         unclipped = np.empty(n)
         saturated = np.empty(n, dtype=bool)
-        pid_step(self._g, self._limits, self._state, self._has_prev, self.dt, error, y,
-                 output, unclipped, saturated)
+        pid_step(self.arrays, self.dt, error, y, output, unclipped, saturated)
         return PidOutput(output, unclipped, saturated)
