@@ -157,7 +157,7 @@ def closed_loop(start, given, stop, events, plant, sensor, controller, record):
                 return k
             record.failsafe[k] = cs.failsafe
             for c in range(6):
-                record.state_estimate[k, c] = estimator[3][c] + estimator[5][c]
+                record.state_estimate[k, c] = estimator.x_op[c] + estimator.x[c]
         u_f, u_b = plant_input(p, record.voltage[k, 0], record.voltage[k, 1], u_applied[0],
                                u_applied[1])[:2]
         u_applied[0] = u_f

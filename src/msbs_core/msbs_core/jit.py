@@ -20,10 +20,13 @@ try:
 except ImportError:    # pragma: no cover - numba is a declared dependency
     numba = None
 
-__all__ = ['ENABLED', 'kernel', 'python_source']
+__all__ = ['ENABLED', 'KERNELS', 'kernel', 'python_source']
 
 #: The kernels are compiled (numba importable and ``MSBS_JIT`` not ``0``).
 ENABLED = numba is not None and os.environ.get('MSBS_JIT', '1') != '0'
+
+#: Every kernel made by :func:`kernel` so far (compiled dispatchers or plain functions).
+KERNELS = []
 
 
 def kernel(function):
@@ -41,9 +44,9 @@ def kernel(function):
         The compiled dispatcher when :data:`ENABLED`, else ``function`` itself.
 
     """
-    if not ENABLED:
-        return function
-    return numba.njit(cache=True, nogil=True)(function)
+    compiled = numba.njit(cache=True, nogil=True)(function) if ENABLED else function
+    KERNELS.append(compiled)
+    return compiled
 
 
 def python_source(compiled):

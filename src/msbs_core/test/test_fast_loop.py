@@ -115,12 +115,12 @@ def test_controller_step_declines_a_stale_measurement_without_changing_anything(
     y = np.array([0.0, 0.0, *ctrl.bias])
     assert controller_step(*ctrl.arrays, Measurement(0.0, np.nan, y, np.ones(4, dtype=bool), 1),
                            step_output()) == 0
-    before = [np.copy(a) for a in (ctrl.arrays.state, ctrl.estimator.arrays[4])]
+    before = [np.copy(a) for a in (ctrl.arrays.state, ctrl.estimator.arrays.x_delayed)]
     # no valid positions for longer than the age: stale, declined, nothing touched
     invalid = np.array([False, False, True, True])
     assert controller_step(*ctrl.arrays, Measurement(0.005, np.nan, y, invalid, 1),
                            step_output()) == 1
-    after = (ctrl.arrays.state, ctrl.estimator.arrays[4])
+    after = (ctrl.arrays.state, ctrl.estimator.arrays.x_delayed)
     assert before[0].tobytes() == np.copy(after[0]).tobytes()
     assert np.array_equal(before[1], after[1], equal_nan=True)
 

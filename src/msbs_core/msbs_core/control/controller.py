@@ -352,13 +352,11 @@ def controller_step(cfg, state, parts, meas, out):
     estimator = parts.estimator
     y = meas.y
     used = out.used
-    kalman_update(estimator[0], estimator[1], estimator[2], estimator[3], estimator[4],
-                  estimator[5], estimator[6], estimator[7], estimator[8], y, ok, meas.gap,
-                  used)
+    kalman_update(estimator, y, ok, meas.gap, used)
     if not (used[0] and used[1] and used[2] and used[3]):
         state.invalid += 1
-    x_op = estimator[3]
-    x = estimator[5]
+    x_op = estimator.x_op
+    x = estimator.x
     load_observer_step(cfg, state, x)
     z_use = np.empty(2)
     i_use = np.empty(2)
@@ -379,7 +377,7 @@ def controller_step(cfg, state, parts, meas, out):
         state.needs_init = True
     state.last_voltage[0] = voltage[0]
     state.last_voltage[1] = voltage[1]
-    kalman_push_input(estimator[6], estimator[7], cfg.u_op, voltage[0], voltage[1])
+    kalman_push_input(estimator.inputs, estimator.ring, cfg.u_op, voltage[0], voltage[1])
     return 0
 
 
@@ -801,7 +799,7 @@ class Controller:
         t_valid, age = measurement_age(self._cfg, state, Measurement(t, clock, y, valid, gap),
                                        ok)
         est = self.estimator.update(y, ok, steps=gap)
-        load_observer_step(self._cfg, state, self.estimator.arrays[5])
+        load_observer_step(self._cfg, state, self.estimator.arrays.x)
         used = est.used
         if not np.all(used):
             state.invalid += 1
@@ -916,7 +914,7 @@ class Controller:
             [front, rear] current deviation from the bias [A].
 
         """
-        x = self.estimator.arrays[5] if x_dev is None else np.asarray(x_dev, dtype=float)
+        x = self.estimator.arrays.x if x_dev is None else np.asarray(x_dev, dtype=float)
         lp = self._state.load_lp
         gain = self._cfg.load_gain
         a = self.linear_model.A

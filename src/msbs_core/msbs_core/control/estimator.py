@@ -28,8 +28,8 @@ import scipy.signal
 
 from ..jit import kernel
 
-__all__ = ['EstimatorOutput', 'MAX_GAP_STEPS', 'SteadyStateKalman', 'discretise',
-           'kalman_predict_forward', 'kalman_push_input', 'kalman_update',
+__all__ = ['EstimatorArrays', 'EstimatorOutput', 'MAX_GAP_STEPS', 'SteadyStateKalman',
+           'discretise', 'kalman_predict_forward', 'kalman_push_input', 'kalman_update',
            'measurement_matrix']
 
 #: X_v indices of the sensor channels [z_front, z_rear, current_front, current_rear].
@@ -81,6 +81,29 @@ class EstimatorOutput(NamedTuple):
     used: np.ndarray
 
 
+class EstimatorArrays(NamedTuple):
+    """The filter as :func:`kalman_update` takes it (the last five fields its state)."""
+
+    #: Discrete model A_d, (6, 6).
+    ad: np.ndarray
+    #: Discrete model B_d, (6, 2).
+    bd: np.ndarray
+    #: Steady-state Kalman gain, (6, 4).
+    gain: np.ndarray
+    #: Operating point (absolute X_v), (6,).
+    x_op: np.ndarray
+    #: Delayed deviation estimate (the step the last measurement showed), (6,); updated.
+    x_delayed: np.ndarray
+    #: Current deviation estimate, (6,); updated.
+    x: np.ndarray
+    #: Input-deviation ring of the last d + 1 inputs [V], (d + 1, 2); updated.
+    inputs: np.ndarray
+    #: Index of the ring's oldest entry, int64 (1,); updated.
+    ring: np.ndarray
+    #: The estimate holds measured values, bool (1,); set at the first valid positions.
+    initialised: np.ndarray
+
+
 @kernel
 def _mat_vec_add(a, x, b, u, out):
     """Write a @ x + b @ u into ``out`` (6-state loops, no temporaries)."""
@@ -123,25 +146,14 @@ def kalman_push_input(inputs, ring, u_op, voltage_front, voltage_rear):
 
 
 @kernel
-def kalman_update(ad, bd, gain, x_op, xd, x, inputs, ring, initialised, y, valid, steps,
-                  used):
+def kalman_update(est, y, valid, steps, used):
     """
     One update of the latency-compensated steady-state Kalman filter, in place.
 
     Parameters
     ----------
-    ad, bd, gain : ndarray, shapes (6, 6), (6, 2), (6, 4)
-        Discrete model and steady-state gain.
-    x_op : ndarray, shape (6,)
-        Operating point (absolute X_v).
-    xd, x : ndarray, shape (6,)
-        Delayed and current deviation estimates; updated.
-    inputs : ndarray, shape (d + 1, 2)
-        Input-deviation ring; updated over a gap.
-    ring : ndarray of int64, shape (1,)
-        Index of the ring's oldest entry; updated over a gap.
-    initialised : ndarray of bool, shape (1,)
-        The estimate holds measured values; set at the first valid pair of positions.
+    est : EstimatorArrays
+        Model, gain and state (updated; the input ring over a gap).
     y : ndarray, shape (4,)
         Measurement [z_front, z_rear, I_front, I_rear] (absolute).
     valid : ndarray of bool, shape (4,)
@@ -152,6 +164,14 @@ def kalman_update(ad, bd, gain, x_op, xd, x, inputs, ring, initialised, y, valid
         Written: channels used (valid and finite).
 
     """
+    ad = est.ad
+    bd = est.bd
+    gain = est.gain
+    x_op = est.x_op
+    xd = est.x_delayed
+    inputs = est.inputs
+    ring = est.ring
+    initialised = est.initialised
     m = inputs.shape[0]
     gap = steps
     if gap < 1:
@@ -186,7 +206,7 @@ def kalman_update(ad, bd, gain, x_op, xd, x, inputs, ring, initialised, y, valid
             if used[row]:
                 acc += gain[r, row] * (y_dev[row] - prior[MEASURED_STATES[row]])
         xd[r] = prior[r] + acc
-    kalman_predict_forward(ad, bd, xd, inputs, ring, x)
+    kalman_predict_forward(ad, bd, xd, inputs, ring, est.x)
 
 
 class SteadyStateKalman:
@@ -282,15 +302,10 @@ class SteadyStateKalman:
         kalman_predict_forward(self.ad, self.bd, self._xd, self._inputs, self._ring, self._x)
 
     @property
-    def arrays(self):
-        """
-        Return the arrays :func:`kalman_update` works on, in its argument order.
-
-        (ad, bd, gain, x_op, xd, x, inputs, ring, initialised); the last five are the
-        filter's state, updated in place.
-        """
-        return (self.ad, self.bd, self.gain, self.x_op, self._xd, self._x, self._inputs,
-                self._ring, self._initialised)
+    def arrays(self) -> EstimatorArrays:
+        """Return the :class:`EstimatorArrays` :func:`kalman_update` works on (in place)."""
+        return EstimatorArrays(self.ad, self.bd, self.gain, self.x_op, self._xd, self._x,
+                               self._inputs, self._ring, self._initialised)
 
     @property
     def initialised(self) -> bool:
@@ -357,5 +372,5 @@ class SteadyStateKalman:
         y = np.asarray(measurement, dtype=float).reshape(4)
         valid = np.asarray(valid, dtype=bool).reshape(4)
         used = np.empty(4, dtype=bool)
-        kalman_update(*self.arrays, y, valid, int(steps), used)
+        kalman_update(self.arrays, y, valid, int(steps), used)
         return EstimatorOutput(self.x_op + self._x, self._x.copy(), used)
