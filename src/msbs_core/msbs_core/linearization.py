@@ -20,7 +20,7 @@ With p = 1/m and q = L_per^2 / (4 J_y), Eq. 20/21 become
 
 from dataclasses import dataclass
 import math
-from typing import NamedTuple, Optional
+from typing import Optional
 
 import numpy as np
 
@@ -29,14 +29,11 @@ from .params import MsbsParams
 from .physics import fast_model, pair_g, pair_g_dz, state_derivative, xv_from_state
 
 __all__ = [
-    'Decoupling',
     'LinearModel',
     'analytic_linear_model',
-    'decoupling_matrices',
     'max_relative_error',
     'numerical_linear_model',
     'output_matrix',
-    'relative_degrees',
 ]
 
 
@@ -268,91 +265,3 @@ def max_relative_error(a, b) -> float:
     floor = 1e-12 * scale
     denom = np.where(np.abs(a) > floor, np.abs(a), scale)
     return float(np.max(np.abs(a - b) / denom))
-
-
-class Decoupling(NamedTuple):
-    """
-    State-feedback decoupling matrices of Eq. 23-27.
-
-    Attributes
-    ----------
-    E : numpy.ndarray, shape (2, 2)
-        Decoupling matrix E_v (Eq. 24).
-    L : numpy.ndarray, shape (2, 6)
-        L_v (Eq. 26).
-    K_bar : numpy.ndarray, shape (2, 6)
-        K_bar_v = E_v^-1 L_v (Eq. 27) for the law u = -K_bar X_v + F_bar v.
-    F_bar : numpy.ndarray, shape (2, 2)
-        F_bar_v = E_v^-1.
-    relative_degrees : tuple of int
-        d_i of Eq. 23 (smallest j >= 0 with c_i A^j B != 0).
-
-    """
-
-    E: np.ndarray
-    L: np.ndarray
-    K_bar: np.ndarray
-    F_bar: np.ndarray
-    relative_degrees: tuple
-
-
-def relative_degrees(a, b, c, *, rtol: float = 1e-9) -> tuple:
-    """
-    Return the relative degree of each output (Eq. 23).
-
-    Parameters
-    ----------
-    a, b, c : array_like
-        (n, n), (n, m), (p, n).
-    rtol : float
-        ``c_i A^j B`` counts as zero when its norm is below rtol * ||c_i A^j|| ||B||.
-
-    Returns
-    -------
-    tuple of int
-
-    """
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
-    c = np.asarray(c, dtype=float)
-    n = a.shape[0]
-    nb = np.linalg.norm(b)
-    out = []
-    for ci in c:
-        row = ci.copy()
-        d = n - 1
-        for j in range(n):
-            val = row @ b
-            if np.linalg.norm(val) > rtol * max(np.linalg.norm(row) * nb, 1e-300):
-                d = j
-                break
-            row = row @ a
-        out.append(d)
-    return tuple(out)
-
-
-def decoupling_matrices(lin: LinearModel) -> Decoupling:
-    """
-    Return E_v, L_v, K_bar_v, F_bar_v of Eq. 24-27 for a linear model.
-
-    Parameters
-    ----------
-    lin : LinearModel
-        Linear model (Eq. 22).
-
-    Returns
-    -------
-    Decoupling
-
-    Raises
-    ------
-    numpy.linalg.LinAlgError
-        If E_v is singular (Eq. 25 violated).
-
-    """
-    a, b, c = lin.A, lin.B, lin.C
-    degs = relative_degrees(a, b, c)
-    e = np.vstack([c[i] @ np.linalg.matrix_power(a, d) @ b for i, d in enumerate(degs)])
-    el = np.vstack([c[i] @ np.linalg.matrix_power(a, d + 1) for i, d in enumerate(degs)])
-    f_bar = np.linalg.inv(e)
-    return Decoupling(E=e, L=el, K_bar=f_bar @ el, F_bar=f_bar, relative_degrees=degs)

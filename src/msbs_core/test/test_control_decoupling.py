@@ -8,7 +8,7 @@ control = pytest.importorskip('control')
 from msbs_core.control.feedback_decoupling import (  # noqa: E402
     decoupling_law, FeedbackDecouplingController, relative_degrees, SingularDecouplingError)
 from msbs_core.control.gains import default_gains  # noqa: E402
-from msbs_core.linearization import analytic_linear_model, decoupling_matrices  # noqa: E402
+from msbs_core.linearization import analytic_linear_model  # noqa: E402
 from msbs_core.params import load_params  # noqa: E402
 
 
@@ -38,11 +38,12 @@ def test_singular_decoupling_matrix_raises_a_clear_error(model):
     assert issubclass(SingularDecouplingError, ValueError)
 
 
-def test_decoupling_law_agrees_with_the_plant_package_matrices(model):
+def test_decoupling_law_is_eq_24_to_27_written_out(model):
+    # relative degree 2 for both outputs: E_v = C A^2 B (Eq. 24), L_v = C A^3 (Eq. 26)
     law = decoupling_law(model.A, model.B, model.C)
-    ref = decoupling_matrices(model)
-    assert np.allclose(law.E, ref.E, rtol=1e-12)
-    assert np.allclose(law.K_bar, ref.K_bar, rtol=1e-9, atol=1e-12)
+    a, b, c = model.A, model.B, model.C
+    assert np.allclose(law.E, c @ a @ a @ b, rtol=1e-12, atol=0.0)
+    assert np.allclose(law.L, c @ a @ a @ a, rtol=1e-12, atol=0.0)
     assert np.allclose(law.F_bar, np.linalg.inv(law.E))
     assert np.allclose(law.K_bar, law.F_bar @ law.L)
 

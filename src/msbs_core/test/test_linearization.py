@@ -1,12 +1,17 @@
 """Tests of the linear models and decoupling matrices (msbs_core.linearization)."""
 
+from msbs_core.control.feedback_decoupling import decoupling_law
 from msbs_core.linearization import (
-    analytic_linear_model, decoupling_matrices, max_relative_error, numerical_linear_model)
+    analytic_linear_model, max_relative_error, numerical_linear_model)
 from msbs_core.params import load_params, override_params
 import numpy as np
 import pytest
 
 PARAMS = load_params()
+
+
+def _law(lin):
+    return decoupling_law(lin.A, lin.B, lin.C)
 
 
 @pytest.mark.parametrize('z_cm', [0.0, 0.005, -0.008])
@@ -65,7 +70,7 @@ def test_numerical_model_includes_the_aerodynamic_derivatives():
 
 def test_decoupling_gives_two_triple_integrators():
     lin = analytic_linear_model(PARAMS)
-    dec = decoupling_matrices(lin)
+    dec = decoupling_law(lin.A, lin.B, lin.C)
     assert dec.relative_degrees == (2, 2)
     a_cl = lin.A - lin.B @ dec.K_bar
     b_cl = lin.B @ dec.F_bar
@@ -78,7 +83,7 @@ def test_decoupling_gives_two_triple_integrators():
 
 def test_decoupling_gain_has_the_structure_of_notes_md():
     lin = analytic_linear_model(PARAMS)
-    dec = decoupling_matrices(lin)
+    dec = decoupling_law(lin.A, lin.B, lin.C)
     c = PARAMS.coils
     k = dec.K_bar
     scale = np.max(np.abs(k))
@@ -94,8 +99,8 @@ def test_input_transformation_off_diagonal_sign_follows_inertia():
     # J < m L^2 / 4 here: F_bar off-diagonal positive (Eq. 40 prints it negative)
     m = PARAMS.model
     assert m.pitch_inertia < m.mass * m.magnet_length ** 2 / 4
-    f_bar = decoupling_matrices(analytic_linear_model(PARAMS)).F_bar
+    f_bar = _law(analytic_linear_model(PARAMS)).F_bar
     assert f_bar[0, 1] > 0 and f_bar[1, 0] > 0
     heavy = PARAMS.mismatched(inertia=3.0)
     assert heavy.model.pitch_inertia > m.mass * m.magnet_length ** 2 / 4
-    assert decoupling_matrices(analytic_linear_model(heavy)).F_bar[0, 1] < 0
+    assert _law(analytic_linear_model(heavy)).F_bar[0, 1] < 0
