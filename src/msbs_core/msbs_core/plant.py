@@ -121,8 +121,8 @@ def _kinematic_rows(a22, a55):
 
 
 # The linear variant's vector field is plain Python, where a call of a compiled kernel costs more
-# than its formula: it runs the physics kernels interpreted, on the parameters as a tuple of
-# floats (same source as the compiled nonlinear path).
+# than its formula: it runs the physics kernels interpreted, on the same PlantConfig record
+# (same source as the compiled nonlinear path).
 _aero_force_py = python_source(aero_force)
 _stop_force_py = python_source(stop_force)
 
