@@ -5,8 +5,10 @@ A change of the core that is meant to be a refactoring (same arithmetic, new dat
 must leave every digest unchanged. The runs: each strategy from 0.57 deg, live switches
 (immediate, deferred and staged), sensor dropouts/faults driving the fail-safe, a mismatched
 controller under a load step, both engines, the linear plant, and offline counterparts of the
-demo's scenarios (each segment a run; ``reset: false`` segments as live switches, dynamic
-pressure events as the aero step, controller mismatch as ``controller_params``).
+demo's scenarios (each group of segments up to a ``reset`` a run; later segments of a group as
+live switches, dynamic pressure events as the aero step, controller mismatch as
+``controller_params``, sensor and pid/estimator settings as given; node-only settings such as
+the plant's command rejection are not modelled offline).
 
 Usage::
 
@@ -85,10 +87,6 @@ def _scenario_runs(params):
             resolve_params_file(sc.params_file))
         plant_cfg = dict(sc.plant)
         variant = plant_cfg.get('variant', 'nonlinear')
-        if 'command_reject_voltage' in plant_cfg:
-            base = override_params(base, {'amplifier.command_reject_voltage':
-                                          plant_cfg['command_reject_voltage']}) \
-                if _has(base, 'amplifier.command_reject_voltage') else base
         sensor = SensorParams(**{k: v for k, v in sc.sensor.items()}) if sc.sensor else None
         gains = default_gains()
         ctrl_over = dict(sc.controller)
@@ -128,15 +126,6 @@ def _scenario_runs(params):
                       switch_at=switches or None, sensor_params=sensor, gains=gains,
                       controller_params=controller_params, **est)
             yield f'scenario/{name}/{i}', lambda p=plant, kw=kw: simulate(p, **kw)
-
-
-def _has(params, dotted):
-    obj = params
-    for part in dotted.split('.'):
-        if not hasattr(obj, part):
-            return False
-        obj = getattr(obj, part)
-    return True
 
 
 def main(argv=None):
