@@ -29,7 +29,7 @@ ENABLED = numba is not None and os.environ.get('MSBS_JIT', '1') != '0'
 KERNELS = []
 
 
-def kernel(function):
+def kernel(function=None, *, inline: bool = False):
     """
     Return ``function`` compiled with ``numba.njit(cache=True)``, or unchanged.
 
@@ -37,14 +37,27 @@ def kernel(function):
     ----------
     function : callable
         A module-level function in numba's subset of Python.
+    inline : bool
+        Inline the kernel into the compiled kernels that call it (``inline='always'``): a
+        step function that takes records of many arrays is then not a call whose arguments
+        are copied every step.
 
     Returns
     -------
     callable
-        The compiled dispatcher when :data:`ENABLED`, else ``function`` itself.
+        The compiled dispatcher when :data:`ENABLED`, else ``function`` itself. Used as
+        ``@kernel`` or ``@kernel(inline=True)``.
 
     """
-    compiled = numba.njit(cache=True, nogil=True)(function) if ENABLED else function
+    if function is None:
+        return lambda f: kernel(f, inline=inline)
+    if ENABLED:
+        options = dict(cache=True, nogil=True)
+        if inline:
+            options['inline'] = 'always'
+        compiled = numba.njit(**options)(function)
+    else:
+        compiled = function
     KERNELS.append(compiled)
     return compiled
 

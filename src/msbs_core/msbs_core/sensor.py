@@ -321,7 +321,7 @@ def _quantize(x, step):
     return step * np.rint(x / step)
 
 
-@kernel
+@kernel(inline=True)
 def process_sample(cfg, clean, draws, out_values, out_valid):
     """
     Turn one clean sample and its 4 standard normal draws into values and validity (step 2).
@@ -366,7 +366,7 @@ def sensor_due(cfg, state, step):
     return step // cfg.sample_ratio != state.counters.period
 
 
-@kernel
+@kernel(inline=True)
 def sensor_step(cfg, state, step, t, clean, draws, uniform):
     """
     Compute the reading of one control step and advance the state (steps 1-5), in place.
@@ -432,7 +432,7 @@ def sensor_step(cfg, state, step, t, clean, draws, uniform):
             out_valid[channel] = False
 
 
-@kernel
+@kernel(inline=True)
 def sensor_step_drawn(cfg, state, draws, step, t, clean):
     """
     Run :func:`sensor_step`, taking the draws from pre-drawn arrays (:func:`sensor_arrays`).

@@ -213,7 +213,7 @@ def step_output() -> StepOutput:
                       np.empty(4, dtype=bool))
 
 
-@kernel
+@kernel(inline=True)
 def load_observer_step(cfg, state, x_dev):
     """Advance the load observer's low-pass of the estimated state deviation, in place."""
     gain = cfg.load_gain
@@ -222,7 +222,7 @@ def load_observer_step(cfg, state, x_dev):
         lp[c] = lp[c] + gain * (x_dev[c] - lp[c])
 
 
-@kernel
+@kernel(inline=True)
 def run_strategy(strategy, cfg, parts, z, i, x_dev, out):
     """
     Advance the strategy ``strategy`` (a code) one step in place; write its outputs.
@@ -282,7 +282,7 @@ def run_strategy(strategy, cfg, parts, z, i, x_dev, out):
     pid_step(current_loop, dt, demand - i, np.zeros(2), voltage, unclipped, saturated)
 
 
-@kernel
+@kernel(inline=True)
 def measurement_age(cfg, state, meas, ok):
     """
     Judge a measurement: write the channels fit for use, return (t_valid, age) [s].
@@ -313,7 +313,7 @@ def measurement_age(cfg, state, meas, ok):
     return t_valid, age
 
 
-@kernel
+@kernel(inline=True)
 def controller_step(cfg, state, parts, meas, out):
     """
     One control step on fresh data, in place; return 1 (nothing changed) when it is not one.

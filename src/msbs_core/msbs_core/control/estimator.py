@@ -145,7 +145,7 @@ def kalman_push_input(inputs, ring, u_op, voltage_front, voltage_rear):
     ring[0] = (head + 1) % m
 
 
-@kernel
+@kernel(inline=True)
 def kalman_update(est, y, valid, steps, used):
     """
     One update of the latency-compensated steady-state Kalman filter, in place.

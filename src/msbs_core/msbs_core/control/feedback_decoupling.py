@@ -232,7 +232,7 @@ def decoupling_output(law, integral, x, r, du, v, error):
         du[j] = acc                                                   # Eq. 27
 
 
-@kernel
+@kernel(inline=True)
 def decoupling_step(law, cfg, x, r, out):
     """
     Advance the decoupling controller one period in place, with conditional integration.

@@ -64,7 +64,7 @@ def geometric_features(z_front, z_rear, magnet_length: float) -> np.ndarray:
     return np.array([z_c, theta])
 
 
-@kernel
+@kernel(inline=True)
 def geometric_step(geo, dt, z, reference, demand, feature_demand, error, features):
     """
     Advance the geometric controller one period in place (Eq. 30-37, Section 3.3).

@@ -95,7 +95,7 @@ class PidOutput(NamedTuple):
     saturated: np.ndarray
 
 
-@kernel
+@kernel(inline=True)
 def pid_derivative(cfg, state, dt, k, y):
     """
     Return the filtered derivative term D_k of channel ``k`` for measurement ``y``.
@@ -109,7 +109,7 @@ def pid_derivative(cfg, state, dt, k, y):
     return (state.derivative[k] - cfg.kd[k] * cfg.n[k] * (y - state.y_prev[k])) / (1.0 + nt)
 
 
-@kernel
+@kernel(inline=True)
 def pid_proportional(cfg, k, error, y):
     """Return the proportional term kp (b r - y) of channel ``k`` (r = error + y)."""
     b = cfg.setpoint_weight[k]
@@ -118,7 +118,7 @@ def pid_proportional(cfg, k, error, y):
     return cfg.kp[k] * (b * (error + y) - y)
 
 
-@kernel
+@kernel(inline=True)
 def pid_step(pid, dt, error, y, output, unclipped, saturated):
     """
     Advance a multi-channel PID one control period, in place (Eq. 38/39).
