@@ -103,7 +103,7 @@ else
 fi
 
 # --- 4. compile the core's kernels into numba's on-disk cache ---------------------------------
-# (msbs_core.jit; about 15 s after a rebuild of msbs_core, under a second when cached), so that
+# (msbs_core.jit; under a minute after a rebuild of msbs_core, under a second when cached), so that
 # no node spends seconds compiling at its start.
 STEP="compile the kernels (python -m msbs_core.warm_up)"
 if [ ! -f build/.msbs-warm-up ] || [ build/.msbs-stamp-msbs_core -nt build/.msbs-warm-up ]; then
