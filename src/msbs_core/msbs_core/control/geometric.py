@@ -2,7 +2,8 @@
 Decoupling by geometric feature transformation (Eq. 30-37).
 
 The measured end heights are transformed into the centre-of-mass height and the pitch
-(Eq. 32/33, exact arctan), the references likewise (Eq. 30/31); a PID on each feature
+(Eq. 32/33; the pitch by :func:`~msbs_core.physics.pitch_from_ends`, the exact inverse of
+Eq. 13, where the paper writes arctan), the references likewise (Eq. 30/31); a PID on each feature
 (Eq. 35/36) gives u_c,z and u_c,theta, allocated differentially to the two coil pairs,
 u_l = u_c,z + u_c,theta and u_r = u_c,z - u_c,theta (Section 3.3), as current-deviation
 demands for the inner current loop.
@@ -16,11 +17,13 @@ from typing import NamedTuple
 import numpy as np
 
 from ..jit import kernel
+from ..physics import pitch_from_ends, pitch_from_ends_array
 from .gains import GeometricGains
-from .pid import Pid, pid_step
+from .pid import Pid, PidArrays, pid_step
 
 __all__ = [
     'GeometricController',
+    'GeometricArrays',
     'GeometricOutput',
     'feature_matrix',
     'geometric_features',
@@ -54,34 +57,48 @@ def geometric_features(z_front, z_rear, magnet_length: float) -> np.ndarray:
     z_front = np.asarray(z_front, dtype=float)
     z_rear = np.asarray(z_rear, dtype=float)
     z_c = 0.5 * (z_front + z_rear)                                     # Eq. 30/32
-    theta = np.arctan((z_front - z_rear) / float(magnet_length))       # Eq. 31/33
+    if z_front.ndim == 0 and z_rear.ndim == 0:                         # Eq. 33 (exact)
+        theta = pitch_from_ends(float(z_front), float(z_rear), float(magnet_length))
+    else:
+        theta = pitch_from_ends_array(z_front, z_rear, magnet_length)
     return np.array([z_c, theta])
 
 
-@kernel
-def geometric_step(gains, limits, state, has_prev, alloc_limits, length, dt, z, reference,
-                   demand, feature_demand, error, features):
+@kernel(inline=True)
+def geometric_step(geo, dt, z, reference, demand, feature_demand, error, features):
     """
     Advance the geometric controller one period in place (Eq. 30-37, Section 3.3).
 
-    ``gains, limits, state, has_prev`` are the feature PIDs' arrays (:func:`pid_step`),
-    ``alloc_limits`` (2, 2) the limits of the allocated demands (rows min, max), ``length``
-    L_per [m]. Written: ``demand`` [front, rear] [A], ``feature_demand`` [u_cz, u_ctheta]
-    [A], ``error`` (Eq. 37, measured minus reference) and ``features`` [z_c, theta].
+    ``geo`` is the :class:`GeometricArrays` (the feature PIDs, the limits of the allocated
+    demands, L_per). Written: ``demand`` [front, rear] [A], ``feature_demand`` [u_cz,
+    u_ctheta] [A], ``error`` (Eq. 37, measured minus reference) and ``features`` [z_c, theta].
     """
+    length = geo.length
+    alloc_limits = geo.alloc_limits
     features[0] = 0.5 * (z[0] + z[1])                                 # Eq. 32
-    features[1] = np.arctan((z[0] - z[1]) / length)                  # Eq. 33
+    features[1] = pitch_from_ends(z[0], z[1], length)                # Eq. 33 (exact)
     error[0] = features[0] - 0.5 * (reference[0] + reference[1])     # Eq. 30, 37
-    error[1] = features[1] - np.arctan((reference[0] - reference[1]) / length)   # Eq. 31
+    error[1] = features[1] - pitch_from_ends(reference[0], reference[1], length)  # Eq. 31
     control_error = -error
     unclipped = np.empty(2)
     saturated = np.empty(2, dtype=np.bool_)
-    pid_step(gains, limits, state, has_prev, dt, control_error, features, feature_demand,
-             unclipped, saturated)                                    # Eq. 35/36
+    pid_step(geo.pid, dt, control_error, features, feature_demand, unclipped,
+             saturated)                                               # Eq. 35/36
     u_l = feature_demand[0] + feature_demand[1]                      # allocation
     u_r = feature_demand[0] - feature_demand[1]
     demand[0] = min(max(u_l, alloc_limits[0, 0]), alloc_limits[1, 0])
     demand[1] = min(max(u_r, alloc_limits[0, 1]), alloc_limits[1, 1])
+
+
+class GeometricArrays(NamedTuple):
+    """The geometric controller as :func:`geometric_step` takes it."""
+
+    #: The feature PIDs (z_c, theta).
+    pid: PidArrays
+    #: Limits of the allocated demands [A], (2, 2): rows min, max; columns front, rear.
+    alloc_limits: np.ndarray
+    #: L_per [m].
+    length: float
 
 
 class GeometricOutput(NamedTuple):
@@ -212,9 +229,9 @@ class GeometricController:
         return self.allocate(self._pid.preview(-error, features))
 
     @property
-    def arrays(self):
-        """Return the arguments of :func:`geometric_step` before ``dt`` (state in place)."""
-        return self._pid.arrays + (self._alloc, self.magnet_length)
+    def arrays(self) -> GeometricArrays:
+        """Return the :class:`GeometricArrays` of :func:`geometric_step` (state in place)."""
+        return GeometricArrays(self._pid.arrays, self._alloc, self.magnet_length)
 
     def update(self, z, reference) -> GeometricOutput:
         """
@@ -233,6 +250,6 @@ class GeometricController:
 
         """
         out = [np.empty(2) for _ in range(4)]
-        geometric_step(*self.arrays, self._pid.dt, np.asarray(z, dtype=float).reshape(2),
+        geometric_step(self.arrays, self._pid.dt, np.asarray(z, dtype=float).reshape(2),
                        np.asarray(reference, dtype=float).reshape(2), *out)
         return GeometricOutput(*out)
