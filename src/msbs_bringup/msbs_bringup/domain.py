@@ -67,15 +67,8 @@ def graph_nodes(node, *, wait: float = DISCOVERY_WAIT) -> List[str]:
 
 
 def foreign_msbs_nodes(names: Iterable[str]) -> List[str]:
-    """Return the names among ``names`` that are msbs nodes (any namespace, ``_loop`` helpers)."""
-    found = []
-    for full in names:
-        base = full.rsplit('/', 1)[-1]
-        if base.endswith('_loop'):
-            base = base[:-len('_loop')]
-        if base in MSBS_NODE_NAMES:
-            found.append(full)
-    return found
+    """Return the names among ``names`` that are msbs nodes (in any namespace)."""
+    return [full for full in names if full.rsplit('/', 1)[-1] in MSBS_NODE_NAMES]
 
 
 def refuse_msbs_nodes(domain_id: int, names: Iterable[str]) -> None:
