@@ -277,13 +277,20 @@ def summary_rows(results):
 
     r = results.get('lockstep')
     if r:
-        g, f = r['graph'], r['floor']
+        g = r['graph']
+        if 'composed_floor_with_tap' in r:
+            # the composed graph: its targets, against the floor of the composed design
+            rtf_target, floor = 2.0, 'composed floor (same publish/take, no work)'
+            ratio, f = r['ratio_to_composed_floor_with_tap'], r['composed_floor_with_tap']
+        else:
+            rtf_target, floor = 1.0, 'relay floor (DDS alone)'
+            ratio, f = r['ratio_to_floor'], r['floor']
         add('lockstep', f'lockstep real-time factor, 2 kHz graph with recording '
-            f'({g["duration"]:g} s simulated)', f'{g["real_time_factor"]:.2f}', '>= 1',
-            g['real_time_factor'] >= 1.0)
-        add('lockstep', 'lockstep wall time per step / relay floor (DDS alone)',
-            f'{r["ratio_to_floor"]:.2f} ({_ms(g["wall_per_step_s"])} / '
-            f'{_ms(f["wall_per_step_s"])})', '<= 1.5', r['ratio_to_floor'] <= 1.5)
+            f'({g["duration"]:g} s simulated)', f'{g["real_time_factor"]:.2f}',
+            f'>= {rtf_target:g}', g['real_time_factor'] >= rtf_target)
+        add('lockstep', f'lockstep wall time per step / {floor}',
+            f'{ratio:.2f} ({_ms(g["wall_per_step_s"])} / '
+            f'{_ms(f["wall_per_step_s"])})', '<= 1.5', ratio <= 1.5)
     else:
         absent('lockstep', 'lockstep real-time factor', 'lockstep wall time per step / floor')
     runs = [results[k] for k in ('realtime', 'realtime_fifo') if results.get(k)]

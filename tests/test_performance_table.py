@@ -87,6 +87,20 @@ def test_short_table_of_a_given_json_is_the_hand_written_one():
     assert pt.summary_markdown(RESULTS) == EXPECTED
 
 
+def test_a_composed_graph_run_is_held_to_its_targets_against_the_composed_floor():
+    lockstep = dict(RESULTS['lockstep'],
+                    graph={'duration': 10.0, 'real_time_factor': 2.1,
+                           'wall_per_step_s': 0.000238},
+                    composed_floor_with_tap={'wall_per_step_s': 0.000170},
+                    ratio_to_composed_floor_with_tap=1.4)
+    text = pt.summary_markdown(dict(RESULTS, lockstep=lockstep))
+    assert '| lockstep real-time factor, 2 kHz graph with recording (10 s simulated) | 2.10 ' \
+        '| >= 2 | yes |' in text
+    assert '| lockstep wall time per step / composed floor (same publish/take, no work) ' \
+        '| 1.40 (0.24 ms / 0.17 ms) | <= 1.5 | yes |' in text
+    assert 'relay floor (DDS alone)' not in text
+
+
 def test_a_quick_run_names_the_quick_commands_and_marks_missing_sections():
     quick = {'mode': 'quick', 'cpus': 2, 'offline': RESULTS['offline']}
     text = pt.summary_markdown(quick)
