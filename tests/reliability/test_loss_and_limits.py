@@ -80,7 +80,8 @@ def test_geometric_stays_stable_under_sensor_dropouts_and_status_counts_them(
     assert abs(truth[-1][1]) < 0.05 * abs(truth[0][1]), 'pitch did not converge'
 
 
-@pytest.mark.parametrize('voltage', [40.0, -40.0])
+# the mirror image (-40 V, the model into its lower stops) with --run-slow
+@pytest.mark.parametrize('voltage', [40.0, pytest.param(-40.0, marks=pytest.mark.slow)])
 def test_full_voltage_drives_the_model_into_its_stops_reports_contact_and_stays_finite(
         graph, probe, voltage):
     truth = probe.collect(PlantTruth, 'msbs/plant/truth', PUBLISHER_QOS)

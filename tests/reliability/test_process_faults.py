@@ -228,7 +228,9 @@ def test_realtime_failsafe_drops_the_model_on_its_stops_and_clears_when_the_cont
     _assert_recorded_throughout(graph, truth, tmp_path)
 
 
-@pytest.mark.parametrize('victim', ['controller_node', 'sensor_node'])
+# the sensor's restart (the same recovery through the other loop node) with --run-slow
+@pytest.mark.parametrize('victim', ['controller_node',
+                                    pytest.param('sensor_node', marks=pytest.mark.slow)])
 def test_realtime_1khz_with_priority_lifts_and_holds_the_model_again_after_a_restart(
         graph, probe, tmp_path, victim):
     refusal = realtime_priority_refusal(LOOP_PRIORITY)
