@@ -29,7 +29,7 @@ from msbs_analysis.loop_margins import margins_config_from_params
 from msbs_analysis.report import balance_config_from_params, format_value, write_report
 from msbs_analysis.run import load_run
 from msbs_bringup.domain import DomainInUseError
-from msbs_bringup.run_scenarios import resolve_domain, run_scenario
+from msbs_bringup.run_scenarios import add_graph_arguments, resolve_domain, run_scenario
 from msbs_bringup.scenario import default_scenarios_path, load_scenarios
 from msbs_ros_common.environment import apply_ros_defaults
 from msbs_core.params import default_params_path, load_params
@@ -85,12 +85,7 @@ def main(argv=None) -> int:
     parser.add_argument('--skip-runs', action='store_true',
                         help='analyse the bags already in OUT/bags')
     parser.add_argument('--no-plots', action='store_true')
-    parser.add_argument('--domain-id', type=int, default=None,
-                        help='ROS domain of the runs (default: MSBS_ROS_DOMAIN_ID, else a free '
-                             'private one)')
-    parser.add_argument('--separate', action='store_true',
-                        help='plant, sensor and controller as three processes (default: the '
-                             'composed graph executable)')
+    add_graph_arguments(parser)
     args = parser.parse_args(argv)
     apply_ros_defaults()
     scenarios_path = default_scenarios_path()

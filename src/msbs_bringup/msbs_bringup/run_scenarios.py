@@ -49,8 +49,8 @@ from msbs_bringup.scenario import load_scenarios, resolve_params_file, Scenario
 from msbs_ros_common.service_call import call_with_resend
 from msbs_ros_common.stamps import stamp_to_ns
 
-__all__ = ['REFERENCE_PERIOD', 'RunResult', 'ScenarioRunError', 'ScenarioRunner', 'main',
-           'resolve_domain', 'run_scenario']
+__all__ = ['REFERENCE_PERIOD', 'RunResult', 'ScenarioRunError', 'ScenarioRunner',
+           'add_graph_arguments', 'main', 'resolve_domain', 'run_scenario']
 
 #: Control period the wait budgets are stated for [s] (the default parameter set's, 0.5 ms).
 REFERENCE_PERIOD = 0.5e-3
@@ -358,6 +358,16 @@ def resolve_domain(explicit: Optional[int] = None, *, say=print) -> int:
     return domain_id
 
 
+def add_graph_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options of how the graph runs: ``--domain-id`` and ``--separate``."""
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help='ROS domain of the runs (default: MSBS_ROS_DOMAIN_ID, else a free '
+                             'private one)')
+    parser.add_argument('--separate', action='store_true',
+                        help='plant, sensor and controller as three processes (default: the '
+                             'composed graph executable, one process)')
+
+
 def main(argv=None) -> int:
     """Run the scenarios named on the command line (all by default)."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
@@ -366,12 +376,7 @@ def main(argv=None) -> int:
     parser.add_argument('--out', type=Path, default=Path('results/bags'), help='bag directory')
     parser.add_argument('--params-file', default=None,
                         help='physical parameter YAML of scenarios without their own params_file')
-    parser.add_argument('--domain-id', type=int, default=None,
-                        help='ROS domain of the run (default: MSBS_ROS_DOMAIN_ID, else a free '
-                             'private one)')
-    parser.add_argument('--separate', action='store_true',
-                        help='plant, sensor and controller as three processes (default: the '
-                             'composed graph executable, one process)')
+    add_graph_arguments(parser)
     args = parser.parse_args(argv)
     scenarios = load_scenarios(args.scenarios)
     names = args.only or list(scenarios)
