@@ -113,6 +113,9 @@ def _controller_specs():
                             f'Kalman filter {name} [{unit}]', (1e-12, 1e6), read_only=True)
               for name, unit in (('position_std', 'm'), ('current_std', 'A'),
                                  ('acceleration_std', 'm/s^2'), ('current_process_std', 'A'))]
+    specs.append(ParameterSpec('estimator.load_std', float(settings.load_std),
+                               'Kalman filter load-state random walk per step [m/s^2] '
+                               '(0: no load states)', (0.0, 1e6), read_only=True))
     specs += [
         ParameterSpec('setpoint.front', 0.0, 'target height of the front end z_e1 [m]',
                       (-0.015, 0.015)),

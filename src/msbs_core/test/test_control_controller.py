@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from msbs_core.control import STRATEGIES
-from msbs_core.control.controller import Controller, UnknownStrategyError
+from msbs_core.control.controller import Controller, EstimatorSettings, UnknownStrategyError
 from msbs_core.control.estimator import SteadyStateKalman
 from msbs_core.control.gains import GainError
 from msbs_core.linearization import analytic_linear_model
@@ -212,17 +212,19 @@ def test_a_switch_at_steady_state_moves_the_voltage_no_more_than_the_outgoing_la
 
 
 def test_a_switch_from_a_slow_transient_lets_the_incoming_law_act_on_the_measured_error():
-    # feedback_decoupling on a 5 % wrong model is still 0.43 mm off its setpoint at 0.15 s
-    # (integral pole 2 rad/s): the incoming pid does not inherit that command, its
-    # proportional action on the measured error moves the voltage through the current
-    # loop by about L w_c kp |e| (a step by design), and the model does not touch a stop
+    # feedback_decoupling with the paper's filter (no load states) on a 5 % wrong model is
+    # still 0.43 mm off its setpoint at 0.15 s (integral pole 2 rad/s): the incoming pid
+    # does not inherit that command, its proportional action on the measured error moves the
+    # voltage through the current loop by about L w_c kp |e| (a step by design), and the
+    # model does not touch a stop
     model = PARAMS.mismatched(current_gain=0.95)
-    kwargs = dict(strategy='feedback_decoupling', duration=0.4, controller_params=model, seed=3)
+    kwargs = dict(strategy='feedback_decoupling', duration=0.4, controller_params=model, seed=3,
+                  estimator=EstimatorSettings(load_std=0.0))
     base = simulate(PARAMS, **kwargs)
     switched = simulate(PARAMS, switch_at=[(0.15, 'pid')], **kwargs)
     k = int(np.searchsorted(base.t, 0.15))
     error = np.max(np.abs(base.measured[k, :2]))
-    ctrl = Controller(model)
+    ctrl = Controller(model, estimator=kwargs['estimator'])
     expected = ctrl.current_loop.pi_gains[0][0] * ctrl.gains.pid.kp * error
     jump = np.abs(switched.voltage[k] - base.voltage[k])
     assert np.all(jump < 0.01 * PARAMS.coils.v_max + 1.2 * expected), (jump, expected)

@@ -79,19 +79,25 @@ def test_a_switch_into_geometric_under_a_wind_on_load_is_safe_and_settles(
     _check_after(run, t_switch)
 
 
-@pytest.mark.parametrize('old,t_switch', [('pid', 1.2), ('geometric', 0.6)])
-def test_a_switch_into_feedback_decoupling_under_a_wind_on_load_is_safe(windy, old, t_switch):
-    # safe (no contact, peak below 0.57 deg, within 0.2 mm after 0.3 s), but not within
-    # 50 um: the decoupling law's model knows no load, its estimated rates are biased under
-    # one and its 2 rad/s integral pole takes seconds to remove the offset (docs/control.md)
+@pytest.mark.parametrize('old,t_switch', [
+    ('pid', 1.2),                                     # out of the limit cycle, wind on
+    ('geometric', 0.6),                               # 0.1 s into the load transient
+])
+def test_a_switch_into_feedback_decoupling_under_a_wind_on_load_is_safe_and_settles(
+        windy, old, t_switch):
     run = simulate(windy, strategy=old, duration=t_switch + 0.6, pitch0_deg=0.57, seed=3,
                    switch_at=[(t_switch, 'feedback_decoupling')])
     assert run.strategy[-1] == 'feedback_decoupling'
-    k = int(np.searchsorted(run.t, t_switch - 1e-12))
-    assert not run.contact[k:].any()
-    assert np.max(np.abs(run.pitch[k:])) < PEAK_PITCH
-    late = run.t >= t_switch + SETTLE
-    assert np.max(np.abs(run.z_true[late])) < 2e-4
+    _check_after(run, t_switch)
+
+
+def test_feedback_decoupling_rejects_a_wind_on_step_within_the_switch_bounds(windy):
+    # settled at the setpoints when the wind comes on at 0.5 s: the load estimate takes it
+    run = simulate(windy, strategy='feedback_decoupling', duration=1.1, seed=3)
+    before = run.t < 0.5
+    assert np.max(np.abs(run.z_true[before])) < BAND          # settled before the step
+    _check_after(run, 0.5)
+    assert np.max(np.abs(run.z_true[run.t >= 0.5])) > BAND    # the step did disturb it
 
 
 @pytest.fixture(scope='module')

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from msbs_core.control.controller import EstimatorSettings
 from msbs_core.params import load_params
 from msbs_core.simulation import response_metrics, simulate
 
@@ -76,9 +77,11 @@ def test_feedback_decoupling_on_the_linear_model_has_no_steady_state_error_nor_a
     assert not run.voltage_saturated.any()
 
 
-def test_mismatched_feedback_decoupling_is_measurably_worse():
+def test_mismatched_feedback_decoupling_with_the_papers_filter_is_measurably_worse():
     kwargs = dict(strategy='feedback_decoupling', variant='linear', duration=2.0,
                   pitch0_deg=PITCH0, seed=1)
+    # the paper's filter (no load states): the law relies on the model alone
+    kwargs['estimator'] = EstimatorSettings(load_std=0.0)
     nominal = simulate(PARAMS, **kwargs)
     wrong = PARAMS.mismatched(mass=1.15, inertia=0.85, stiffness=1.3, current_gain=0.9,
                               resistance=1.2, inductance=0.8)
@@ -93,3 +96,7 @@ def test_mismatched_feedback_decoupling_is_measurably_worse():
 
     assert rms(mismatched) > 5.0 * rms(nominal)
     assert overshoot(mismatched) > overshoot(nominal) + 3.0
+    # the load states take the constant part of the mismatch: the tail error shrinks
+    kwargs['estimator'] = EstimatorSettings()
+    with_load = simulate(PARAMS, controller_params=wrong, **kwargs)
+    assert rms(with_load) < 0.5 * rms(mismatched)

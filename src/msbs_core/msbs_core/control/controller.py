@@ -36,7 +36,8 @@ from ..params import MsbsParams
 from ..physics import pitch_from_ends
 from . import STRATEGIES
 from .current_loop import CurrentLoop
-from .estimator import kalman_push_input, kalman_update, SteadyStateKalman
+from .estimator import (kalman_push_input, kalman_update, load_augmented, LOAD_STATES,
+                        SteadyStateKalman)
 from .feedback_decoupling import decoupling_step, FeedbackDecouplingController
 from .gains import ControllerGains, default_gains, DecouplingGains, GainError
 from .geometric import geometric_features, geometric_step, GeometricController
@@ -60,6 +61,7 @@ __all__ = [
     'CAPTURE_MIN_TIME',
     'CAPTURE_RATE',
     'LOAD_OBSERVER_TIME',
+    'LOAD_STD',
     'SWITCH_BRAKE',
     'SWITCH_MAX_DELAY',
     'SWITCH_QUIET_CURRENT',
@@ -111,6 +113,9 @@ CAPTURE_MAX_TIME = 0.5
 #: Time constant of the load observer [s]: first-order low-pass of the estimated state, from
 #: which the load (the current deviation that holds the model at its setpoints) follows.
 LOAD_OBSERVER_TIME = 0.05
+#: Process noise of the Kalman filter's load states (docs/control.md, "Load estimate"):
+#: random-walk increment of each end's load acceleration per control period [m/s^2].
+LOAD_STD = 0.02
 
 
 #: Strategy codes of the kernels: the index in :data:`msbs_core.control.STRATEGIES`.
@@ -401,6 +406,9 @@ class EstimatorSettings(NamedTuple):
     acceleration_std: float = 0.5
     current_process_std: float = 2.0e-3
     latency_steps: int = 1
+    #: Random-walk increment of the load states per step [m/s^2] (:func:`load_augmented`);
+    #: 0: no load states (the paper's 6-state model).
+    load_std: float = LOAD_STD
 
 
 class SwitchRecord(NamedTuple):
@@ -560,16 +568,19 @@ class Controller:
                 self.gains.geometric, magnet_length=self.length, dt=self.dt,
                 deviation_min=lo, deviation_max=hi)
             fd_integral = None
-        self.decoupling = FeedbackDecouplingController(
-            lin.A, lin.B, lin.C, gains=self.gains.feedback_decoupling, dt=self.dt)
+        s = self.estimator_settings
+        model = (lin.A, lin.B, lin.C)
+        if s.load_std > 0.0:
+            model = load_augmented(*model)
+        self.decoupling = FeedbackDecouplingController(      # Eq. 24-27 (with the load states)
+            *model, gains=self.gains.feedback_decoupling, dt=self.dt)
         if fd_integral is not None:
             self.decoupling.initialise_integral(fd_integral)
-        s = self.estimator_settings
         self.estimator = SteadyStateKalman(
             lin.A, lin.B, x_op=self.x_op, u_op=self.u_op, dt=self.dt,
             position_std=s.position_std, current_std=s.current_std,
             acceleration_std=s.acceleration_std, current_process_std=s.current_process_std,
-            latency_steps=s.latency_steps)
+            latency_steps=s.latency_steps, load_std=s.load_std)
         if old_estimator is not None:
             self.estimator.reset(x0=old_estimator.delayed_state, inputs=old_estimator.inputs,
                                  initialised=old_estimator.initialised)
@@ -799,7 +810,8 @@ class Controller:
         t_valid, age = measurement_age(self._cfg, state, Measurement(t, clock, y, valid, gap),
                                        ok)
         est = self.estimator.update(y, ok, steps=gap)
-        load_observer_step(self._cfg, state, self.estimator.arrays.x)
+        x_dev = self.estimator.arrays.x.copy()        # with the load states
+        load_observer_step(self._cfg, state, x_dev)
         used = est.used
         if not np.all(used):
             state.invalid += 1
@@ -817,14 +829,14 @@ class Controller:
                 self._pending = self._staged[:2]
                 self._staged = None
             if self._pending is not None and self._switch_ready(t, i_use, rate):
-                out = self._apply_switch(step, t, z_use, i_use, rate, est.deviation)
+                out = self._apply_switch(step, t, z_use, i_use, rate, x_dev)
             else:
                 if state.needs_init:
                     self._start(self._strategy, self._last_voltage, None, z_use, i_use,
-                                rate, est.deviation, restart_current_loop=True,
+                                rate, x_dev, restart_current_loop=True,
                                 after_failsafe=True)
                     state.needs_init = False
-                out = self._run(self._strategy, z_use, i_use, est.deviation)
+                out = self._run(self._strategy, z_use, i_use, x_dev)
             if not np.all(np.isfinite(out[0])):
                 out = self._failsafe_output()
             else:
@@ -891,6 +903,21 @@ class Controller:
         return pitch_rate * differential <= -SWITCH_BRAKE and \
             abs(pitch_rate) <= SWITCH_RATE_LIMIT
 
+    def load_estimate(self) -> np.ndarray:
+        """
+        Return the Kalman filter's load as [lift F [N], pitching moment M [N m]].
+
+        The load states are the end accelerations a_f, a_r the model does not explain
+        (:func:`~msbs_core.control.estimator.load_augmented`); with a_f, a_r = F/m +- (l/2)
+        M / J_y (Eq. 14, small angle): F = m (a_f + a_r) / 2, M = J_y (a_f - a_r) / l, with
+        the controller model's mass m, pitch inertia J_y and magnet length l. Positive F
+        lifts, positive M raises the front end.
+        """
+        a_f, a_r = self.estimator.load
+        m = self.params.model
+        return np.array([0.5 * m.mass * (a_f + a_r),
+                         m.pitch_inertia * (a_f - a_r) / m.magnet_length])
+
     def load_current(self, x_dev=None) -> np.ndarray:
         """
         Return the load observer's current deviation that holds the model at its setpoints.
@@ -953,9 +980,16 @@ class Controller:
         limit = TRANSFER_INTEGRAL_LIMIT
         resistance = self.current_loop._resistance
         if strategy == 'feedback_decoupling':
-            steady = np.zeros(6)
+            # the steady state that holds the estimated load (a_load) at the setpoints:
+            # A_z r + A_I I + a_load = 0 (Eq. 22 rows 1 and 4, the load states' columns)
+            n = self.estimator.n_states
+            a_load = np.asarray(x_dev, dtype=float)[list(LOAD_STATES)] if n > 6 else 0.0
+            a = self.linear_model.A
+            steady = np.zeros(n)
             steady[[0, 3]] = self.r_dev
-            steady[[2, 5]] = load
+            steady[[2, 5]] = np.linalg.solve(a[np.ix_([1, 4], [2, 5])],
+                                             -a[np.ix_([1, 4], [0, 3])] @ self.r_dev - a_load)
+            steady[6:] = a_load
             law = self.decoupling
             law.start(steady_state=steady, r=self.r_dev)
             if not after_failsafe:

@@ -11,16 +11,21 @@ the applied voltage commands (clipped at +-v_max) as known input:
     x_{k+1} = Ad x_k + Bd u_k + G w_k,    y_k = Cm x_{k-d} + n_k,
 
 x, u deviations from the operating point, y = [z_e1, z_e5, I_vf, I_vb] (the sensor channel
-order), d = ``latency_steps``. The gain is the steady-state Kalman gain of the discrete
-algebraic Riccati equation. At step k the filter corrects its estimate of x_{k-d} with y_k and
-predicts it forward over the d inputs applied since, so the estimate refers to step k.
+order), d = ``latency_steps``. With ``load_std`` the model is augmented with a constant load
+(:func:`load_augmented`): two states a_load = [a_f, a_r], the end accelerations [m/s^2] that
+the model's forces do not explain (a wind-on lift and pitching moment, a mass error), a random
+walk of ``load_std`` per step; x is then [X_v, a_load] (8 states) and the estimated end
+accelerations, hence the decoupling law's d2y/dt2, are unbiased under a constant load. The
+gain is the steady-state Kalman gain of the discrete algebraic Riccati equation. At step k
+the filter corrects its estimate of x_{k-d} with y_k and predicts it forward over the d
+inputs applied since, so the estimate refers to step k.
 
 An invalid or non-finite channel is not used: its innovation is set to zero (that channel
 predicts only); the other channels are still used. With no valid channel the filter only
 predicts. Design and tuning: ``docs/control.md``.
 """
 
-from typing import NamedTuple
+from typing import NamedTuple, Optional
 
 import numpy as np
 import scipy.linalg
@@ -28,24 +33,71 @@ import scipy.signal
 
 from ..jit import kernel
 
-__all__ = ['EstimatorArrays', 'EstimatorOutput', 'MAX_GAP_STEPS', 'SteadyStateKalman',
-           'discretise', 'kalman_predict_forward', 'kalman_push_input', 'kalman_update',
-           'measurement_matrix']
+__all__ = ['EstimatorArrays', 'EstimatorOutput', 'LOAD_STATES', 'MAX_GAP_STEPS',
+           'SteadyStateKalman', 'discretise', 'kalman_predict_forward', 'kalman_push_input',
+           'kalman_update', 'load_augmented', 'measurement_matrix']
 
 #: X_v indices of the sensor channels [z_front, z_rear, current_front, current_rear].
 MEASURED_STATES = (0, 3, 2, 5)
+
+#: Indices of the load states [a_f, a_r] in the augmented state (:func:`load_augmented`).
+LOAD_STATES = (6, 7)
+#: X_v rows of the end accelerations the load states enter (d(dz_e1)/dt, d(dz_e5)/dt).
+_ACCELERATION_ROWS = (1, 4)
 
 #: Largest gap [control periods] propagated by :meth:`SteadyStateKalman.update` (0.1 s at 2 kHz;
 #: a longer gap has made the measurement stale and the controller fail safe anyway).
 MAX_GAP_STEPS = 200
 
 
-def measurement_matrix() -> np.ndarray:
-    """Return Cm mapping X_v to [z_e1, z_e5, I_vf, I_vb], shape (4, 6)."""
-    cm = np.zeros((4, 6))
+def measurement_matrix(n: int = 6) -> np.ndarray:
+    """Return Cm mapping the n-state model to [z_e1, z_e5, I_vf, I_vb], shape (4, n)."""
+    cm = np.zeros((4, n))
     for row, col in enumerate(MEASURED_STATES):
         cm[row, col] = 1.0
     return cm
+
+
+def load_augmented(a, b, c=None):
+    """
+    Return the model augmented with a constant load on the end accelerations.
+
+    x_a = [X_v, a_f, a_r]: the load states a_f, a_r [m/s^2] add to the accelerations of the
+    front and rear ends (X_v rows 1 and 4) and are constant, so
+
+        A_a = [[A, E_a], [0, 0]],  B_a = [[B], [0]],  C_a = [C, 0],
+
+    with E_a the unit columns of rows 1 and 4. A lift F [N] and pitching moment M [N m] about
+    the centre of mass give a_f = F/m + (l/2) M / J_y, a_r = F/m - (l/2) M / J_y (Eq. 14,
+    small angle; :meth:`Controller.load_estimate`).
+
+    Parameters
+    ----------
+    a : array_like, shape (6, 6)
+        State matrix A_v (deviations, Eq. 22).
+    b : array_like, shape (6, m)
+        Input matrix B_v.
+    c : array_like, shape (p, 6), optional
+        Output matrix C_v.
+
+    Returns
+    -------
+    tuple
+        (A_a (8, 8), B_a (8, m)) or, with ``c``, (A_a, B_a, C_a (p, 8)).
+
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    n = a.shape[0]
+    a_aug = np.zeros((n + 2, n + 2))
+    a_aug[:n, :n] = a
+    for col, row in zip(LOAD_STATES, _ACCELERATION_ROWS):
+        a_aug[row, col] = 1.0
+    b_aug = np.vstack([b, np.zeros((2, b.shape[1]))])
+    if c is None:
+        return a_aug, b_aug
+    c = np.asarray(c, dtype=float)
+    return a_aug, b_aug, np.hstack([c, np.zeros((c.shape[0], 2))])
 
 
 def discretise(a, b, dt: float):
@@ -84,17 +136,17 @@ class EstimatorOutput(NamedTuple):
 class EstimatorArrays(NamedTuple):
     """The filter as :func:`kalman_update` takes it (the last five fields its state)."""
 
-    #: Discrete model A_d, (6, 6).
+    #: Discrete model A_d, (n, n); n = 6, or 8 with the load states.
     ad: np.ndarray
-    #: Discrete model B_d, (6, 2).
+    #: Discrete model B_d, (n, 2).
     bd: np.ndarray
-    #: Steady-state Kalman gain, (6, 4).
+    #: Steady-state Kalman gain, (n, 4).
     gain: np.ndarray
-    #: Operating point (absolute X_v), (6,).
+    #: Operating point (absolute X_v; zero load), (n,).
     x_op: np.ndarray
-    #: Delayed deviation estimate (the step the last measurement showed), (6,); updated.
+    #: Delayed deviation estimate (the step the last measurement showed), (n,); updated.
     x_delayed: np.ndarray
-    #: Current deviation estimate, (6,); updated.
+    #: Current deviation estimate, (n,); updated.
     x: np.ndarray
     #: Input-deviation ring of the last d + 1 inputs [V], (d + 1, 2); updated.
     inputs: np.ndarray
@@ -173,12 +225,13 @@ def kalman_update(est, y, valid, steps, used):
     ring = est.ring
     initialised = est.initialised
     m = inputs.shape[0]
+    n = ad.shape[0]
     gap = steps
     if gap < 1:
         gap = 1
     if gap > MAX_GAP_STEPS + 1:
         gap = MAX_GAP_STEPS + 1
-    prior = np.empty(6)
+    prior = np.empty(n)
     for _ in range(gap - 1):
         head = ring[0]
         _mat_vec_add(ad, xd, bd, inputs[head], prior)
@@ -197,10 +250,12 @@ def kalman_update(est, y, valid, steps, used):
         for row in range(4):
             if used[row]:
                 prior[MEASURED_STATES[row]] = y_dev[row]
+        for r in range(6, n):
+            prior[r] = 0.0                       # the load states, if any
         prior[1] = 0.0
         prior[4] = 0.0
         initialised[0] = True
-    for r in range(6):
+    for r in range(n):
         acc = 0.0
         for row in range(4):
             if used[row]:
@@ -233,12 +288,17 @@ class SteadyStateKalman:
         Process noise on the coil currents, standard deviation per step [A].
     latency_steps : int
         Age of the measurements in control periods (the sensor's latency), >= 0.
+    load_std : float, optional
+        Process noise of the load states (:func:`load_augmented`): random-walk increment of
+        each end's load acceleration per step [m/s^2], >= 0; None or 0 (default None): no
+        load states, the 6-state filter of Eq. 22.
 
     """
 
     def __init__(self, a, b, *, x_op, u_op, dt: float, position_std: float = 5.0e-6,
                  current_std: float = 0.01, acceleration_std: float = 0.5,
-                 current_process_std: float = 2.0e-3, latency_steps: int = 1):
+                 current_process_std: float = 2.0e-3, latency_steps: int = 1,
+                 load_std: Optional[float] = None):
         """Discretise the model and solve the Riccati equation for the gain."""
         self.dt = float(dt)
         if int(latency_steps) != latency_steps or latency_steps < 0:
@@ -248,19 +308,32 @@ class SteadyStateKalman:
                             ('current_process_std', current_process_std)):
             if not (np.isfinite(value) and value > 0.0):
                 raise ValueError(f'{name} must be finite and > 0, got {value!r}')
+        if load_std is not None and not (np.isfinite(load_std) and load_std >= 0.0):
+            raise ValueError(f'load_std must be finite and >= 0, got {load_std!r}')
         self.latency_steps = int(latency_steps)
-        self.x_op = np.array(x_op, dtype=float).reshape(6)
+        self.has_load = load_std is not None and load_std > 0.0
+        if self.has_load:
+            a, b = load_augmented(a, b)
+        n = np.asarray(a).shape[0]
+        self.n_states = n
+        self.x_op = np.zeros(n)
+        self.x_op[:6] = np.array(x_op, dtype=float).reshape(6)
         self.u_op = np.array(u_op, dtype=float).reshape(2)
         self.ad, self.bd = (np.ascontiguousarray(m) for m in discretise(a, b, self.dt))
-        self.cm = measurement_matrix()
+        self.cm = measurement_matrix(n)
         t = self.dt
-        g = np.zeros((6, 4))
+        g = np.zeros((n, 4 + n - 6))
         g[0, 0], g[1, 0] = 0.5 * t * t, t          # front end acceleration
         g[3, 1], g[4, 1] = 0.5 * t * t, t          # rear end acceleration
         g[2, 2] = 1.0
         g[5, 3] = 1.0
-        w = np.diag([acceleration_std ** 2, acceleration_std ** 2,
-                     current_process_std ** 2, current_process_std ** 2])
+        noise = [acceleration_std ** 2, acceleration_std ** 2,
+                 current_process_std ** 2, current_process_std ** 2]
+        if self.has_load:
+            for k, state in enumerate(LOAD_STATES):   # the load's random walk
+                g[state, 4 + k] = 1.0
+            noise += [load_std ** 2, load_std ** 2]
+        w = np.diag(noise)
         q = g @ w @ g.T
         r = np.diag([position_std ** 2, position_std ** 2, current_std ** 2, current_std ** 2])
         p_prior = scipy.linalg.solve_discrete_are(self.ad.T, self.cm.T, q, r)
@@ -275,8 +348,9 @@ class SteadyStateKalman:
 
         Parameters
         ----------
-        x0 : array_like, shape (6,), optional
-            Absolute X_v of the delayed estimate to start from.
+        x0 : array_like, shape (6,) or (n,), optional
+            Absolute X_v of the delayed estimate to start from (and the load states, if
+            given; zero otherwise).
         inputs : sequence of array_like, optional
             Absolute voltages applied over the last ``latency_steps + 1`` periods, oldest
             first (see :attr:`inputs`); default u_op.
@@ -285,13 +359,18 @@ class SteadyStateKalman:
 
         """
         m = self.latency_steps + 1
+        n = self.n_states
         if not hasattr(self, '_xd'):
-            self._xd = np.zeros(6)
-            self._x = np.zeros(6)
+            self._xd = np.zeros(n)
+            self._x = np.zeros(n)
             self._inputs = np.zeros((m, 2))
             self._ring = np.zeros(1, dtype=np.int64)
             self._initialised = np.zeros(1, dtype=bool)
-        self._xd[:] = 0.0 if x0 is None else np.asarray(x0, dtype=float) - self.x_op
+        self._xd[:] = 0.0
+        if x0 is not None:
+            x0 = np.asarray(x0, dtype=float).reshape(-1)
+            k = min(x0.shape[0], n)
+            self._xd[:k] = x0[:k] - self.x_op[:k]
         history = [np.zeros(2)] * m
         if inputs is not None:
             history = [np.asarray(u, dtype=float).reshape(2) - self.u_op for u in inputs]
@@ -314,7 +393,7 @@ class SteadyStateKalman:
 
     @property
     def delayed_state(self) -> np.ndarray:
-        """Return the absolute estimate of X_v at the step the last measurement showed."""
+        """Return the absolute estimate at the step the last measurement showed, (n,)."""
         return self.x_op + self._xd
 
     @property
@@ -327,12 +406,19 @@ class SteadyStateKalman:
     @property
     def state(self) -> np.ndarray:
         """Return the latest absolute estimate of X_v at the current step, shape (6,)."""
-        return self.x_op + self._x
+        return self.x_op[:6] + self._x[:6]
 
     @property
     def deviation(self) -> np.ndarray:
         """Return the latest estimated deviation X_v - x_op, shape (6,)."""
-        return self._x.copy()
+        return self._x[:6].copy()
+
+    @property
+    def load(self) -> np.ndarray:
+        """Return the estimated load accelerations [a_f, a_r] [m/s^2] (zero without)."""
+        if not self.has_load:
+            return np.zeros(2)
+        return self._x[list(LOAD_STATES)].copy()
 
     def push_input(self, voltage):
         """
@@ -373,4 +459,4 @@ class SteadyStateKalman:
         valid = np.asarray(valid, dtype=bool).reshape(4)
         used = np.empty(4, dtype=bool)
         kalman_update(self.arrays, y, valid, int(steps), used)
-        return EstimatorOutput(self.x_op + self._x, self._x.copy(), used)
+        return EstimatorOutput(self.state, self.deviation, used)

@@ -44,7 +44,7 @@ from ..linearization import analytic_linear_model
 from ..params import load_params, MsbsParams
 from ..physics import pitch_from_ends
 from . import STRATEGIES
-from .estimator import measurement_matrix, SteadyStateKalman
+from .estimator import load_augmented, measurement_matrix, SteadyStateKalman
 from .feedback_decoupling import FeedbackDecouplingController
 from .gains import ControllerGains, default_gains, PidGains
 
@@ -259,7 +259,8 @@ def decoupling_model(gains: ControllerGains, controller_params: MsbsParams, *,
     of the delayed estimate with u_{k-d-1}, correction with y_k, prediction over
     u_{k-d} .. u_{k-1}) feeding Eq. 27 with K_vn of Eq. 29 (:func:`decoupling_output`), the
     integrators of e advanced after the output; the filter's input history is the
-    controller's own output. States [x_{k-d-1|k-1} (6), u_{k-d-1} .. u_{k-1}, integral (2)].
+    controller's own output. States [x_{k-d-1|k-1} (8: X_v and the load states of
+    :func:`load_augmented`), u_{k-d-1} .. u_{k-1}, integral (2)].
 
     Parameters
     ----------
@@ -291,19 +292,22 @@ def decoupling_model(gains: ControllerGains, controller_params: MsbsParams, *,
         position_std=settings.position_std, current_std=settings.current_std,
         acceleration_std=settings.acceleration_std,
         current_process_std=settings.current_process_std,
-        latency_steps=settings.latency_steps)
-    law = FeedbackDecouplingController(lin.A, lin.B, lin.C, gains=gains.feedback_decoupling,
-                                       dt=dt)
+        latency_steps=settings.latency_steps, load_std=settings.load_std)
+    model = (load_augmented(lin.A, lin.B, lin.C) if kalman.has_load
+             else (lin.A, lin.B, lin.C))
+    law = FeedbackDecouplingController(*model, gains=gains.feedback_decoupling, dt=dt)
     ad, bd, gain, cm = kalman.ad, kalman.bd, kalman.gain, kalman.cm
     maps, k_bar, f_bar = np.stack(law.law.derivative_maps), law.law.K_bar, law.law.F_bar
     ki, kp, kd, kdd = law.gains.ki, law.gains.kp, law.gains.kd, law.gains.kdd
     d = kalman.latency_steps
     n_u = 2 * (d + 1)
-    n = 6 + n_u + 2
+    n_x = kalman.n_states
+    n = n_x + n_u + 2
 
     def step(state, inputs):
         y, r = inputs[:4], (inputs[4:] if references else np.zeros(2))
-        xd, ring, integral = state[:6], state[6:6 + n_u].reshape(d + 1, 2), state[6 + n_u:]
+        xd, ring = state[:n_x], state[n_x:n_x + n_u].reshape(d + 1, 2)
+        integral = state[n_x + n_u:]
         prior = ad @ xd + bd @ ring[0]
         xd_new = prior + gain @ (y - cm @ prior)
         x = xd_new
