@@ -1,7 +1,7 @@
 """
 What the scenarios must show, from bags recorded by the real graph.
 
-Scenarios 1-4 of ``scenarios/scenarios.yaml`` run through the installed plant, sensor, controller
+Scenarios 1-4 and 8 of ``scenarios/scenarios.yaml`` run through the installed plant, sensor, controller
 and recorder executables in lockstep (as ``make demo`` runs them); every assertion reads the bag.
 """
 
@@ -20,7 +20,8 @@ from msbs_core.control.controller import SWITCH_MAX_DELAY  # noqa: E402
 from msbs_core.params import load_params  # noqa: E402
 
 SCENARIOS = ['s1_linear_pid_vs_feedback_decoupling', 's2_nonlinear_pid_vs_geometric',
-             's3_nonlinear_feedback_decoupling_mismatch', 's4_live_switch_pid_to_geometric']
+             's3_nonlinear_feedback_decoupling_mismatch', 's4_live_switch_pid_to_geometric',
+             's8_live_switch_under_wind_on']
 SENSOR_RESOLUTION = 14e-6  # one effective CCD pixel [m] (docs/sensor.md)
 
 
@@ -122,6 +123,21 @@ def test_scenario4_live_switch_touches_no_stop_and_settles(rows):
     assert row['stop_contact_steps'] == 0
     assert row['pitch_max_abs_deg'] < 0.57
     assert row['end_error_max_after_settle'] < 50e-6
+
+
+@pytest.mark.graph
+def test_scenario8_switches_under_a_wind_on_load_touch_no_stop_and_settle(bags, rows):
+    # wind on (q 0 -> 2000 Pa) at 0.5 s under pid; pid -> geometric at 1.2 s, geometric ->
+    # feedback_decoupling at 2.2 s, both under the load: the issue's bounds after each switch
+    run = load_run(bags['s8_live_switch_under_wind_on'].bag)
+    assert [(s.previous, s.strategy) for s in run.switches] == [
+        ('pid', 'geometric'), ('geometric', 'feedback_decoupling')]
+    for segment, strategy in ((1, 'geometric'), (2, 'feedback_decoupling')):
+        row = rows[('s8_live_switch_under_wind_on', segment)]
+        assert row['strategy'] == strategy
+        assert row['stop_contact_steps'] == 0
+        assert row['pitch_max_abs_deg'] < 0.57
+        assert row['end_error_max_after_settle'] < 50e-6
 
 
 @pytest.mark.graph

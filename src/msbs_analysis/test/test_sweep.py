@@ -154,3 +154,5 @@ def test_two_hundred_switches_at_random_instants_never_touch_a_stop(client):
     # peak pitch after a switch below the paper's initial offset of 0.57 deg
     assert all(r.max_pitch_after < math.radians(0.57) for r in result.runs)
     assert all(r.final_strategy == r.target for r in result.runs)
+    # and both ends within 50 um of the set-points within 0.3 s of the request, for good
+    assert all(r.settling_time <= 0.3 for r in result.runs)

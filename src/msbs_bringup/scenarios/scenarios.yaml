@@ -40,6 +40,10 @@ scenarios:
   s3_nonlinear_feedback_decoupling_mismatch:
     title: "Nonlinear model: feedback decoupling, exact vs mismatched controller model"
     paper: "Section 4.2, Fig. 8"
+    # The paper's Kalman filter, without the load states: the comparison is the law's own
+    # sensitivity to its model (the load states would estimate the mismatch's constant part,
+    # docs/control.md "Load estimate").
+    controller: {estimator.load_std: 0.0}
     plant:
       variant: nonlinear
       initial_pitch_deg: 0.57
@@ -105,7 +109,7 @@ scenarios:
       - {strategy: geometric, duration: 2.0}
 
   s8_live_switch_under_wind_on:
-    title: "Wind on under pid, then a live switch pid -> geometric"
+    title: "Wind on under pid, then live switches pid -> geometric -> feedback_decoupling"
     paper: "Eq. 3 (F_L); switching is this project's addition"
     plant:
       variant: nonlinear
@@ -113,7 +117,8 @@ scenarios:
       - strategy: pid
         duration: 1.2
         events: [{at: 0.5, plant: {dynamic_pressure: 2000.0}}]
-      - {strategy: geometric, duration: 1.8}
+      - {strategy: geometric, duration: 1.0}
+      - {strategy: feedback_decoupling, duration: 1.5}
 
   s5_wind_on_step:
     title: "Wind on: step in aerodynamic lift and pitching moment, each strategy"

@@ -62,6 +62,7 @@ __all__ = [
     'CAPTURE_RATE',
     'LOAD_OBSERVER_TIME',
     'LOAD_STD',
+    'REABSORB_TIME',
     'SWITCH_BRAKE',
     'SWITCH_MAX_DELAY',
     'SWITCH_QUIET_CURRENT',
@@ -110,6 +111,14 @@ CAPTURE_BAND = 5e-5
 CAPTURE_RATE = 5e-3
 CAPTURE_MIN_TIME = 0.15
 CAPTURE_MAX_TIME = 0.5
+#: Second transfer of a switch into geometric out of a state that is not settled
+#: (docs/control.md, "Switching"): REABSORB_TIME [s] after the switch, five time constants of
+#: the placed pair (1 / (0.9 * 120 rad/s) = 9.3 ms), the integrators are set again to the
+#: load of the Kalman filter's load states minus what they will gather while the rest of the
+#: transient decays. At the switch the linear prediction of that transient misses what the
+#: saturated capture (currents slewing at V_max / L) gathers, which the 6 rad/s integral
+#: pole would otherwise take 0.3 s to remove.
+REABSORB_TIME = 0.05
 #: Time constant of the load observer [s]: first-order low-pass of the estimated state, from
 #: which the load (the current deviation that holds the model at its setpoints) follows.
 LOAD_OBSERVER_TIME = 0.05
@@ -518,6 +527,7 @@ class Controller:
         self._switches = []
         self._pending = None
         self._staged = None
+        self._reabsorb = None
         self._last_step = None
         self._last_output = None
         self.current_loop = CurrentLoop(
@@ -698,11 +708,16 @@ class Controller:
         self._staged = None
         if strategy == self._strategy:
             self._pending = None
-            self._state.pending = False
+            self._sync_pending()
             return True
         self._pending = (strategy, float(t))
-        self._state.pending = True
+        self._sync_pending()
         return True
+
+    def _sync_pending(self):
+        """Hand every step to the general path while a switch or its transfer is under way."""
+        self._state.pending = (self._pending is not None or self._staged is not None
+                               or self._reabsorb is not None)
 
     def set_gains(self, strategy: str, **gains):
         """
@@ -836,6 +851,15 @@ class Controller:
                                 rate, x_dev, restart_current_loop=True,
                                 after_failsafe=True)
                     state.needs_init = False
+                    self._reabsorb = None
+                    self._sync_pending()
+                elif self._reabsorb is not None and t >= self._reabsorb - 1e-12:
+                    self._reabsorb = None
+                    self._sync_pending()
+                    if self._strategy == 'geometric':
+                        self.geometric.set_integral(
+                            self._estimated_load_current(x_dev)
+                            - self._geometric_transient_integral(z_use, rate))
                 out = self._run(self._strategy, z_use, i_use, x_dev)
             if not np.all(np.isfinite(out[0])):
                 out = self._failsafe_output()
@@ -872,10 +896,12 @@ class Controller:
         new, t_request = self._pending
         old = self._strategy
         self._pending = None
-        if new == 'feedback_decoupling' and old != 'geometric' and not self._settled(z, rate):
+        settled = self._settled(z, rate)
+        if new == 'feedback_decoupling' and old != 'geometric' and not settled:
             self._staged = (new, t_request, t)          # capture with geometric first
             new = 'geometric'
-        self._state.pending = self._staged is not None
+        self._reabsorb = t + REABSORB_TIME if new == 'geometric' and not settled else None
+        self._sync_pending()
         if self._state.needs_init:
             self._start(old, self._last_voltage, None, z, i, rate, x_dev,
                         restart_current_loop=True, after_failsafe=True)
@@ -917,6 +943,21 @@ class Controller:
         m = self.params.model
         return np.array([0.5 * m.mass * (a_f + a_r),
                          m.pitch_inertia * (a_f - a_r) / m.magnet_length])
+
+    def _estimated_load_current(self, x_dev) -> np.ndarray:
+        """
+        Return the current deviation that holds the Kalman filter's load at the setpoints [A].
+
+        A_z r + A_I I + a_load = 0 (Eq. 22 rows 1 and 4 with the load states a_load), r the
+        setpoints as deviations; without load states, :meth:`load_current`.
+        """
+        x_dev = np.asarray(x_dev, dtype=float)
+        if x_dev.shape[0] <= 6:
+            return self.load_current(x_dev)
+        a = self.linear_model.A
+        a_load = x_dev[list(LOAD_STATES)]
+        return np.linalg.solve(a[np.ix_([1, 4], [2, 5])],
+                               -a[np.ix_([1, 4], [0, 3])] @ self.r_dev - a_load)
 
     def load_current(self, x_dev=None) -> np.ndarray:
         """
@@ -974,22 +1015,20 @@ class Controller:
         voltage = np.asarray(voltage, dtype=float)
         if after_failsafe:
             self._state.load_lp[:] = 0.0
+            self.estimator.clear_load()
+            x_dev[6:] = 0.0         # the caller's copy of the estimate too
             load = np.zeros(2)
         else:
             load = self.load_current(x_dev)
         limit = TRANSFER_INTEGRAL_LIMIT
         resistance = self.current_loop._resistance
         if strategy == 'feedback_decoupling':
-            # the steady state that holds the estimated load (a_load) at the setpoints:
-            # A_z r + A_I I + a_load = 0 (Eq. 22 rows 1 and 4, the load states' columns)
-            n = self.estimator.n_states
-            a_load = np.asarray(x_dev, dtype=float)[list(LOAD_STATES)] if n > 6 else 0.0
-            a = self.linear_model.A
-            steady = np.zeros(n)
+            # the steady state that holds the estimated load at the setpoints (with load
+            # states; the load observer's otherwise)
+            steady = np.zeros(self.estimator.n_states)
             steady[[0, 3]] = self.r_dev
-            steady[[2, 5]] = np.linalg.solve(a[np.ix_([1, 4], [2, 5])],
-                                             -a[np.ix_([1, 4], [0, 3])] @ self.r_dev - a_load)
-            steady[6:] = a_load
+            steady[[2, 5]] = load if after_failsafe else self._estimated_load_current(x_dev)
+            steady[6:] = np.asarray(x_dev, dtype=float)[6:]
             law = self.decoupling
             law.start(steady_state=steady, r=self.r_dev)
             if not after_failsafe:

@@ -420,6 +420,11 @@ class SteadyStateKalman:
             return np.zeros(2)
         return self._x[list(LOAD_STATES)].copy()
 
+    def clear_load(self):
+        """Set the load states to zero (delayed and current estimate; restart from a stop)."""
+        self._xd[6:] = 0.0
+        self._x[6:] = 0.0
+
     def push_input(self, voltage):
         """
         Record the voltage applied over the coming control period (after clipping) [V].

@@ -222,6 +222,10 @@ class GeometricController:
         self._pid.start(integral=self.deallocate(current_deviation), measurement=features,
                         rate=feature_rate)
 
+    def set_integral(self, current_deviation):
+        """Set the integrators to hold ``current_deviation`` [front, rear] [A] (deallocated)."""
+        self._pid.set_integral(self.deallocate(current_deviation))
+
     def preview(self, z, reference) -> np.ndarray:
         """Return the allocated demand update() would give, without changing the state."""
         features, error = self._errors(np.asarray(z, dtype=float),

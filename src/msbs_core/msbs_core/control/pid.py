@@ -321,6 +321,10 @@ class Pid:
         state.has_prev[0] = True
         state.integral[:] = np.asarray(integral, dtype=float)
 
+    def set_integral(self, integral):
+        """Set the integrator contribution to the output [output unit], shape (n,)."""
+        self._state.integral[:] = np.asarray(integral, dtype=float)
+
     def preview(self, error, measurement) -> np.ndarray:
         """Return the unclipped output update() would give, without changing the state."""
         error = np.asarray(error, dtype=float)
