@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 
+from msbs_core.control.controller import EstimatorSettings
 from msbs_core.params import load_params
 from msbs_core.simulation import response_metrics, simulate
 
@@ -36,18 +37,21 @@ def main():
     params = load_params()
     wrong = params.mismatched(mass=1.15, inertia=0.85, stiffness=1.3, current_gain=0.9,
                               resistance=1.2, inductance=0.8)
-    runs = [('pid', 'nonlinear', None), ('geometric', 'nonlinear', None),
-            ('feedback_decoupling', 'nonlinear', None), ('pid', 'linear', None),
-            ('feedback_decoupling', 'linear', None),
-            ('feedback_decoupling', 'linear', wrong), ('geometric', 'nonlinear', wrong)]
+    paper_filter = EstimatorSettings(load_std=0.0)      # the 6-state filter, no load states
+    runs = [('pid', 'nonlinear', None, None), ('geometric', 'nonlinear', None, None),
+            ('feedback_decoupling', 'nonlinear', None, None), ('pid', 'linear', None, None),
+            ('feedback_decoupling', 'linear', None, None),
+            ('feedback_decoupling', 'linear', wrong, None),
+            ('feedback_decoupling', 'linear', wrong, paper_filter),
+            ('geometric', 'nonlinear', wrong, None)]
     print('| strategy | plant | controller model | settling 2 % [s] | overshoot [%] | '
           'pitch p-p last 1 s [deg] | front end p-p last 1 s [mm] | mean end error last 1 s '
           '[um] | front/rear phase, freq | voltage saturated [%] | wall [s] |')
     print('|' + '---|' * 11)
-    for strategy, variant, model in runs:
+    for strategy, variant, model, estimator in runs:
         t0 = time.perf_counter()
         r = simulate(params, strategy=strategy, variant=variant, duration=DURATION,
-                     pitch0_deg=PITCH0, seed=1, controller_params=model)
+                     pitch0_deg=PITCH0, seed=1, controller_params=model, estimator=estimator)
         wall = time.perf_counter() - t0
         pitch = np.degrees(r.pitch)
         m = response_metrics(r.t, pitch, initial=PITCH0, window=1.0)
@@ -57,7 +61,8 @@ def main():
         osc = np.ptp(zf) > 1e-4
         phase_text = f'{phase:+.0f} deg at {freq:.0f} Hz' if osc else 'no oscillation'
         mean_err = np.max(np.abs(r.z_true[last].mean(axis=0))) * 1e6
-        print(f'| {strategy} | {variant} | {"mismatched" if model else "exact"} | '
+        label = ('mismatched' if model else 'exact') + (', no load states' if estimator else '')
+        print(f'| {strategy} | {variant} | {label} | '
               f'{m.settling_time:.3f} | {m.overshoot_percent:.2f} | '
               f'{m.residual_peak_to_peak:.4f} | {np.ptp(zf) * 1e3:.3f} | {mean_err:.1f} | '
               f'{phase_text} | {100 * r.voltage_saturated[last].mean():.0f} | {wall:.1f} |')
