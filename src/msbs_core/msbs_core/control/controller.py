@@ -164,7 +164,7 @@ CONTROLLER_STATE = np.dtype([
     ('t_valid', np.float64),        # time of the last valid pair of positions [s] (NaN: none)
     ('failsafe', np.bool_),         # the fail-safe output is active
     ('needs_init', np.bool_),       # the strategy restarts from the measured state next step
-    ('pending', np.bool_),          # a switch is pending: every step goes to the general path
+    ('pending', np.bool_),          # a switch or its transfer is under way: general path
     ('strategy', np.int64),         # active strategy code (index in STRATEGIES)
     ('invalid', np.int64),          # steps with an unused channel
     ('stale', np.int64),            # stale steps
