@@ -14,7 +14,7 @@ import heapq
 import json
 from pathlib import Path
 import struct
-from typing import Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Dict, List, Mapping, NamedTuple, Optional, Sequence, Tuple
 
 from msbs_ros_common.stamps import time_to_ns
 from rosbags.interfaces import (
@@ -41,6 +41,8 @@ __all__ = [
     'project_typestore',
     'rosbags_qos',
     'stamp_ns_from_cdr',
+    'status_labels_from_cdr',
+    'StatusLabels',
     'timeline_json',
 ]
 
@@ -269,6 +271,70 @@ def stamp_ns_from_cdr(data: bytes) -> int:
     else:
         raise BagIoError(f'unknown CDR encapsulation 0x{kind:02x}')
     return time_to_ns(*struct.unpack_from(fmt, buf, 4))
+
+
+class StatusLabels(NamedTuple):
+    """The fields of a ControllerStatus that the strategy timeline needs."""
+
+    stamp_ns: int
+    step: int
+    strategy: str
+    previous_strategy: str
+    switch_count: int
+
+
+def _cdr_string(buf, pos: int, fmt: str) -> Tuple[str, int]:
+    """Return the CDR string at ``pos`` (4-aligned length with NUL, then bytes) and the end."""
+    pos += -pos % 4
+    (size,) = struct.unpack_from(fmt + 'I', buf, pos)
+    pos += 4
+    if size < 1 or pos + size > len(buf):
+        raise BagIoError(f'CDR string of {size} bytes at {pos} outside the buffer')
+    return bytes(buf[pos:pos + size - 1]).decode('utf-8'), pos + size
+
+
+def status_labels_from_cdr(data: bytes) -> StatusLabels:
+    """
+    Read stamp, step, strategy, previous strategy and switch count of a ControllerStatus.
+
+    The recorder needs only these leading fields of every status for its strategy timeline;
+    reading them from the CDR bytes costs a small fraction of deserializing the whole message.
+    The layout is that of ``msbs_interfaces/msg/ControllerStatus`` (XCDR1: each primitive
+    aligned to its size, counted from the end of the 4-byte encapsulation header):
+    ``header`` (``stamp`` int32 + uint32, ``frame_id`` string), ``uint64 step``, ``string
+    strategy``, ``string previous_strategy``, ``builtin_interfaces/Time last_switch_stamp``,
+    ``uint32 switch_count``.
+
+    Parameters
+    ----------
+    data : bytes
+        Serialized ControllerStatus (CDR, little or big endian).
+
+    Returns
+    -------
+    StatusLabels
+
+    Raises
+    ------
+    BagIoError
+        Buffer too short or unknown encapsulation.
+
+    """
+    stamp = stamp_ns_from_cdr(data)
+    fmt = '<' if data[1] == 0x01 else '>'
+    body = memoryview(data)[4:]
+    try:
+        _, pos = _cdr_string(body, 8, fmt)                   # header.frame_id
+        pos += -pos % 8
+        (step,) = struct.unpack_from(fmt + 'Q', body, pos)
+        strategy, pos = _cdr_string(body, pos + 8, fmt)
+        previous, pos = _cdr_string(body, pos, fmt)
+        pos += -pos % 4
+        (switch_count,) = struct.unpack_from(fmt + 'I', body, pos + 8)   # after the Time
+    except struct.error as exc:
+        raise BagIoError(f'ControllerStatus CDR buffer of {len(data)} bytes too short') \
+            from exc
+    return StatusLabels(stamp, step, strategy, previous, switch_count)
 
 
 class BagRecorder:

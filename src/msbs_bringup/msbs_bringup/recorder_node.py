@@ -23,6 +23,7 @@ from msbs_bringup.bag_io import (
     BagRecorder,
     project_typestore,
     stamp_ns_from_cdr,
+    status_labels_from_cdr,
     timeline_json,
     TOPICS,
 )
@@ -37,7 +38,6 @@ from rcl_interfaces.msg import (
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import RECORDER_QOS
-from msbs_ros_common.stamps import stamp_to_ns
 from rclpy.node import Node
 from rclpy.qos import qos_profile_parameter_events
 
@@ -187,12 +187,14 @@ class RecorderNode(Node):
         return sum(self._bag.received.values()) + self.repeats_dropped
 
     def _take_status(self, data):
-        msg = self._typestore.deserialize_cdr(data, _STATUS_TYPE)
-        stamp = stamp_to_ns(msg.header.stamp)
-        if self._timeline.update(stamp_ns=stamp, step=msg.step, strategy=msg.strategy,
-                                 previous_strategy=msg.previous_strategy,
-                                 switch_count=msg.switch_count):
-            self.get_logger().info(f'strategy {msg.strategy!r} from step {msg.step}')
+        # the leading fields only (status_labels_from_cdr): deserializing every status with
+        # rosbags cost the recorder more than writing it
+        labels = status_labels_from_cdr(data)
+        if self._timeline.update(stamp_ns=labels.stamp_ns, step=labels.step,
+                                 strategy=labels.strategy,
+                                 previous_strategy=labels.previous_strategy,
+                                 switch_count=labels.switch_count):
+            self.get_logger().info(f'strategy {labels.strategy!r} from step {labels.step}')
 
     def _recorded_all_steps(self):
         counts = self._bag.received

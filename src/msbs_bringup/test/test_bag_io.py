@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 import sys
 
+import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
 
@@ -20,6 +21,7 @@ from msbs_bringup.bag_io import (  # noqa: E402
     flush_open_chunk,
     project_typestore,
     stamp_ns_from_cdr,
+    status_labels_from_cdr,
     TOPICS,
 )
 from msbs_bringup.timeline import StrategyTimeline  # noqa: E402
@@ -58,6 +60,40 @@ def test_stamp_of_a_big_endian_buffer_is_read_big_endian(store):
 def test_too_short_buffer_is_rejected():
     with pytest.raises(BagIoError):
         stamp_ns_from_cdr(b'\x00\x01\x00\x00\x01')
+
+
+def _status(store, *, frame_id, strategy, previous, switch_count, little_endian=True):
+    t = store.types
+    time = t['builtin_interfaces/msg/Time']
+    msg = t['msbs_interfaces/msg/ControllerStatus'](
+        header=t['std_msgs/msg/Header'](stamp=time(sec=7, nanosec=500_000), frame_id=frame_id),
+        step=15001, strategy=strategy, previous_strategy=previous,
+        last_switch_stamp=time(sec=3, nanosec=250), switch_count=switch_count,
+        error_names=['e_zc', 'e_theta'], errors=np.array([1e-4, -2e-3]),
+        error_units=['m', 'rad'], current_demand_front=1.5, current_demand_rear=1.4,
+        voltage_front=3.0, voltage_rear=-2.0, voltage_saturated_front=False,
+        voltage_saturated_rear=True, failsafe_active=False, measurement_valid=True,
+        invalid_measurements=2, stale_measurements=1, state_estimate=np.arange(6.0),
+        z_cm_estimate=1e-4, pitch_estimate=-1e-3)
+    return store.serialize_cdr(msg, 'msbs_interfaces/msg/ControllerStatus',
+                               little_endian=little_endian)
+
+
+@pytest.mark.parametrize('little_endian', (True, False))
+def test_status_labels_are_read_from_the_cdr_bytes_at_any_padding(store, little_endian):
+    # strings of every length modulo 8 move the fields after them through every padding
+    for n in range(9):
+        frame_id, strategy, previous = 'f' * n, 'geometric'[:n] or 'pid', 'p' * ((n * 3) % 8)
+        data = _status(store, frame_id=frame_id, strategy=strategy, previous=previous,
+                       switch_count=n + 40, little_endian=little_endian)
+        labels = status_labels_from_cdr(data)
+        assert labels == (7_000_500_000, 15001, strategy, previous, n + 40), (n, labels)
+
+
+def test_a_truncated_status_is_a_named_error(store):
+    data = _status(store, frame_id='', strategy='pid', previous='', switch_count=0)
+    with pytest.raises(BagIoError):
+        status_labels_from_cdr(data[:24])
 
 
 def test_missing_message_directory_is_a_named_error(tmp_path):

@@ -16,6 +16,7 @@ controller's model), ``estimator.*``. Names, types, ranges and descriptions are
 :data:`msbs_core.node_parameters.CONTROLLER_NODE_PARAMETERS`. See ``docs/control.md``.
 """
 
+from array import array
 import math
 import sys
 
@@ -31,6 +32,7 @@ from msbs_ros_common.parameters import declare_parameters, rejection
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate
 from msbs_ros_common.stamps import stamp_from_seconds, stamp_to_seconds
+import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -63,11 +65,15 @@ class ControllerNode(Node):
         self.status_pub = self.create_publisher(ControllerStatus, 'msbs/controller/status',
                                                 PUBLISHER_QOS)
         self._reader = ReaderGate(self, (self.command_pub, self.status_pub))
+        self._command_msg = VoltageCommand()
+        self._status_msg = ControllerStatus()
+        self._status_labels = None
         self._sim_now = None
         if self.get_parameter('use_sim_time').value:
-            # simulated time from /clock: the plant publishes the /clock of a step before
-            # the sensor can answer its measurement, so the executor (arrival order) takes it
-            # before the measurement it stamps
+            # simulated time from /clock, reliably (rclpy's TimeSource subscription is best
+            # effort): the plant publishes the /clock of a step before the sensor can answer
+            # its measurement, so the executor (arrival order) takes it before the measurement
+            # it stamps
             self.create_subscription(Clock, '/clock', self._on_clock, LOOP_QOS)
         self.create_subscription(Measurement, 'msbs/sensor/measurement', self._on_measurement,
                                  LOOP_QOS)
@@ -182,7 +188,7 @@ class ControllerNode(Node):
                 f'step {record.step} (requested t = {record.t:.6f} s), voltage jump '
                 f'[{record.voltage_jump[0]:+.2e}, {record.voltage_jump[1]:+.2e}] V')
         self._switches_logged = len(switches)
-        command = VoltageCommand()
+        command = self._command_msg
         command.header = msg.header
         command.step = msg.step
         command.voltage_front = float(out.voltage[0])
@@ -190,20 +196,24 @@ class ControllerNode(Node):
         self.command_pub.publish(command)
         self.status_pub.publish(self._status(msg, out))
 
-    @staticmethod
-    def _status(msg, out) -> ControllerStatus:
-        # no NaN leaves the node: a quantity that does not apply (current demand under
-        # feedback_decoupling, errors in the fail-safe) is published as 0.0
-        status = ControllerStatus()
+    def _status(self, msg, out) -> ControllerStatus:
+        # One ControllerStatus filled in place every step; the strings and string arrays
+        # (strategy, error names and units) are set only when they change.
+        # No NaN leaves the node: a quantity that does not apply (current demand under
+        # feedback_decoupling, errors in the fail-safe) is published as 0.0.
+        status = self._status_msg
         status.header = msg.header
         status.step = msg.step
-        status.strategy = out.strategy
-        status.previous_strategy = out.previous_strategy
+        labels = (out.strategy, out.previous_strategy, out.error_names, out.error_units)
+        if labels != self._status_labels:
+            status.strategy = out.strategy
+            status.previous_strategy = out.previous_strategy
+            status.error_names = list(out.error_names)
+            status.error_units = list(out.error_units)
+            self._status_labels = labels
         stamp_from_seconds(out.last_switch_time, status.last_switch_stamp)
         status.switch_count = out.switch_count
-        status.error_names = list(out.error_names)
-        status.errors = [_finite(v) for v in out.errors]
-        status.error_units = list(out.error_units)
+        status.errors = array('d', map(_finite, out.errors))
         status.current_demand_front = _finite(out.current_demand[0])
         status.current_demand_rear = _finite(out.current_demand[1])
         status.voltage_front = float(out.voltage[0])
@@ -214,7 +224,9 @@ class ControllerNode(Node):
         status.measurement_valid = bool(out.measurement_valid)
         status.invalid_measurements = int(out.invalid_measurements)
         status.stale_measurements = int(out.stale_measurements)
-        status.state_estimate = [_finite(v) for v in out.state_estimate]
+        estimate = status.state_estimate          # float64[6]: a numpy array of the message
+        estimate[:] = out.state_estimate
+        estimate[~np.isfinite(estimate)] = 0.0
         status.z_cm_estimate = _finite(out.z_cm_estimate)
         status.pitch_estimate = _finite(out.pitch_estimate)
         return status

@@ -38,6 +38,7 @@ Names, types, ranges and descriptions of the parameters:
 """
 
 import math
+import operator
 import time
 
 from msbs_core.node_parameters import PLANT_NODE_PARAMETERS
@@ -50,6 +51,7 @@ from msbs_ros_common.parameters import declare_parameters, rejection
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate
 from msbs_ros_common.stamps import stamp_from_ns
+from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -59,6 +61,16 @@ __all__ = ['PlantNode', 'main']
 
 #: Publication times of this many recent measurements are kept for PlantTruth.command_latency.
 LATENCY_SLOTS = 4096
+#: PlantTruth fields copied from msbs_core.plant.PlantSample (same names), floats and flags.
+TRUTH_FLOATS = ('z_cm', 'pitch', 'z_cm_rate', 'pitch_rate', 'z_front', 'z_rear',
+                'z_front_rate', 'z_rear_rate', 'current_front', 'current_rear',
+                'voltage_front', 'voltage_rear', 'force_front', 'force_rear',
+                'contact_force_front', 'contact_force_rear', 'aero_lift',
+                'aero_pitching_moment', 'dynamic_pressure')
+TRUTH_FLAGS = ('contact_front', 'contact_rear', 'voltage_saturated_front',
+               'voltage_saturated_rear', 'current_limited_front', 'current_limited_rear')
+_truth_floats = operator.attrgetter(*TRUTH_FLOATS)
+_truth_flags = operator.attrgetter(*TRUTH_FLAGS)
 
 
 class PlantNode(Node):
@@ -93,6 +105,13 @@ class PlantNode(Node):
         self._plant = None
         self._build_plant()
 
+        self._stamp = Time()
+        self._clock_msg = Clock(clock=self._stamp)
+        self._meas_msg = Measurement(z_front_valid=True, z_rear_valid=True,
+                                     current_front_valid=True, current_rear_valid=True)
+        self._meas_msg.header.stamp = self._stamp
+        self._truth_msg = PlantTruth()
+        self._truth_msg.header.stamp = self._stamp
         self.clock_pub = self.create_publisher(Clock, '/clock', PUBLISHER_QOS)
         self.truth_pub = self.create_publisher(PlantTruth, 'msbs/plant/truth', PUBLISHER_QOS)
         self.meas_pub = self.create_publisher(Measurement, 'msbs/plant/measurement',
@@ -124,8 +143,10 @@ class PlantNode(Node):
             f'{self.params.timing.control_period} s, parameters {path}')
 
     # ------------------------------------------------------------------ helpers
-    def _wall(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+    @staticmethod
+    def _wall() -> float:
+        """Return the steady clock [s] (command ages, time-outs; immune to clock steps)."""
+        return time.monotonic()
 
     def _build_plant(self):
         q = self._cfg['dynamic_pressure']
@@ -175,40 +196,37 @@ class PlantNode(Node):
                 self.get_logger().info(f'{p.name} = {p.value} (applies at the next reset)')
 
     def _publish(self, s, clock_only_if_paused=False):
-        clock = Clock()
         step = s.step + self._step0
-        stamp_from_ns(step * self.period_ns, clock.clock)
         if not clock_only_if_paused:
             self._withheld = None
         if clock_only_if_paused and self._paused_at(step):
-            self.clock_pub.publish(clock)
-            self._withheld = (s, clock)
+            stamp_from_ns(step * self.period_ns, self._stamp)
+            self.clock_pub.publish(self._clock_msg)
+            self._withheld = s
             self._log_pause(step)
             return
-        self._publish_state(s, clock, with_clock=True)
+        self._publish_state(s, with_clock=True)
 
-    def _publish_state(self, s, clock, *, with_clock=False):
-        # the measurement first: it is the only one of the three on the loop's critical path
+    def _publish_state(self, s, *, with_clock=False):
+        # One message of each type, filled in place every step (constructing three messages
+        # per step cost more than publishing them); their header stamps and /clock's clock
+        # are the one Time object self._stamp.
+        # The measurement first: it is the only one of the three on the loop's critical path.
         step = s.step + self._step0
-        measurement = self._measurement(s, clock.clock)
+        stamp_from_ns(step * self.period_ns, self._stamp)
+        measurement = self._fill_measurement(s, step)
         self._sent[step % LATENCY_SLOTS] = (step, time.monotonic())
         self.meas_pub.publish(measurement)
         if with_clock:
-            self.clock_pub.publish(clock)
+            self.clock_pub.publish(self._clock_msg)
 
-        t = PlantTruth()
-        t.header.stamp = clock.clock
+        t = self._truth_msg
         t.step = step
         t.variant = s.variant
-        for name in ('z_cm', 'pitch', 'z_cm_rate', 'pitch_rate', 'z_front', 'z_rear',
-                     'z_front_rate', 'z_rear_rate', 'current_front', 'current_rear',
-                     'voltage_front', 'voltage_rear', 'force_front', 'force_rear',
-                     'contact_force_front', 'contact_force_rear', 'aero_lift',
-                     'aero_pitching_moment', 'dynamic_pressure'):
-            setattr(t, name, float(getattr(s, name)))
-        for name in ('contact_front', 'contact_rear', 'voltage_saturated_front',
-                     'voltage_saturated_rear', 'current_limited_front', 'current_limited_rear'):
-            setattr(t, name, bool(getattr(s, name)))
+        for name, value in zip(TRUTH_FLOATS, _truth_floats(s)):
+            setattr(t, name, float(value))
+        for name, value in zip(TRUTH_FLAGS, _truth_flags(s)):
+            setattr(t, name, bool(value))
         t.commands_missed = self.commands_missed
         t.commands_rejected = self.commands_rejected + s.commands_rejected
         t.failsafe_active = self.failsafe_active
@@ -217,16 +235,14 @@ class PlantNode(Node):
         t.late_ticks = self.loop_tick.late_ticks if self.loop_tick is not None else 0
         self.truth_pub.publish(t)
 
-    def _measurement(self, s, stamp):
-        m = Measurement()
-        m.header.stamp = stamp
-        m.step = s.step + self._step0
+    def _fill_measurement(self, s, step):
+        """Return the reused Measurement set to the clean values of ``s`` (stamp: _stamp)."""
+        m = self._meas_msg
+        m.step = step
         m.z_front = float(s.z_front)
         m.z_rear = float(s.z_rear)
         m.current_front = float(s.current_front)
         m.current_rear = float(s.current_rear)
-        m.z_front_valid = m.z_rear_valid = True
-        m.current_front_valid = m.current_rear_valid = True
         return m
 
     def _checked_voltages(self, msg):
@@ -266,11 +282,11 @@ class PlantNode(Node):
         """Publish the truth and measurement held back at a pause, once max_steps allows."""
         if self._withheld is None:
             return
-        s, clock = self._withheld
+        s = self._withheld
         if not self._paused_at(s.step + self._step0):
             self._withheld = None
             self._stopped_logged = False
-            self._publish_state(s, clock)
+            self._publish_state(s)
 
     def _held_voltages(self):
         s = self._plant.sample()
@@ -314,14 +330,17 @@ class PlantNode(Node):
         if self._withheld is not None:
             # paused at max_steps: the /clock of the pause again, for a reader that matched
             # after it (no history is kept for late readers; the recorder drops the repeat)
-            self.clock_pub.publish(self._withheld[1])
+            step = self._withheld.step + self._step0
+            stamp_from_ns(step * self.period_ns, self._stamp)
+            self.clock_pub.publish(self._clock_msg)
             return
         overdue = self._wall() - self._last_advance >= self._cfg['republish_period']
         if overdue and self._withheld is None and not self._limit_reached():
             # a loop node restarted mid-run waits for a step it never saw: offer it again
             s = self._plant.sample()
-            stamp = stamp_from_ns((s.step + self._step0) * self.period_ns, Clock().clock)
-            self.meas_pub.publish(self._measurement(s, stamp))
+            step = s.step + self._step0
+            stamp_from_ns(step * self.period_ns, self._stamp)
+            self.meas_pub.publish(self._fill_measurement(s, step))
 
     def _tick(self):
         if self._limit_reached():

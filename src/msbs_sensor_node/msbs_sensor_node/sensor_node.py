@@ -47,6 +47,7 @@ class SensorNode(Node):
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._publisher = self.create_publisher(Measurement, OUTPUT_TOPIC, PUBLISHER_QOS)
         self._reader = ReaderGate(self, (self._publisher,))
+        self._out_msg = Measurement()
         self.create_subscription(Measurement, INPUT_TOPIC, self._on_measurement, LOOP_QOS)
         self.get_logger().info(
             'sensor model: effective pitch %.3g m, %d control steps per sample, latency %d '
@@ -99,7 +100,7 @@ class SensorNode(Node):
             (msg.current_front, msg.current_front_valid),
             (msg.current_rear, msg.current_rear_valid))]
         reading = self._model.sample(msg.step, stamp_to_seconds(msg.header.stamp), *truth)
-        out = Measurement()
+        out = self._out_msg                 # one message, filled in place every step
         out.header = msg.header
         out.step = msg.step
         out.z_front = reading.z_front
