@@ -58,7 +58,9 @@ def table_rows(results):
     if 'lockstep' in results:
         r = results['lockstep']
         g, f = r['graph'], r['floor']
-        add('a lockstep', f'graph wall per step ({g["duration"]:.0f} s, recording)',
+        batched = f', truth and status {g["batch_steps"]} steps per message' \
+            if g.get('batch_steps', 1) > 1 else ''
+        add('a lockstep', f'graph wall per step ({g["duration"]:.0f} s, recording{batched})',
             g['wall_per_step_s'], 'ms')
         add('a lockstep', 'graph real-time factor', g['real_time_factor'], '-', '>= 2.0',
             g['real_time_factor'] >= 2.0)

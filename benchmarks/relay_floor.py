@@ -13,10 +13,13 @@ use); ``--composed``: the three relay nodes in one process, one thread, one ``sp
 floor of the composed ``graph`` executable. With ``--with-tap`` another process subscribes to
 the six topics of a step with the recorder's QoS and takes every message as the recorder does
 (its events executor), writing nothing: what the extra reader of every topic costs the relays.
-The plant end publishes the measurement of a step first, as the plant node does.
+The plant end publishes the measurement of a step first, as the plant node does. With
+``--composed --batch-steps N`` truth and status travel N steps per message (PlantTruthBatch,
+ControllerStatusBatch), as from the nodes with ``batch_steps`` N.
 
     python benchmarks/relay_floor.py --steps 5000          # prints the figures
     python benchmarks/relay_floor.py --steps 5000 --composed --with-tap
+    python benchmarks/relay_floor.py --steps 5000 --composed --with-tap --batch-steps 20
     python benchmarks/relay_floor.py --role sensor          # one relay process (internal)
 """
 
@@ -34,7 +37,9 @@ TAP_TOPICS = (('/clock', 'rosgraph_msgs.msg', 'Clock'),
               ('msbs/plant/measurement', 'msbs_interfaces.msg', 'Measurement'),
               ('msbs/sensor/measurement', 'msbs_interfaces.msg', 'Measurement'),
               ('msbs/controller/command', 'msbs_interfaces.msg', 'VoltageCommand'),
-              ('msbs/controller/status', 'msbs_interfaces.msg', 'ControllerStatus'))
+              ('msbs/controller/status', 'msbs_interfaces.msg', 'ControllerStatus'),
+              ('msbs/plant/truth_batch', 'msbs_interfaces.msg', 'PlantTruthBatch'),
+              ('msbs/controller/status_batch', 'msbs_interfaces.msg', 'ControllerStatusBatch'))
 
 
 def _qos(kind='pub'):
@@ -43,24 +48,43 @@ def _qos(kind='pub'):
     return PUBLISHER_QOS if kind == 'pub' else LOOP_QOS
 
 
-def _relay(role, node):
-    """Give ``node`` the publishers and the subscription of the sensor or controller relay."""
-    from msbs_interfaces.msg import ControllerStatus, Measurement, VoltageCommand
+def _relay(role, node, batch=1):
+    """
+    Give ``node`` the publishers and the subscription of the sensor or controller relay.
+
+    ``batch`` > 1: the controller relay publishes ``batch`` statuses per ControllerStatusBatch
+    instead of one ControllerStatus per step (the controller node's ``batch_steps``).
+    """
+    from msbs_interfaces.msg import (
+        ControllerStatus, ControllerStatusBatch, Measurement, VoltageCommand)
     if role == 'sensor':
         pub = node.create_publisher(Measurement, 'msbs/sensor/measurement', _qos())
         node.create_subscription(Measurement, 'msbs/plant/measurement', pub.publish,
                                  _qos('sub'))
         return
     cmd_pub = node.create_publisher(VoltageCommand, 'msbs/controller/command', _qos())
-    status_pub = node.create_publisher(ControllerStatus, 'msbs/controller/status', _qos())
-    status = ControllerStatus(strategy='pid', error_names=['e_front', 'e_rear'],
-                              errors=[0.0, 0.0], error_units=['m', 'm'])
+    if batch > 1:
+        status_pub = node.create_publisher(ControllerStatusBatch,
+                                           'msbs/controller/status_batch', _qos())
+    else:
+        status_pub = node.create_publisher(ControllerStatus, 'msbs/controller/status', _qos())
+    slots = [ControllerStatus(strategy='pid', error_names=['e_front', 'e_rear'],
+                              errors=[0.0, 0.0], error_units=['m', 'm']) for _ in range(batch)]
+    message = ControllerStatusBatch(samples=slots)
+    used = [0]
 
     def answer(msg):
         cmd_pub.publish(VoltageCommand(header=msg.header, step=msg.step))
+        status = slots[used[0]]
         status.header = msg.header
         status.step = msg.step
-        status_pub.publish(status)
+        if batch == 1:
+            status_pub.publish(status)
+            return
+        used[0] += 1
+        if used[0] == batch:
+            status_pub.publish(message)
+            used[0] = 0
     node.create_subscription(Measurement, 'msbs/sensor/measurement', answer, _qos('sub'))
 
 
@@ -124,7 +148,8 @@ def _spin_lean(nodes, state, total, deadline, publish):
 
 
 def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 0.5e-3,
-                  with_tap: bool = False, lean: bool = False, composed: bool = False):
+                  with_tap: bool = False, lean: bool = False, composed: bool = False,
+                  batch: int = 1):
     """
     Run the relay loop for ``steps`` steps; return wall seconds per step and percentiles.
 
@@ -132,12 +157,15 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
     or with ``composed`` as two more nodes of this process served by the same ``spin_loop``;
     with ``with_tap``, a bare recording tap (:func:`run_tap`) in a process of its own; with
     ``lean`` (implied by ``composed``) the relays and this plant end are served by
-    ``msbs_ros_common.loop.spin_loop``.
+    ``msbs_ros_common.loop.spin_loop``. ``batch`` > 1 (with ``composed``): truth and status
+    travel ``batch`` steps per message, as with the nodes' ``batch_steps``.
     """
+    if batch > 1 and not composed:
+        raise ValueError('batch > 1 is measured for the composed floor only')
     lean = lean or composed
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
+    from msbs_interfaces.msg import Measurement, PlantTruth, PlantTruthBatch, VoltageCommand
     from rosgraph_msgs.msg import Clock
     from msbs_ros_common.stamps import stamp_from_ns
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
@@ -153,7 +181,11 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     clock_pub = node.create_publisher(Clock, '/clock', _qos())
-    truth_pub = node.create_publisher(PlantTruth, 'msbs/plant/truth', _qos())
+    if batch > 1:
+        truth_pub = node.create_publisher(PlantTruthBatch, 'msbs/plant/truth_batch', _qos())
+    else:
+        truth_pub = node.create_publisher(PlantTruth, 'msbs/plant/truth', _qos())
+    truths = []
     meas_pub = node.create_publisher(Measurement, 'msbs/plant/measurement', _qos())
     state = {'k': 0, 'times': []}
     total = warmup + steps
@@ -168,7 +200,13 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
         clock_pub.publish(clock)
         truth = PlantTruth(step=k, variant='nonlinear')
         truth.header.stamp = clock.clock
-        truth_pub.publish(truth)
+        if batch == 1:
+            truth_pub.publish(truth)
+            return
+        truths.append(truth)
+        if len(truths) == batch:
+            truth_pub.publish(PlantTruthBatch(samples=truths))
+            truths.clear()
 
     def on_command(msg):
         if msg.step != state['k']:
@@ -183,7 +221,7 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
     if composed:
         for role in ROLES:
             relays.append(rclpy.create_node(f'relay_{role}', context=context))
-            _relay(role, relays[-1])
+            _relay(role, relays[-1], batch)
     try:
         deadline = time.monotonic() + 30.0
         while (meas_pub.get_subscription_count() < (2 if with_tap else 1) or
@@ -241,6 +279,8 @@ def main(argv=None):
     parser.add_argument('--with-tap', action='store_true',
                         help='add a bare recording tap on the six topics')
     parser.add_argument('--steps', type=int, default=4000)
+    parser.add_argument('--batch-steps', type=int, default=1,
+                        help='with --composed: truth and status this many steps per message')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS domain (default: MSBS_ROS_DOMAIN_ID, else a free private one)')
     args = parser.parse_args(argv)
@@ -255,7 +295,8 @@ def main(argv=None):
     print(f'ROS domain {args.domain_id}', file=sys.stderr, flush=True)
     print(json.dumps(measure_floor(args.steps, domain_id=args.domain_id,
                                    with_tap=args.with_tap, lean=args.lean,
-                                   composed=args.composed), indent=2))
+                                   composed=args.composed, batch=args.batch_steps),
+                     indent=2))
     return 0
 
 

@@ -78,6 +78,9 @@ sys.path.insert(0, str(HERE))
 from performance_table import format_rows, full_markdown, table_rows, update_readme  # noqa: E402
 
 SECTIONS = ('lockstep', 'realtime', 'offline', 'analysis', 'memory')
+#: batch_steps of plant and controller in the lockstep and the recorded real-time runs: truth
+#: and status are recorder-only data, 20 steps (10 ms at 2 kHz) per message.
+DEFAULT_BATCH_STEPS = 20
 #: Consecutive ROS domains the sections use (domain base + 0 ... + 4).
 DOMAINS_USED = 5
 CLK_TCK = os.sysconf('SC_CLK_TCK')
@@ -253,17 +256,20 @@ def _granted(priority: int) -> int:
 
 def _lockstep_run(duration: float, *, domain_id: int, out_dir: Path, name: str,
                   record: bool = True, warmup: float = 0.25, sample_period: float = 1.0,
-                  priority: int = 0):
+                  priority: int = 0, batch_steps: int = 1):
     """
     Run the lockstep graph for ``duration`` simulated s; return timing, CPU and RSS.
 
     ``priority`` > 0: the loop nodes under SCHED_FIFO at ``priority``, the recorder 10 below.
+    ``batch_steps``: the plant's and the controller's (truth and status per message).
     """
     graph = Graph(domain_id=domain_id, out_dir=out_dir, name=name)
     total = int(round(duration / graph.dt))
+    batch = {'batch_steps': int(batch_steps)}
     try:
         graph.start_graph(mode='lockstep', record=record, max_steps=total,
                           loop_extra={'realtime_priority': int(priority)},
+                          plant_extra=batch, controller_extra=batch,
                           recorder_extra={'realtime_priority': max(int(priority) - 10, 0)})
         budget = 120.0 + 30.0 * duration
         started = time.monotonic()
@@ -290,7 +296,7 @@ def _lockstep_run(duration: float, *, domain_id: int, out_dir: Path, name: str,
     cpu = {role: (last[2][role] - first[2][role]) / wall
            for role in first[2] if role in last[2]}
     return dict(duration=duration, steps=int(round(steps)), wall=wall,
-                realtime_priority=int(priority),
+                realtime_priority=int(priority), batch_steps=int(batch_steps),
                 wall_per_step_s=wall / steps, real_time_factor=sim / wall,
                 cpu_fraction=cpu, samples=samples, bag=str(graph.bag) if record else None)
 
@@ -315,27 +321,31 @@ def _rss_summary(samples):
 
 
 # ---------------------------------------------------------------------------- sections
-def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 0):
+def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
+                   batch_steps: int = 1):
     """
     Section a: lockstep graph with recording, and the relay floor in the same run.
 
     With ``priority`` > 0 (granted: :func:`_granted`), also the graph with recording with the
-    loop nodes under SCHED_FIFO at ``priority`` and the recorder 10 below.
+    loop nodes under SCHED_FIFO at ``priority`` and the recorder 10 below. ``batch_steps``:
+    the plant's and controller's (truth and status per message) in every graph run, and the
+    composed floor's.
     """
     from relay_floor import measure_floor
     load = load_average()
     run = _lockstep_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
-                        name='bench_lockstep')
+                        name='bench_lockstep', batch_steps=batch_steps)
     shutil.rmtree(run['bag'], ignore_errors=True)
     run.pop('samples')
     fifo = None
     if priority:
         fifo = _lockstep_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
-                             name='bench_lockstep_fifo', priority=priority)
+                             name='bench_lockstep_fifo', priority=priority,
+                             batch_steps=batch_steps)
         shutil.rmtree(fifo['bag'], ignore_errors=True)
         fifo.pop('samples')
     bare = _lockstep_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
-                         name='bench_lockstep_norec', record=False)
+                         name='bench_lockstep_norec', record=False, batch_steps=batch_steps)
     bare.pop('samples')
     floor_load = load_average()
     floor = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1)
@@ -343,7 +353,7 @@ def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 0):
     lean_tap = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, lean=True,
                              with_tap=True)
     composed_tap = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, composed=True,
-                                 with_tap=True)
+                                 with_tap=True, batch=batch_steps)
     return dict(graph=run, graph_without_recorder=bare, graph_fifo=fifo, floor=floor,
                 lean_floor=lean, lean_floor_with_tap=lean_tap,
                 composed_floor_with_tap=composed_tap,
@@ -363,7 +373,8 @@ def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 0):
 
 def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
                    control_period: float | None = None, latency_steps: int | None = None,
-                   record: bool = False, switch_at: float | None = None):
+                   record: bool = False, switch_at: float | None = None,
+                   batch_steps: int = 1):
     """
     Section b: realtime plant; commands_missed, late ticks and the plant's command latency.
 
@@ -372,9 +383,10 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
     controller starts with ``pid`` and is switched live to ``geometric`` (``ros2 param set``'s
     SetParameters) this many seconds into the measured window. The probe stays under normal
     scheduling and takes PlantTruth best effort: it may see only part of the samples, but every
-    figure but the CPU comes from the plant itself.
+    figure but the CPU comes from the plant itself. ``batch_steps``: the plant's and the
+    controller's (the probe then takes the truth batches).
     """
-    from msbs_interfaces.msg import PlantTruth
+    from msbs_interfaces.msg import PlantTruth, PlantTruthBatch
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     load = load_average()
     name = 'bench_realtime' + (f'_fifo{priority}' if priority else '') + (
@@ -395,16 +407,23 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
                 latency.setdefault(msg.command_step, msg.command_latency)
 
     node = graph.runner.node
-    node.create_subscription(PlantTruth, 'msbs/plant/truth', on_truth, QoSProfile(
-        reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=100))
+    probe_qos = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
+                           history=HistoryPolicy.KEEP_LAST, depth=100)
+    if batch_steps > 1:
+        node.create_subscription(PlantTruthBatch, 'msbs/plant/truth_batch',
+                                 lambda batch: [on_truth(m) for m in batch.samples], probe_qos)
+    else:
+        node.create_subscription(PlantTruth, 'msbs/plant/truth', on_truth, probe_qos)
     duration = cfg['realtime']
     try:
         graph.start_graph(mode='realtime', record=record, max_steps=0,
                           strategy='geometric' if switch_at is None else 'pid',
-                          plant_extra={'command_timeout': graph.dt},
+                          plant_extra={'command_timeout': graph.dt,
+                                       'batch_steps': int(batch_steps)},
                           loop_extra={'realtime_priority': int(priority)},
-                          controller_extra=None if latency_steps is None else {
-                              'estimator.latency_steps': int(latency_steps)})
+                          controller_extra={'batch_steps': int(batch_steps)} | (
+                              {} if latency_steps is None else {
+                                  'estimator.latency_steps': int(latency_steps)}))
         deadline = time.monotonic() + 120.0
         while not truth and time.monotonic() < deadline:
             graph.check_alive()
@@ -450,7 +469,7 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
         control_period=graph.dt, latency_steps=latency_steps,
         truth_samples=held['samples'],
         contact_fraction=held['contact'] / max(held['samples'], 1),
-        max_abs_end_height=held['max_abs_z'], recorded=record,
+        max_abs_end_height=held['max_abs_z'], recorded=record, batch_steps=int(batch_steps),
         switch_pid_to_geometric_at_s=switched)
 
 
@@ -705,6 +724,10 @@ def main(argv=None) -> int:
     parser.add_argument('--separate', action='store_true',
                         help='plant, sensor and controller as three processes (default: the '
                              'composed graph executable, one process)')
+    parser.add_argument('--batch-steps', type=int, default=DEFAULT_BATCH_STEPS,
+                        help='batch_steps of plant and controller (truth and status per '
+                             'message) in the lockstep and the recorded real-time runs; 1: one '
+                             'per step (default %(default)s)')
     parser.add_argument('--memory-seconds', type=float, default=None,
                         help='simulated length of the memory run (default: 10 quick, 600 full)')
     args = parser.parse_args(argv)
@@ -733,16 +756,18 @@ def main(argv=None) -> int:
         print(f'[{section}] running (load average {load_average():.2f}) ...', flush=True)
         if section == 'lockstep':
             results[section] = bench_lockstep(cfg, domain_base=args.domain_base,
-                                              out_dir=out_dir, priority=priority)
+                                              out_dir=out_dir, priority=priority,
+                                              batch_steps=args.batch_steps)
         elif section == 'realtime':
             # 2 kHz with the recorder, pid switched live to geometric after 1/6 of the run
             switch_at = cfg['realtime'] / 6.0
             results[section] = bench_realtime(cfg, domain_base=args.domain_base,
-                                              out_dir=out_dir, record=True, switch_at=switch_at)
+                                              out_dir=out_dir, record=True, switch_at=switch_at,
+                                              batch_steps=args.batch_steps)
             if priority:
                 results['realtime_fifo'] = bench_realtime(
                     cfg, domain_base=args.domain_base, out_dir=out_dir, priority=priority,
-                    record=True, switch_at=switch_at)
+                    record=True, switch_at=switch_at, batch_steps=args.batch_steps)
                 results['realtime_fifo_1khz'] = bench_realtime(
                     cfg, domain_base=args.domain_base, out_dir=out_dir, priority=priority,
                     control_period=0.001, latency_steps=2)

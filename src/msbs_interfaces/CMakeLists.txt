@@ -33,6 +33,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/VoltageCommand.msg"
   "msg/PlantTruth.msg"
   "msg/ControllerStatus.msg"
+  "msg/PlantTruthBatch.msg"
+  "msg/ControllerStatusBatch.msg"
   DEPENDENCIES builtin_interfaces std_msgs
 )
 

@@ -227,3 +227,51 @@ def test_a_late_echo_reader_sees_current_truth_while_the_recorder_loses_nothing(
                   '/msbs/controller/command', '/msbs/controller/status'):
         assert counts[topic] == end, (topic, counts)
     assert counts['/clock'] == end + 1                  # the paused step's /clock as well
+
+
+def test_a_batched_run_records_the_same_bag_as_a_per_step_run(tmp_path):
+    # batch_steps 9 does not divide the segments' steps: pauses at the segment boundaries,
+    # the reset and the end of the run all publish batches not yet full
+    from fault_tools import next_domain_id
+    from msbs_analysis.run import load_run
+    from msbs_bringup.run_scenarios import run_scenario
+    from msbs_bringup.scenario import load_scenarios
+    runs = {}
+    for batch in (1, 9):
+        path = tmp_path / f'scenarios_{batch}.yaml'
+        path.write_text(
+            'defaults: {seed: 5, plant: {mode: lockstep, variant: nonlinear, batch_steps: '
+            f'{batch}}},\n'
+            f'           sensor: {{}}, controller: {{batch_steps: {batch}}}}}\n'
+            'scenarios:\n'
+            '  batched:\n'
+            '    title: batched vs per step\n'
+            '    paper: none\n'
+            '    plant: {initial_pitch_deg: 0.57}\n'
+            '    segments:\n'
+            '      - {strategy: pid, duration: 0.1}\n'
+            '      - {strategy: geometric, duration: 0.15}\n'
+            '      - {strategy: geometric, duration: 0.05, reset: true}\n')
+        scenario = load_scenarios(path)['batched']
+        result = run_scenario(scenario, out_dir=tmp_path / f'batch_{batch}',
+                              domain_id=next_domain_id())
+        runs[batch] = load_run(result.bag)
+    steps = int(round(0.3 / 0.0005))
+    per_step, batched = runs[1], runs[9]
+    for topic in ('/msbs/plant/truth', '/msbs/controller/status'):
+        assert per_step.counts[topic] == batched.counts[topic] == steps, topic
+    assert '/msbs/plant/truth_batch' not in batched.counts       # unpacked by the recorder
+    for topic in ('truth', 'status'):
+        a_series, b_series = getattr(per_step, topic), getattr(batched, topic)
+        np.testing.assert_array_equal(a_series.t, b_series.t)
+        for field in a_series.fields:
+            if field in ('command_latency', 'late_ticks'):
+                continue                        # wall-clock figures of the plant
+            a, b = np.asarray(a_series[field]), np.asarray(b_series[field])
+            if a.dtype == object:
+                assert [list(x) if not isinstance(x, str) else x for x in a] == \
+                    [list(x) if not isinstance(x, str) else x for x in b], f'{topic}.{field}'
+            else:
+                assert np.array_equal(a, b), f'{topic}.{field}'
+    assert per_step.strategy_timeline == batched.strategy_timeline
+    assert [s.strategy for s in batched.switches] == ['geometric']

@@ -30,6 +30,8 @@ from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 
 __all__ = [
     'BAG_VERSION',
+    'BATCH_TOPICS',
+    'BatchSpec',
     'BagRecorder',
     'BagIoError',
     'PROJECT_MESSAGES',
@@ -50,7 +52,8 @@ __all__ = [
 BAG_VERSION = 9
 
 #: Names of the project's messages (``msbs_interfaces/msg/<name>``).
-PROJECT_MESSAGES = ('Measurement', 'VoltageCommand', 'PlantTruth', 'ControllerStatus')
+PROJECT_MESSAGES = ('Measurement', 'VoltageCommand', 'PlantTruth', 'ControllerStatus',
+                    'PlantTruthBatch', 'ControllerStatusBatch')
 
 
 class BagIoError(ValueError):
@@ -96,6 +99,36 @@ TOPICS: Tuple[TopicSpec, ...] = (
               'graph'),
     TopicSpec('/parameter_events', 'rcl_interfaces/msg/ParameterEvent', 'receive',
               'parameter_events'),
+)
+
+
+@dataclass(frozen=True)
+class BatchSpec:
+    """
+    A batched topic: its messages are written to the bag one sample at a time.
+
+    Attributes
+    ----------
+    name : str
+        Topic of the batches (``samples``: the per-step messages in step order).
+    msgtype : str
+        Type of the batch message.
+    topic : str
+        The per-step topic of :data:`TOPICS` each sample is written to.
+
+    """
+
+    name: str
+    msgtype: str
+    topic: str
+
+
+#: Topics carrying N steps per message (a node's ``batch_steps`` > 1), and where in the bag.
+BATCH_TOPICS: Tuple[BatchSpec, ...] = (
+    BatchSpec('msbs/plant/truth_batch', 'msbs_interfaces/msg/PlantTruthBatch',
+              'msbs/plant/truth'),
+    BatchSpec('msbs/controller/status_batch', 'msbs_interfaces/msg/ControllerStatusBatch',
+              'msbs/controller/status'),
 )
 
 

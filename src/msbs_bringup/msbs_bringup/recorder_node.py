@@ -4,7 +4,10 @@ Recorder node: write every topic of the msbs graph to a rosbag2 MCAP bag with pr
 Subscribes with serialized (raw) messages and hands the CDR bytes to
 :class:`msbs_bringup.bag_io.BagRecorder`; the node's own subscriptions, taken one message at a
 time in arrival order by the events executor of :func:`msbs_ros_common.loop.spin_loop`. At a
-stop, what is still queued is taken before the bag closes (``settle``).
+stop, what is still queued is taken before the bag closes (``settle``). The batched topics of
+:data:`msbs_bringup.bag_io.BATCH_TOPICS` (a node's ``batch_steps`` > 1) are unpacked: each
+sample is written as one message of its per-step topic, so the bag of a batched run has the
+same topics and message counts as that of a per-step run.
 
 Bag timestamps are simulated time: ``header.stamp`` for the project's messages, the ``clock``
 field for ``/clock``, and for ``/parameter_events`` the last ``/clock`` value taken before the
@@ -21,9 +24,11 @@ import sys
 
 from msbs_bringup.bag_io import (
     BagRecorder,
+    BATCH_TOPICS,
     project_typestore,
     stamp_ns_from_cdr,
     status_labels_from_cdr,
+    StatusLabels,
     timeline_json,
     TOPICS,
 )
@@ -38,6 +43,7 @@ from rcl_interfaces.msg import (
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import RECORDER_QOS
+from msbs_ros_common.stamps import stamp_to_ns
 from rclpy.node import Node
 from rclpy.qos import qos_profile_parameter_events
 
@@ -91,6 +97,11 @@ class RecorderNode(Node):
             qos = qos_profile_parameter_events if spec.qos == 'parameter_events' else GRAPH_QOS
             self.create_subscription(_msg_class(spec.msgtype), name,
                                      self._make_callback(name, spec), qos, raw=True)
+        for batch in BATCH_TOPICS:
+            name = self.resolve_topic_name(batch.name)
+            self.create_subscription(_msg_class(batch.msgtype), name,
+                                     self._make_batch_callback(batch, topics), GRAPH_QOS,
+                                     raw=True)
         self.get_logger().info(
             f'recording {len(topics)} topics to {self._output} (MCAP, metadata v9)')
 
@@ -180,6 +191,30 @@ class RecorderNode(Node):
                 raise RecordingComplete(f'{self._stop_after} steps recorded')
         return callback
 
+    def _make_batch_callback(self, batch, topics):
+        topic = self.resolve_topic_name(batch.topic)
+        sample_type = topics[topic].msgtype
+        is_status = sample_type == _STATUS_TYPE
+        deserialize, serialize = self._typestore.deserialize_cdr, self._typestore.serialize_cdr
+
+        def callback(data):
+            # each sample is written as the per-step message it stands for, so a batched
+            # run's bag is the per-step run's bag
+            for sample in deserialize(data, batch.msgtype).samples:
+                raw = serialize(sample, sample_type)
+                if raw == self._last_raw.get(topic):
+                    self.repeats_dropped += 1   # a lockstep re-publication (see above)
+                    continue
+                self._last_raw[topic] = raw
+                self._bag.add(topic, stamp_to_ns(sample.header.stamp), raw)
+                if is_status:
+                    self._update_timeline(StatusLabels(
+                        stamp_to_ns(sample.header.stamp), sample.step, sample.strategy,
+                        sample.previous_strategy, sample.switch_count))
+            if self._stop_after and self._recorded_all_steps():
+                raise RecordingComplete(f'{self._stop_after} steps recorded')
+        return callback
+
     def settle(self) -> int:
         """Return the number of messages taken so far (the stop takes the rest first)."""
         if self._bag is None:
@@ -189,7 +224,9 @@ class RecorderNode(Node):
     def _take_status(self, data):
         # the leading fields only (status_labels_from_cdr): deserializing every status with
         # rosbags cost the recorder more than writing it
-        labels = status_labels_from_cdr(data)
+        self._update_timeline(status_labels_from_cdr(data))
+
+    def _update_timeline(self, labels):
         if self._timeline.update(stamp_ns=labels.stamp_ns, step=labels.step,
                                  strategy=labels.strategy,
                                  previous_strategy=labels.previous_strategy,

@@ -19,6 +19,7 @@ controller's model), ``estimator.*``. Names, types, ranges and descriptions are
 from array import array
 import math
 import sys
+import time
 
 from msbs_core.control.controller import (
     Controller, ControllerStepError, EstimatorSettings, SetpointError)
@@ -26,7 +27,8 @@ from msbs_core.control.gains import default_gains, GainError
 from msbs_core.node_parameters import (
     CONTROLLER_NODE_PARAMETERS, DEFAULT_STRATEGY, GAIN_GROUPS, MISMATCH_NAMES)
 from msbs_core.params import default_params_path, load_params
-from msbs_interfaces.msg import ControllerStatus, Measurement, VoltageCommand
+from msbs_interfaces.msg import (
+    ControllerStatus, ControllerStatusBatch, Measurement, VoltageCommand)
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, rejection
 from msbs_ros_common.priority import declare_realtime_priority
@@ -37,7 +39,11 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-__all__ = ['ControllerNode', 'DEFAULT_STRATEGY', 'main']
+__all__ = ['BATCH_IDLE', 'ControllerNode', 'DEFAULT_STRATEGY', 'main']
+
+#: With batch_steps > 1, a batch not yet full is published once no measurement came for this
+#: long [s] (wall; the plant paused or stopped).
+BATCH_IDLE = 0.05
 
 
 def _finite(value) -> float:
@@ -62,12 +68,22 @@ class ControllerNode(Node):
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.command_pub = self.create_publisher(VoltageCommand, 'msbs/controller/command',
                                                  PUBLISHER_QOS)
-        self.status_pub = self.create_publisher(ControllerStatus, 'msbs/controller/status',
-                                                PUBLISHER_QOS)
+        self._batch_steps = int(self._value('batch_steps'))
+        if self._batch_steps == 1:
+            self.status_pub = self.create_publisher(ControllerStatus, 'msbs/controller/status',
+                                                    PUBLISHER_QOS)
+        else:
+            self.status_pub = self.create_publisher(
+                ControllerStatusBatch, 'msbs/controller/status_batch', PUBLISHER_QOS)
+            # a batch not yet full goes out once no measurement came for BATCH_IDLE (a pause)
+            self.create_timer(BATCH_IDLE, self._flush_idle_batch)
+        self._slots = [ControllerStatus() for _ in range(self._batch_steps)]
+        self._used = 0
+        self._last_fill = 0.0
+        self._batch = ControllerStatusBatch(samples=self._slots)
         self._reader = ReaderGate(self, (self.command_pub, self.status_pub))
         self._command_msg = VoltageCommand()
-        self._status_msg = ControllerStatus()
-        self._status_labels = None
+        self._status_labels = [None] * self._batch_steps
         self._sim_now = None
         if self.get_parameter('use_sim_time').value:
             # simulated time from /clock, reliably (rclpy's TimeSource subscription is best
@@ -194,23 +210,42 @@ class ControllerNode(Node):
         command.voltage_front = float(out.voltage[0])
         command.voltage_rear = float(out.voltage[1])
         self.command_pub.publish(command)
-        self.status_pub.publish(self._status(msg, out))
+        status = self._status(self._slots[self._used], self._used, msg, out)
+        if self._batch_steps == 1:
+            self.status_pub.publish(status)
+            return
+        self._used += 1
+        self._last_fill = time.monotonic()
+        if self._used == self._batch_steps:
+            self.status_pub.publish(self._batch)
+            self._used = 0
 
-    def _status(self, msg, out) -> ControllerStatus:
-        # One ControllerStatus filled in place every step; the strings and string arrays
-        # (strategy, error names and units) are set only when they change.
+    def flush_batches(self):
+        """Publish the statuses of a batch not yet full (nothing with batch_steps 1)."""
+        if self._used:
+            self._batch.samples = self._slots[:self._used]
+            self.status_pub.publish(self._batch)
+            self._batch.samples = self._slots
+            self._used = 0
+
+    def _flush_idle_batch(self):
+        if self._used and time.monotonic() - self._last_fill >= BATCH_IDLE:
+            self.flush_batches()
+
+    def _status(self, status, slot, msg, out) -> ControllerStatus:
+        # The ControllerStatus of batch slot ``slot``, filled in place; the strings and string
+        # arrays (strategy, error names and units) are set only when they change.
         # No NaN leaves the node: a quantity that does not apply (current demand under
         # feedback_decoupling, errors in the fail-safe) is published as 0.0.
-        status = self._status_msg
         status.header = msg.header
         status.step = msg.step
         labels = (out.strategy, out.previous_strategy, out.error_names, out.error_units)
-        if labels != self._status_labels:
+        if labels != self._status_labels[slot]:
             status.strategy = out.strategy
             status.previous_strategy = out.previous_strategy
             status.error_names = list(out.error_names)
             status.error_units = list(out.error_units)
-            self._status_labels = labels
+            self._status_labels[slot] = labels
         stamp_from_seconds(out.last_switch_time, status.last_switch_stamp)
         status.switch_count = out.switch_count
         status.errors = array('d', map(_finite, out.errors))

@@ -44,7 +44,7 @@ import time
 from msbs_core.node_parameters import PLANT_NODE_PARAMETERS
 from msbs_core.params import default_params_path, load_params
 from msbs_core.plant import Plant
-from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
+from msbs_interfaces.msg import Measurement, PlantTruth, PlantTruthBatch, VoltageCommand
 from msbs_ros_common.loop import LoopTick
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, rejection
@@ -71,6 +71,51 @@ TRUTH_FLAGS = ('contact_front', 'contact_rear', 'voltage_saturated_front',
                'voltage_saturated_rear', 'current_limited_front', 'current_limited_rear')
 _truth_floats = operator.attrgetter(*TRUTH_FLOATS)
 _truth_flags = operator.attrgetter(*TRUTH_FLAGS)
+
+
+class TruthBatcher:
+    """
+    The plant's truth publisher: one PlantTruth per step, or ``batch_steps`` per message.
+
+    With ``batch_steps`` 1 the node publishes ``msbs/plant/truth`` (one reused PlantTruth);
+    above 1, ``msbs/plant/truth_batch`` (PlantTruthBatch): :meth:`next_sample` hands out the
+    next of ``batch_steps`` preallocated PlantTruth messages, :meth:`publish` sends the batch
+    once it is full, :meth:`flush` sends a batch not yet full (pause, reset, stop).
+    """
+
+    def __init__(self, node: Node, batch_steps: int):
+        self.steps = int(batch_steps)
+        self._slots = [PlantTruth() for _ in range(self.steps)]
+        self._used = 0
+        if self.steps == 1:
+            self.publisher = node.create_publisher(PlantTruth, 'msbs/plant/truth',
+                                                   PUBLISHER_QOS)
+        else:
+            self.publisher = node.create_publisher(PlantTruthBatch, 'msbs/plant/truth_batch',
+                                                   PUBLISHER_QOS)
+            self._message = PlantTruthBatch(samples=self._slots)
+
+    def next_sample(self) -> PlantTruth:
+        """Return the PlantTruth to fill for this step."""
+        return self._slots[self._used]
+
+    def publish(self):
+        """Take the sample just filled: publish it, or the batch once full."""
+        if self.steps == 1:
+            self.publisher.publish(self._slots[0])
+            return
+        self._used += 1
+        if self._used == self.steps:
+            self.publisher.publish(self._message)
+            self._used = 0
+
+    def flush(self):
+        """Publish the samples of a batch not yet full (nothing with batch_steps 1)."""
+        if self._used:
+            self._message.samples = self._slots[:self._used]
+            self.publisher.publish(self._message)
+            self._message.samples = self._slots
+            self._used = 0
 
 
 class PlantNode(Node):
@@ -110,10 +155,9 @@ class PlantNode(Node):
         self._meas_msg = Measurement(z_front_valid=True, z_rear_valid=True,
                                      current_front_valid=True, current_rear_valid=True)
         self._meas_msg.header.stamp = self._stamp
-        self._truth_msg = PlantTruth()
-        self._truth_msg.header.stamp = self._stamp
         self.clock_pub = self.create_publisher(Clock, '/clock', PUBLISHER_QOS)
-        self.truth_pub = self.create_publisher(PlantTruth, 'msbs/plant/truth', PUBLISHER_QOS)
+        self._batch = TruthBatcher(self, int(self.get_parameter('batch_steps').value))
+        self.truth_pub = self._batch.publisher
         self.meas_pub = self.create_publisher(Measurement, 'msbs/plant/measurement',
                                               PUBLISHER_QOS)
         self._reader = ReaderGate(self, (self.clock_pub, self.truth_pub, self.meas_pub))
@@ -203,14 +247,15 @@ class PlantNode(Node):
             stamp_from_ns(step * self.period_ns, self._stamp)
             self.clock_pub.publish(self._clock_msg)
             self._withheld = s
+            self._batch.flush()                 # the truth up to the pause, at the pause
             self._log_pause(step)
             return
         self._publish_state(s, with_clock=True)
 
     def _publish_state(self, s, *, with_clock=False):
         # One message of each type, filled in place every step (constructing three messages
-        # per step cost more than publishing them); their header stamps and /clock's clock
-        # are the one Time object self._stamp.
+        # per step cost more than publishing them); the measurement's header stamp and
+        # /clock's clock are the one Time object self._stamp, the truth is the batcher's.
         # The measurement first: it is the only one of the three on the loop's critical path.
         step = s.step + self._step0
         stamp_from_ns(step * self.period_ns, self._stamp)
@@ -220,7 +265,8 @@ class PlantNode(Node):
         if with_clock:
             self.clock_pub.publish(self._clock_msg)
 
-        t = self._truth_msg
+        t = self._batch.next_sample()
+        stamp_from_ns(step * self.period_ns, t.header.stamp)
         t.step = step
         t.variant = s.variant
         for name, value in zip(TRUTH_FLOATS, _truth_floats(s)):
@@ -233,7 +279,7 @@ class PlantNode(Node):
         t.command_step = self._command_step
         t.command_latency = self._command_latency
         t.late_ticks = self.loop_tick.late_ticks if self.loop_tick is not None else 0
-        self.truth_pub.publish(t)
+        self._batch.publish()
 
     def _fill_measurement(self, s, step):
         """Return the reused Measurement set to the clean values of ``s`` (stamp: _stamp)."""
@@ -367,8 +413,13 @@ class PlantNode(Node):
                 else self._held_voltages()
         self._publish(self._plant.step(u), clock_only_if_paused=True)
 
+    def flush_batches(self):
+        """Publish the truth samples of a batch not yet full (before the node stops)."""
+        self._batch.flush()
+
     def _on_reset(self, request, response):
         del request
+        self._batch.flush()
         try:
             self._build_plant()
         except ValueError as exc:

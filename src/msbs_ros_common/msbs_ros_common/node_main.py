@@ -74,7 +74,9 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Optional[Sequence[s
     the imports) and rclpy is started without signal handlers: a signal ends the serving loop
     between two callbacks, never inside one, and signals during the cleanup are ignored. The
     cleanup flushes every node's publishers (:func:`flush_publishers`), destroys the nodes in
-    reverse order (the recorder closes its bag there) and shuts the context down. The exit code
+    reverse order (the recorder closes its bag there) and shuts the context down; a node with
+    a ``flush_batches`` method (batched truth or status, ``batch_steps`` > 1) publishes what
+    it holds before the flush. The exit code
     is 0 for a stop by signal or by ``stop_on``.
 
     The command-line arguments reach every node of the process as in ROS 2 composition:
@@ -126,6 +128,9 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Optional[Sequence[s
         get_logger(name).fatal(f'{type(error).__name__}: {error}')
         code = 1
     finally:
+        for node in nodes:
+            if node.context.ok() and hasattr(node, 'flush_batches'):
+                node.flush_batches()            # a batch not yet full (batch_steps > 1)
         for node in nodes:
             if node.context.ok() and not flush_publishers(node):
                 node.get_logger().warn(
