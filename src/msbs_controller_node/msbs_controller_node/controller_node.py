@@ -12,8 +12,10 @@ Parameters (all validated in the on-set callback, applied in the post-set callba
 ``strategy`` (pid | feedback_decoupling | geometric), the gains ``pid.*``, ``geometric.*``,
 ``feedback_decoupling.*``, ``current_loop.*``, ``setpoint.front`` / ``setpoint.rear`` [m],
 ``max_measurement_age`` [s]; read-only: ``params_file``, ``model_mismatch.*`` (factors on the
-controller's model), ``estimator.*``. Names, types, ranges and descriptions are
-:data:`msbs_core.node_parameters.CONTROLLER_NODE_PARAMETERS`. See ``docs/control.md``.
+controller's model), ``estimator.*``, ``batch_steps`` (above 1: the status goes out that many
+steps per ControllerStatusBatch on ``msbs/controller/status_batch``; docs/qos.md). Names,
+types, ranges and descriptions are :data:`msbs_core.node_parameters.CONTROLLER_NODE_PARAMETERS`.
+See ``docs/control.md``.
 """
 
 from array import array

@@ -33,6 +33,11 @@ command) and, in real time, the tick deadlines served late (``late_ticks``).
 Non-finite commands, or commands beyond +-``command_reject_voltage``, are rejected (the
 previous command is held, ``commands_rejected`` counts them, one log line per burst).
 
+``batch_steps`` (read-only, default 1) above 1: the truth goes out ``batch_steps`` steps per
+PlantTruthBatch on ``msbs/plant/truth_batch`` instead of one PlantTruth per step on
+``msbs/plant/truth`` (:class:`TruthBatcher`; docs/qos.md); the measurement and ``/clock`` stay
+per step.
+
 Names, types, ranges and descriptions of the parameters:
 :data:`msbs_core.node_parameters.PLANT_NODE_PARAMETERS`.
 """
