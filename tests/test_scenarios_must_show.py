@@ -55,6 +55,21 @@ def test_every_graph_topic_has_one_message_per_step_in_every_bag(bags):
 
 
 @pytest.mark.graph
+def test_every_loop_node_stopped_at_a_pause_had_its_messages_acknowledged_by_the_recorder(bags):
+    # A node flushes its publishers at a stop until the recorder has acknowledged every message
+    # (msbs_ros_common.node_main.flush_publishers); a flush that runs out is logged. Scenarios
+    # 1-3 stop the loop nodes at a reset and at the end, scenario 4 at the end.
+    logs = []
+    for name, result in bags.items():
+        logs += sorted(result.bag.parent.glob(f'{name}.logs/graph-*/graph.log'))
+    assert len(logs) == 7
+    for log in logs:
+        text = log.read_text(errors='replace')
+        assert 'paused at step' in text, log
+        assert 'did not acknowledge' not in text, f'{log}:\n{text[-2000:]}'
+
+
+@pytest.mark.graph
 def test_scenario2_pid_shows_a_sustained_antiphase_oscillation(rows):
     row = rows[('s2_nonlinear_pid_vs_geometric', 0)]
     assert row['strategy'] == 'pid'

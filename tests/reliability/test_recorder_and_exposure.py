@@ -119,7 +119,7 @@ def test_the_start_up_line_names_the_domain_and_the_discovery_range(given, expec
     assert '\n' not in expected
 
 
-def test_fastdds_profile_shortens_the_participant_lease_and_yields_to_the_callers_profile():
+def test_fastdds_profile_shortens_the_lease_and_the_heartbeat_and_yields_to_the_callers_profile():
     root = ElementTree.parse(fastdds_profile_path()).getroot()
     ns = {'f': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
     participant = root.find('f:participant', ns)
@@ -128,6 +128,11 @@ def test_fastdds_profile_shortens_the_participant_lease_and_yields_to_the_caller
     announce = participant.find('f:rtps/f:builtin/f:discovery_config/f:leaseAnnouncement', ns)
     assert (lease.findtext('f:sec', namespaces=ns), announce.findtext('f:sec', namespaces=ns)) \
         == ('5', '3')
+    writer = root.find('f:data_writer', ns)
+    assert writer.get('is_default_profile') == 'true'
+    heartbeat = writer.find('f:times/f:heartbeatPeriod', ns)
+    assert (heartbeat.findtext('f:sec', namespaces=ns),
+            heartbeat.findtext('f:nanosec', namespaces=ns)) == ('0', '100000000')
     for name in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE'):
         env = apply_ros_defaults({name: '/etc/site_profile.xml'})
         assert env[name] == '/etc/site_profile.xml'

@@ -12,7 +12,10 @@ starts by itself (scenario runner, ``make demo``, benchmarks) pick a private dom
 Unless the environment names a Fast DDS profile file already (``FASTRTPS_DEFAULT_PROFILES_FILE``
 or ``FASTDDS_DEFAULT_PROFILES_FILE``), the project's own (:func:`fastdds_profile_path`) is used:
 a participant lease of 5 s instead of 20 s, so the readers of a killed node are dropped sooner
-(docs/reliability.md, finding R4). Other RMW implementations ignore it.
+(docs/reliability.md, finding R4), and a writer heartbeat every 100 ms instead of 3 s, so a
+reliable reader acknowledges (and has re-sent what it missed) within 0.1 s of a writer going
+quiet, and a node stopped at a lockstep pause flushes its publishers at once. Other RMW
+implementations ignore it.
 """
 
 import importlib.resources

@@ -10,6 +10,14 @@
   instead of 40-55 % until the reader was dropped (docs/reliability.md, finding R4). An
   announcement every second was tried first: the plant's RSS then jumped by 15.6 MB during a
   lockstep run, which failed test_short_run_through_the_graph_is_complete_finite_and_flat.
+
+  Writers send a heartbeat every 100 ms (Fast DDS default: 3 s). A reliable reader acknowledges,
+  and asks again for what it missed, only in answer to a heartbeat. A lockstep graph pauses
+  (max_steps) and its writers go quiet: with the default period the last messages stayed
+  unacknowledged for up to 3 s, so a node stopped at a pause waited out its whole flush
+  (msbs_ros_common.node_main.FLUSH_TIMEOUT, 2 s) and exited with messages the recorder had
+  not received yet. Measured with run_scenarios on two scenarios with resets: stopping the loop
+  nodes took 2-3 s per stop with the default, 0.3-0.7 s with 100 ms, and no flush ran out.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="msbs_participant" is_default_profile="true">
@@ -28,4 +36,12 @@
       </builtin>
     </rtps>
   </participant>
+  <data_writer profile_name="msbs_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod>
+        <sec>0</sec>
+        <nanosec>100000000</nanosec>
+      </heartbeatPeriod>
+    </times>
+  </data_writer>
 </profiles>
