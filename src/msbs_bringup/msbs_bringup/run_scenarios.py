@@ -14,7 +14,10 @@ the recorder keeps recording into the same bag.
 A run uses its own ROS domain (:mod:`msbs_bringup.domain`): the one named with ``--domain-id``
 (or ``MSBS_ROS_DOMAIN_ID``), or else a free private one; it is printed at the start. Before
 starting a node, the runner looks for msbs nodes already in that domain and refuses to run
-beside them (:class:`msbs_bringup.domain.DomainInUseError` names them).
+beside them (:class:`msbs_bringup.domain.DomainInUseError` names them): the command line once,
+when it chooses the domain, :func:`run_scenario` called alone before each scenario.
+
+Each scenario's line gives where its wall time went (:attr:`RunResult.phases`).
 
 Usage::
 
@@ -49,8 +52,8 @@ from msbs_bringup.scenario import load_scenarios, resolve_params_file, Scenario
 from msbs_ros_common.service_call import call_with_resend
 from msbs_ros_common.stamps import stamp_to_ns
 
-__all__ = ['REFERENCE_PERIOD', 'RunResult', 'ScenarioRunError', 'ScenarioRunner',
-           'add_graph_arguments', 'main', 'resolve_domain', 'run_scenario']
+__all__ = ['PHASES', 'REFERENCE_PERIOD', 'RunResult', 'ScenarioRunError', 'ScenarioRunner',
+           'add_graph_arguments', 'format_phases', 'main', 'resolve_domain', 'run_scenario']
 
 #: Control period the wait budgets are stated for [s] (the default parameter set's, 0.5 ms).
 REFERENCE_PERIOD = 0.5e-3
@@ -64,15 +67,30 @@ class ScenarioRunError(RuntimeError):
     """A scenario could not be run (a node died, a parameter was refused, a wait timed out)."""
 
 
+#: Phases of a run, in order, as :attr:`RunResult.phases` names them.
+PHASES = ('check', 'start', 'step', 'params', 'stop', 'close')
+
+
 @dataclasses.dataclass(frozen=True)
 class RunResult:
-    """Outcome of one scenario run."""
+    """
+    Outcome of one scenario run.
+
+    ``phases`` is where the wall time went [s], summed over the run's segments:
+    ``check`` listening for msbs nodes already in the domain, ``start`` from starting the
+    processes to the plant's first ``/clock`` (process start-up, node creation, discovery and
+    the wait for the recorder, :class:`msbs_ros_common.qos.ReaderGate`), ``step`` stepping in
+    lockstep up to each pause, ``params`` the SetParameters calls at the pauses, ``stop``
+    stopping the loop nodes (their publishers flushed to the recorder) and ``close`` stopping
+    the recorder (the bag closed).
+    """
 
     name: str
     bag: Path
     steps: int
     simulated_seconds: float
     wall_seconds: float
+    phases: Mapping[str, float] = dataclasses.field(default_factory=dict)
 
 
 def _to_parameter(name, value):
@@ -102,7 +120,9 @@ class ScenarioRunner:
         self._rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node('scenario_runner', context=self.context)
+        # no /rosout: it logs nothing there, and the demo runs several runners in one process
+        self.node = rclpy.create_node('scenario_runner', context=self.context,
+                                      enable_rosout=False)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._clock_ns = -1
@@ -133,6 +153,11 @@ class ScenarioRunner:
         """Last ``/clock`` value received [ns]; -1 before the first."""
         with self._lock:
             return self._clock_ns
+
+    def forget_clock(self) -> None:
+        """Forget the last ``/clock`` value (before a restarted plant's first one)."""
+        with self._lock:
+            self._clock_ns = -1
 
     def wait_clock(self, target_ns: int, timeout: float, processes=()) -> None:
         """Wait until ``/clock`` reaches ``target_ns``; raise if a process dies or on timeout."""
@@ -200,7 +225,7 @@ def _control_period(params_file: Optional[str]) -> float:
 def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
                  params_file: Optional[str] = None, log_dir: Optional[Path] = None,
                  progress=None, timeout_factor: float = 30.0,
-                 composed: bool = True) -> RunResult:
+                 composed: bool = True, check_domain: bool = True) -> RunResult:
     """
     Run one scenario through the graph and return where its bag is.
 
@@ -226,6 +251,17 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
     composed : bool
         Plant, sensor and controller in the one process of the ``graph`` executable (default),
         else each in its own.
+    check_domain : bool
+        Listen for msbs nodes in ``domain_id`` first and refuse to run beside them (default);
+        False when the caller has just checked the domain (:func:`resolve_domain`) and nothing
+        of its own runs there.
+
+    Raises
+    ------
+    DomainInUseError
+        ``check_domain`` and the domain holds msbs nodes.
+    ScenarioRunError
+        A node died, a parameter was refused or a wait timed out.
 
     """
     from msbs_core.params import default_params_path
@@ -248,14 +284,24 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
     plan = [{'label': seg.label, 'strategy': seg.strategy, 'reset': seg.reset,
              'start': step * dt, 'duration': seg.duration}
             for step, kind, seg in points if kind == 'segment']
+    started = time.monotonic()
+    phases = dict.fromkeys(PHASES, 0.0)
+    mark = [started]
+
+    def lap(phase):
+        now = time.monotonic()
+        phases[phase] += now - mark[0]
+        mark[0] = now
+
     runner = ScenarioRunner(domain_id)
     try:
-        refuse_msbs_nodes(domain_id, graph_nodes(runner.node))
+        if check_domain:
+            refuse_msbs_nodes(domain_id, graph_nodes(runner.node))
     except DomainInUseError:
         runner.close()
         raise
+    lap('check')
     procs: Dict[str, NodeProcess] = {}
-    started = time.monotonic()
 
     def start(role, parameters, restart_index=0):
         name = NODE_NAMES[role]
@@ -296,12 +342,13 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
                 procs.pop(role).stop()
 
     try:
+        # The loop nodes start beside the recorder: they publish nothing before it reads every
+        # topic (ReaderGate), so its start-up overlaps theirs.
         start('recorder', {
             'scenario': scenario.name, 'seed': scenario.seed, 'params_file': params_file,
             'output_dir': str(bag), 'segments': json.dumps(plan),
             'git_commit': git_commit_of(install_base().parent),
         })
-        runner.wait_for_service(NODE_NAMES['recorder'], 30.0)
         restarts = 0
         for index, (step, kind, item) in enumerate(points):
             if kind == 'end':
@@ -311,10 +358,15 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
             if kind == 'segment' and (index == 0 or item.reset):
                 if index:
                     stop_loop_nodes()
+                    lap('stop')
+                runner.forget_clock()
                 start_loop_nodes(item, step, next_pause, restarts)
                 restarts += 1
                 say(f'  {scenario.name}: t={step * dt:6.3f} s  start {item.label}'
                     + (' (reset)' if index else ''))
+                # the plant's first /clock: every node is up and the recorder reads every topic
+                runner.wait_clock(int(round(step * dt * 1e9)), 60.0 + budget, procs.values())
+                lap('start')
             else:
                 if kind == 'segment':
                     runner.set_parameters(NODE_NAMES['controller'],
@@ -325,20 +377,29 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
                     say(f'  {scenario.name}: t={step * dt:6.3f} s  event {dict(item.plant)}')
                 runner.set_parameters(NODE_NAMES['sensor'], item.sensor)
                 runner.set_parameters(NODE_NAMES['plant'], dict(item.plant, max_steps=next_pause))
+                lap('params')
             runner.wait_clock(int(round(next_pause * dt * 1e9)), budget, procs.values())
+            lap('step')
         # Let the recorder take the last step's messages, then close the bag.
         time.sleep(0.5)
         stop_loop_nodes()
+        lap('stop')
         code = procs.pop('recorder').stop(timeout=30.0)
         if code != 0:
             raise ScenarioRunError(f'recorder exited with {code}')
+        lap('close')
     finally:
         for proc in list(procs.values()):
             proc.stop()
         runner.close()
     wall = time.monotonic() - started
     return RunResult(name=scenario.name, bag=bag, steps=total_steps,
-                     simulated_seconds=total_steps * dt, wall_seconds=wall)
+                     simulated_seconds=total_steps * dt, wall_seconds=wall, phases=phases)
+
+
+def format_phases(result: RunResult) -> str:
+    """Return ``result.phases`` as one line: ``check 0.0 s, start 2.1 s, ...``."""
+    return ', '.join(f'{name} {result.phases.get(name, 0.0):.1f} s' for name in PHASES)
 
 
 def resolve_domain(explicit: Optional[int] = None, *, say=print) -> int:
@@ -394,12 +455,12 @@ def main(argv=None) -> int:
             result = run_scenario(scenario, out_dir=args.out, domain_id=domain_id,
                                   params_file=args.params_file,
                                   progress=lambda line: print(line, flush=True),
-                                  composed=not args.separate)
+                                  composed=not args.separate, check_domain=False)
             rtf = result.simulated_seconds / result.wall_seconds if result.wall_seconds \
                 else math.nan
             print(f'[{i}/{len(names)}] {name}: {result.steps} steps in '
-                  f'{result.wall_seconds:.1f} s wall (real-time factor {rtf:.2f}) -> '
-                  f'{result.bag}', flush=True)
+                  f'{result.wall_seconds:.1f} s wall (real-time factor {rtf:.2f}; '
+                  f'{format_phases(result)}) -> {result.bag}', flush=True)
     except DomainInUseError as error:
         print(f'run_scenarios: error: {error}', file=sys.stderr)
         return 2
