@@ -123,9 +123,18 @@ def _db(value: float) -> str:
     return f'{20.0 * math.log10(value):.2f}' if math.isfinite(value) else 'inf'
 
 
+def _saturated_oscillation(params, current_amplitude, gains):
+    """``pid_saturated_oscillation``, or None where it has no phase balance (a pool task)."""
+    from msbs_core.control import margins as core
+    try:
+        return core.pid_saturated_oscillation(params, current_amplitude, gains=gains)
+    except core.MarginError:
+        return None
+
+
 def margins_section(runs: Sequence[Run], rows: Sequence[Mapping], config: MarginsConfig,
                     fig_dir: Path, *, options: MetricOptions = MetricOptions(),
-                    plots_enabled: bool = True
+                    plots_enabled: bool = True, executor=None
                     ) -> Tuple[List[str], List[Path], List[Dict[str, object]]]:
     """
     Return the report lines, the figures written and the margin rows (for a CSV).
@@ -144,6 +153,10 @@ def margins_section(runs: Sequence[Run], rows: Sequence[Mapping], config: Margin
         The metrics' spectrum window.
     plots_enabled : bool
         Write the Bode figure.
+    executor : concurrent.futures.Executor, optional
+        Where the Bode figure is drawn and the describing functions of the measured pid
+        oscillations are solved (default: in this process, one after another); the figure
+        list then holds the figure's future.
 
     """
     from msbs_core.control import margins as core
@@ -184,10 +197,12 @@ def margins_section(runs: Sequence[Run], rows: Sequence[Mapping], config: Margin
                 bode = core.bode_data(loop.loop)
                 loops.append((f'{strategy} {mode} ({point})', bode.omega, bode.magnitude,
                               bode.phase_deg))
-        figures.append(plots.plot_bode(loops, fig_dir / 'loop_margins_bode.png',
-                                       title='Loop transfer per mode, broken at each law\'s '
-                                             'output (python -m msbs_core.control.margins)'))
-        lines += ['', f'![loop_margins_bode](figures/{figures[-1].name})']
+        bode_path = fig_dir / 'loop_margins_bode.png'
+        draw = executor.submit if executor is not None else (lambda f, *a, **k: f(*a, **k))
+        figures.append(draw(plots.plot_bode, loops, bode_path,
+                            title='Loop transfer per mode, broken at each law\'s output '
+                                  '(python -m msbs_core.control.margins)'))
+        lines += ['', f'![loop_margins_bode](figures/{bode_path.name})']
     heave = by_key[('pid', 'heave', 'demand')]
     pitch = by_key[('pid', 'pitch', 'demand')]
     from msbs_core.linearization import analytic_linear_model
@@ -206,6 +221,10 @@ def margins_section(runs: Sequence[Run], rows: Sequence[Mapping], config: Margin
               f'{pitch.growth_rate:.1f} 1/s; the heave loop is '
               f'{"stable" if heave.stable else "unstable"}.']
     measured = pid_oscillations(runs, rows, options, v_max=params.coils.v_max)
+    balances = [executor.submit(_saturated_oscillation, params, item['current_amplitude'],
+                                gains)
+                if executor is not None and math.isfinite(item['current_amplitude']) else None
+                for item in measured]
     if measured:
         lines += ['', '### Predicted vs measured pid oscillation', '',
                   'Measured: spectral peak of the pitch over the last '
@@ -221,16 +240,14 @@ def margins_section(runs: Sequence[Run], rows: Sequence[Mapping], config: Margin
                   '[Hz] | difference [%] | current-loop lag there [deg] |',
                   '|---|---|---|---|---|---|---|---|---|---|']
         explained = []
-        for item in measured:
+        for item, balance in zip(measured, balances):
             f = item['frequency']
             linear_diff = 100.0 * (pitch.dominant_frequency - f) / f
             df = None
-            if math.isfinite(item['current_amplitude']):
-                try:
-                    df = core.pid_saturated_oscillation(params, item['current_amplitude'],
-                                                        gains=gains)
-                except core.MarginError:
-                    df = None
+            if balance is not None:
+                df = balance.result()
+            elif math.isfinite(item['current_amplitude']):
+                df = _saturated_oscillation(params, item['current_amplitude'], gains)
             df_f = df.frequency if df else math.nan
             df_diff = 100.0 * (df_f - f) / f if df else math.nan
             lines.append(f'| {item["run"]} | {item["segment"]} | {f:.2f} | '

@@ -6,8 +6,10 @@ Everything measured comes from the bags; the paper's claims are data passed in (
 
 """
 
+from concurrent.futures import Future, ProcessPoolExecutor
 import csv
 from dataclasses import dataclass
+import multiprocessing
 import json
 import math
 from pathlib import Path
@@ -161,6 +163,27 @@ def write_table(rows: Sequence[Mapping], stem: Path) -> List[Path]:
     return [csv_path, json_path]
 
 
+class _Inline:
+    """The executor of a report written in one process: each call runs when submitted."""
+
+    def submit(self, function, *args, **kwargs) -> Future:
+        future: Future = Future()
+        future.set_result(function(*args, **kwargs))
+        return future
+
+    def shutdown(self) -> None:
+        """Nothing to stop."""
+
+
+def _executor(jobs: int):
+    """Return where the figures and the describing functions are computed (``jobs`` workers)."""
+    if int(jobs) <= 1:
+        return _Inline()
+    # spawn: the caller (make demo) may hold ROS threads, which a fork would copy mid-state
+    return ProcessPoolExecutor(max_workers=int(jobs),
+                               mp_context=multiprocessing.get_context('spawn'))
+
+
 def _slug(text: str) -> str:
     return re.sub(r'[^A-Za-z0-9_.-]+', '_', text).strip('_') or 'run'
 
@@ -200,7 +223,7 @@ def write_report(runs: Sequence[Run], out_dir, *, claims: Sequence[Claim] = (),
                  options: MetricOptions = MetricOptions(),
                  balance: Optional[BalanceConfig] = None, plots_enabled: bool = True,
                  title: str = 'msbs strategy comparison',
-                 margins: Optional[MarginsConfig] = None) -> Report:
+                 margins: Optional[MarginsConfig] = None, jobs: int = 1) -> Report:
     """
     Write ``out_dir/report.md`` with tables (CSV/JSON beside) and PNG figures.
 
@@ -225,6 +248,10 @@ def write_report(runs: Sequence[Run], out_dir, *, claims: Sequence[Claim] = (),
         Add the section "Loop margins per mode" (margins table, Bode plot, the pid pitch
         oscillation predicted and measured; :mod:`msbs_analysis.loop_margins`) computed
         from these parameters and gains; tables in ``margins.csv`` / ``margins.json``.
+    jobs : int
+        Processes that draw the figures and solve the describing functions of the margins
+        section while this one computes the rest (1, the default: all in this process, one
+        after another). The report is the same for any number.
 
     Returns
     -------
@@ -234,6 +261,17 @@ def write_report(runs: Sequence[Run], out_dir, *, claims: Sequence[Claim] = (),
     out = Path(out_dir)
     fig_dir = out / 'figures'
     out.mkdir(parents=True, exist_ok=True)
+    pool = _executor(jobs if plots_enabled or margins is not None else 1)
+    try:
+        return _write_report(runs, out, fig_dir, pool, claims=claims, options=options,
+                             balance=balance, plots_enabled=plots_enabled, title=title,
+                             margins=margins)
+    finally:
+        pool.shutdown()
+
+
+def _write_report(runs, out, fig_dir, pool, *, claims, options, balance, plots_enabled, title,
+                  margins) -> Report:
     rows: List[Dict[str, object]] = []
     for run in runs:
         rows += run_metrics(run, options)
@@ -257,6 +295,19 @@ def write_report(runs: Sequence[Run], out_dir, *, claims: Sequence[Claim] = (),
     lines += ['', '## Metrics per strategy segment', '',
               f'All metrics: [metrics.csv]({tables[0].name}), [metrics.json]({tables[1].name}).',
               '', summary_table(rows)]
+    # every run's figures are drawn by the pool while the balance and the margins are
+    # computed here
+    drawn = []
+    if plots_enabled:
+        for run in runs:
+            slug = _slug(run.name)
+            made = [pool.submit(plots.plot_ends, run, fig_dir / f'{slug}_ends.png'),
+                    pool.submit(plots.plot_centroid, run, fig_dir / f'{slug}_centroid.png'),
+                    pool.submit(plots.plot_spectra, run, fig_dir / f'{slug}_spectra.png',
+                                window=options.spectrum_window)]
+            if run.truth is not None and 'pitch' in run.truth.fields:
+                made.insert(1, pool.submit(plots.plot_pitch, run, fig_dir / f'{slug}_pitch.png'))
+            drawn.append((run, made))
     if balance is not None:
         for run in runs:
             if run.measurement is None:
@@ -264,9 +315,9 @@ def write_report(runs: Sequence[Run], out_dir, *, claims: Sequence[Claim] = (),
             estimate, true_lift, true_moment, brow = _balance_rows(run, balance)
             balance_rows += brow
             if plots_enabled:
-                figures.append(plots.plot_loads(
-                    estimate.t, estimate.lift, estimate.pitching_moment, true_lift,
-                    true_moment, fig_dir / f'{_slug(run.name)}_balance.png',
+                figures.append(pool.submit(
+                    plots.plot_loads, estimate.t, estimate.lift, estimate.pitching_moment,
+                    true_lift, true_moment, fig_dir / f'{_slug(run.name)}_balance.png',
                     title=f'{run.name}: balance estimate vs plant truth',
                     switches=[s.t for s in run.switches]))
         if balance_rows:
@@ -279,20 +330,17 @@ def write_report(runs: Sequence[Run], out_dir, *, claims: Sequence[Claim] = (),
                       summary_table(balance_rows, cols)]
     if margins is not None:
         mlines, mfigures, mrows = margins_section(runs, rows, margins, fig_dir,
-                                                  options=options, plots_enabled=plots_enabled)
+                                                  options=options, plots_enabled=plots_enabled,
+                                                  executor=pool)
         mtables = write_table(mrows, out / 'margins')
         lines += mlines + ['', f'Margins table: [margins.csv]({mtables[0].name}).']
         figures += mfigures
+    figures = [f.result() if isinstance(f, Future) else f for f in figures]
     if plots_enabled:
         lines += ['', '## Figures']
-        for run in runs:
+        for run, made in drawn:
             slug = _slug(run.name)
-            made = [plots.plot_ends(run, fig_dir / f'{slug}_ends.png'),
-                    plots.plot_centroid(run, fig_dir / f'{slug}_centroid.png'),
-                    plots.plot_spectra(run, fig_dir / f'{slug}_spectra.png',
-                                       window=options.spectrum_window)]
-            if run.truth is not None and 'pitch' in run.truth.fields:
-                made.insert(1, plots.plot_pitch(run, fig_dir / f'{slug}_pitch.png'))
+            made = [f.result() for f in made]
             figures += made
             lines += ['', f'### {run.name}', '']
             lines += [f'![{p.stem}](figures/{p.name})' for p in made]

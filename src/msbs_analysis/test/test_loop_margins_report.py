@@ -110,3 +110,17 @@ def test_cli_margins_flag_adds_the_section(bag, tmp_path, capsys):
     assert main([str(bag), '--out', str(tmp_path), '--margins', '--no-plots']) == 0
     assert '## Loop margins per mode' in (tmp_path / 'report.md').read_text()
     assert not (tmp_path / 'figures' / 'loop_margins_bode.png').exists()
+
+
+def test_a_report_written_by_two_processes_equals_the_one_written_by_one(
+        bag, params, report, tmp_path):
+    # the fixture's report is written in one process, one figure after another
+    out = tmp_path / 'two'
+    written = write_report([load_run(bag)], out, margins=MarginsConfig(params), jobs=2)
+    assert written.path.read_text() == (report / 'report.md').read_text()
+    for table in ('metrics.json', 'margins.json'):
+        assert (out / table).read_text() == (report / table).read_text()
+    names = sorted(p.name for p in (report / 'figures').iterdir())
+    assert sorted(p.name for p in written.figures) == names
+    assert sorted(p.name for p in (out / 'figures').iterdir()) == names
+    assert all(p.stat().st_size > 0 for p in written.figures)
