@@ -4,7 +4,12 @@ The main job of msbs (``make demo``): the strategy comparison.
 It runs every scenario through the ROS graph, analyses the bags and writes
 ``results/report.md``. The graph runs in a ROS domain of its own (named with ``--domain-id`` or
 ``MSBS_ROS_DOMAIN_ID``, else a free private one: :mod:`msbs_bringup.domain`), printed at the
-start, so it neither drives nor records another graph on the same host. Each scenario of
+start, so it neither drives nor records another graph on the same host. ``--jobs N`` (default 2,
+1 on a one-CPU machine) runs N scenarios at a time, each alone in one of N consecutive domains
+(the first one named, or a free private block), and draws the report's figures in N
+processes; a lockstep run does not depend on the others, so the bags and the report are the
+same for any N. Each scenario's line gives where its wall time went (process start and
+discovery, stepping, stops: :attr:`msbs_bringup.run_scenarios.RunResult.phases`). Each scenario of
 ``scenarios/scenarios.yaml`` runs in lockstep (plant, sensor and controller in the one process
 of the composed ``graph`` executable, or with ``--separate`` in three, and the recorder in its
 own, all from their installed executables) and writes one MCAP bag under
@@ -15,11 +20,14 @@ the balance estimate of the wind-on scenario and the loop margins per mode (comp
 parameter set, compared with the pid oscillation in the bags).
 
     python -m msbs_bringup.demo [--out results] [--only NAME ...] [--skip-runs] [--domain-id N]
-                              [--separate]
+                              [--separate] [--jobs N] [--no-plots]
 """
 
 import argparse
+from concurrent.futures import as_completed, ThreadPoolExecutor
+import os
 from pathlib import Path
+import queue
 import sys
 import time
 
@@ -28,8 +36,9 @@ from msbs_analysis.comparisons import degradation, switch_bumps
 from msbs_analysis.loop_margins import margins_config_from_params
 from msbs_analysis.report import balance_config_from_params, format_value, write_report
 from msbs_analysis.run import load_run
-from msbs_bringup.domain import DomainInUseError
-from msbs_bringup.run_scenarios import add_graph_arguments, resolve_domain, run_scenario
+from msbs_bringup.domain import choose_domain_block, DomainInUseError, requested_domain
+from msbs_bringup.run_scenarios import (
+    add_graph_arguments, format_phases, resolve_domain, run_scenario)
 from msbs_bringup.scenario import default_scenarios_path, load_scenarios
 from msbs_ros_common.environment import apply_ros_defaults
 from msbs_core.params import default_params_path, load_params
@@ -77,6 +86,59 @@ def _comparison_sections(runs, rows, v_max):
     return lines
 
 
+def _run_one(scenario, bags_dir, params_file, composed, domains):
+    """Run one scenario in a domain taken from ``domains`` (a queue) and give it back."""
+    domain_id = domains.get()
+    try:
+        return run_scenario(scenario, out_dir=bags_dir, domain_id=domain_id,
+                            params_file=params_file,   # a scenario's own variant wins
+                            composed=composed, check_domain=False)
+    finally:
+        domains.put(domain_id)
+
+
+def _run_all(scenarios, names, bags_dir, params_file, args):
+    """
+    Run the named scenarios, ``args.jobs`` at a time, and return their bags in ``names`` order.
+
+    Each scenario runs alone in its domain: with one job in the domain of
+    :func:`resolve_domain`, with N in a block of N domains (:func:`choose_domain_block`), each
+    scenario in one that no other scenario uses meanwhile. The domains are checked for msbs
+    nodes once, here. A lockstep run does not depend on what else runs on the machine: the
+    bags are the same for any number of jobs.
+    """
+    jobs = max(1, min(args.jobs, len(names)))
+    if jobs == 1:
+        domains = [resolve_domain(args.domain_id)]
+    else:
+        named = requested_domain(args.domain_id)
+        first = choose_domain_block(jobs, named)
+        domains = list(range(first, first + jobs))
+        how = 'named' if named is not None else 'private, chosen free'
+        print(f'ROS domains {first}-{first + jobs - 1} ({how}; {jobs} scenarios at a time; '
+              f'to watch one: export ROS_DOMAIN_ID=<domain>)', flush=True)
+    free = queue.Queue()
+    for domain in domains:
+        free.put(domain)
+    bags = {}
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        futures = {}
+        for i, name in enumerate(names, 1):
+            scenario = scenarios[name]
+            print(f'[{i}/{len(names)}] {name}: {scenario.title} '
+                  f'({scenario.duration:.1f} s simulated) ...', flush=True)
+            futures[pool.submit(_run_one, scenario, bags_dir, params_file,
+                                not args.separate, free)] = (i, name)
+        for future in as_completed(futures):
+            i, name = futures[future]
+            result = future.result()
+            print(f'[{i}/{len(names)}] {name}: {result.steps} steps in '
+                  f'{result.wall_seconds:.1f} s wall ({format_phases(result)}) -> '
+                  f'{result.bag}', flush=True)
+            bags[name] = result.bag
+    return [bags[name] for name in names]
+
+
 def main(argv=None) -> int:
     """Run the scenarios, analyse the bags and write the report; print where it is."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
@@ -85,6 +147,9 @@ def main(argv=None) -> int:
     parser.add_argument('--skip-runs', action='store_true',
                         help='analyse the bags already in OUT/bags')
     parser.add_argument('--no-plots', action='store_true')
+    parser.add_argument('--jobs', type=int, default=min(os.cpu_count() or 1, 2),
+                        help='scenarios run at once, each in a ROS domain of its own, and '
+                             'processes of the report (default: 2, 1 on one CPU)')
     add_graph_arguments(parser)
     args = parser.parse_args(argv)
     apply_ros_defaults()
@@ -94,25 +159,14 @@ def main(argv=None) -> int:
     params_file = str(default_params_path())
     bags_dir = args.out / 'bags'
     started = time.monotonic()
-    bags = []
-    try:
-        domain_id = None if args.skip_runs else resolve_domain(args.domain_id)
-        for i, name in enumerate(names, 1):
-            scenario = scenarios[name]
-            if args.skip_runs:
-                bags.append(bags_dir / name)
-                continue
-            print(f'[{i}/{len(names)}] {name}: {scenario.title} '
-                  f'({scenario.duration:.1f} s simulated) ...', flush=True)
-            result = run_scenario(scenario, out_dir=bags_dir, domain_id=domain_id,
-                                  params_file=params_file,   # a scenario's own variant wins
-                                  composed=not args.separate)
-            print(f'[{i}/{len(names)}] {name}: {result.steps} steps in '
-                  f'{result.wall_seconds:.1f} s wall -> {result.bag}', flush=True)
-            bags.append(result.bag)
-    except DomainInUseError as error:
-        print(f'demo: error: {error}', file=sys.stderr)
-        return 2
+    if args.skip_runs:
+        bags = [bags_dir / name for name in names]
+    else:
+        try:
+            bags = _run_all(scenarios, names, bags_dir, params_file, args)
+        except DomainInUseError as error:
+            print(f'demo: error: {error}', file=sys.stderr)
+            return 2
     print('analysing %d bag(s) ...' % len(bags), flush=True)
     runs = [load_run(bag) for bag in bags]
     params = load_params(params_file)
@@ -120,7 +174,8 @@ def main(argv=None) -> int:
     report = write_report(runs, args.out, claims=claims, plots_enabled=not args.no_plots,
                           balance=balance_config_from_params(params),
                           margins=margins_config_from_params(params),
-                          title='msbs: strategy comparison on the nonlinear MSBS model')
+                          title='msbs: strategy comparison on the nonlinear MSBS model',
+                          jobs=args.jobs)
     extra = _comparison_sections(runs, report.rows, params.coils.v_max)
     if extra:
         with open(report.path, 'a', encoding='utf-8') as handle:
