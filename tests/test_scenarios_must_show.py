@@ -5,6 +5,7 @@ Scenarios 1-4 of ``scenarios/scenarios.yaml`` run through the installed plant, s
 and recorder executables in lockstep (as ``make demo`` runs them); every assertion reads the bag.
 """
 
+from concurrent.futures import ThreadPoolExecutor
 import math
 
 import pytest
@@ -26,12 +27,14 @@ SENSOR_RESOLUTION = 14e-6  # one effective CCD pixel [m] (docs/sensor.md)
 
 @pytest.fixture(scope='module')
 def bags(tmp_path_factory):
+    # two at a time, each in a domain of its own, as make demo runs them
     out = tmp_path_factory.mktemp('bags')
     scenarios = load_scenarios()
-    results = {}
-    for offset, name in enumerate(SCENARIOS):
-        results[name] = run_scenario(scenarios[name], out_dir=out, domain_id=150 + offset)
-    return results
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futures = {name: pool.submit(run_scenario, scenarios[name], out_dir=out,
+                                     domain_id=150 + offset)
+                   for offset, name in enumerate(SCENARIOS)}
+    return {name: future.result() for name, future in futures.items()}
 
 
 @pytest.fixture(scope='module')
