@@ -17,6 +17,7 @@ Domains 215-232 are the ones above Linux's ephemeral port range (Fast DDS uses t
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 import os
 import time
 from typing import Iterable, List, Optional
@@ -97,6 +98,15 @@ def _probe(domain_id: int, wait: float) -> List[str]:
         rclpy.try_shutdown(context=context)
 
 
+def _probe_all(domains: Iterable[int], wait: float) -> List[List[str]]:
+    """Listen to every domain of ``domains`` at the same time; return their nodes in order."""
+    domains = list(domains)
+    if len(domains) <= 1:
+        return [_probe(domain, wait) for domain in domains]
+    with ThreadPoolExecutor(max_workers=len(domains)) as pool:
+        return list(pool.map(lambda domain: _probe(domain, wait), domains))
+
+
 def requested_domain(explicit: Optional[int] = None) -> Optional[int]:
     """Return the domain the user named: ``explicit``, else ``MSBS_ROS_DOMAIN_ID``, else None."""
     if explicit is not None:
@@ -148,7 +158,8 @@ def choose_domain_block(size: int, requested: Optional[int] = None, *,
     ``requested`` (the first domain the user named): each of its ``size`` domains is checked
     for msbs nodes as by :func:`choose_domain`. Otherwise the first block of
     :data:`PRIVATE_DOMAINS`, from one derived from the process id on, whose domains hold no
-    node at all.
+    node at all. The domains of a block are listened to at the same time (``wait`` seconds
+    per block, not per domain).
 
     Raises
     ------
@@ -157,8 +168,9 @@ def choose_domain_block(size: int, requested: Optional[int] = None, *,
 
     """
     if requested is not None:
-        for domain in range(int(requested), int(requested) + size):
-            choose_domain(domain, wait=wait)
+        block = range(int(requested), int(requested) + size)
+        for domain, nodes in zip(block, _probe_all(block, wait)):
+            refuse_msbs_nodes(domain, nodes)
         return int(requested)
     starts = list(PRIVATE_DOMAINS)[:len(PRIVATE_DOMAINS) - size + 1]
     if not starts:
@@ -166,6 +178,6 @@ def choose_domain_block(size: int, requested: Optional[int] = None, *,
     first = os.getpid() % len(starts)
     for offset in range(len(starts)):
         base = starts[(first + offset) % len(starts)]
-        if all(not _probe(domain, wait) for domain in range(base, base + size)):
+        if not any(_probe_all(range(base, base + size), wait)):
             return base
     raise DomainInUseError(f'no block of {size} free private ROS domains')
