@@ -6,6 +6,7 @@ it calls. The expected names are written out here (the executables' documented n
 read back from the code.
 """
 
+from concurrent.futures import ThreadPoolExecutor
 import signal
 import time
 
@@ -154,12 +155,12 @@ def test_a_seeded_scenario_gives_the_same_data_composed_and_in_three_processes(t
         '      - {strategy: geometric, duration: 0.2}\n'
         '      - {strategy: geometric, duration: 0.1, reset: true}\n')
     scenario = load_scenarios(path)['identity']
-    runs = {}
-    for composed in (True, False):
-        name = 'composed' if composed else 'separate'
-        result = run_scenario(scenario, out_dir=tmp_path / name, domain_id=next_domain_id(),
-                              composed=composed)
-        runs[name] = _series(result.bag)
+    # both at once, each in a domain of its own (as make demo runs scenarios)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futures = {name: pool.submit(run_scenario, scenario, out_dir=tmp_path / name,
+                                     domain_id=next_domain_id(), composed=composed)
+                   for name, composed in (('composed', True), ('separate', False))}
+    runs = {name: _series(future.result().bag) for name, future in futures.items()}
     steps = int(round(0.5 / 0.0005))
     for topic in ('truth', 'measurement', 'command'):
         composed, separate = runs['composed'][topic], runs['separate'][topic]
