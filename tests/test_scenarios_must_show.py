@@ -5,6 +5,7 @@ Scenarios 1-4 and 8 of ``scenarios/scenarios.yaml`` run through the installed pl
 and recorder executables in lockstep (as ``make demo`` runs them); every assertion reads the bag.
 """
 
+from concurrent.futures import ThreadPoolExecutor
 import math
 
 import pytest
@@ -27,12 +28,14 @@ SENSOR_RESOLUTION = 14e-6  # one effective CCD pixel [m] (docs/sensor.md)
 
 @pytest.fixture(scope='module')
 def bags(tmp_path_factory):
+    # two at a time, each in a domain of its own, as make demo runs them
     out = tmp_path_factory.mktemp('bags')
     scenarios = load_scenarios()
-    results = {}
-    for offset, name in enumerate(SCENARIOS):
-        results[name] = run_scenario(scenarios[name], out_dir=out, domain_id=150 + offset)
-    return results
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futures = {name: pool.submit(run_scenario, scenarios[name], out_dir=out,
+                                     domain_id=150 + offset)
+                   for offset, name in enumerate(SCENARIOS)}
+    return {name: future.result() for name, future in futures.items()}
 
 
 @pytest.fixture(scope='module')
@@ -53,6 +56,21 @@ def test_every_graph_topic_has_one_message_per_step_in_every_bag(bags):
                 continue
             expected = result.steps + 1 if topic == '/clock' else result.steps
             assert count == expected, f'{name}: {topic} has {count}, expected {expected}'
+
+
+@pytest.mark.graph
+def test_every_loop_node_stopped_at_a_pause_had_its_messages_acknowledged_by_the_recorder(bags):
+    # A node flushes its publishers at a stop until the recorder has acknowledged every message
+    # (msbs_ros_common.node_main.flush_publishers); a flush that runs out is logged. Scenarios
+    # 1-3 stop the loop nodes at a reset and at the end, scenario 4 at the end.
+    logs = []
+    for name, result in bags.items():
+        logs += sorted(result.bag.parent.glob(f'{name}.logs/graph-*/graph.log'))
+    assert len(logs) == 7
+    for log in logs:
+        text = log.read_text(errors='replace')
+        assert 'paused at step' in text, log
+        assert 'did not acknowledge' not in text, f'{log}:\n{text[-2000:]}'
 
 
 @pytest.mark.graph
