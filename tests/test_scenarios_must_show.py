@@ -61,12 +61,14 @@ def test_every_graph_topic_has_one_message_per_step_in_every_bag(bags):
 @pytest.mark.graph
 def test_every_loop_node_stopped_at_a_pause_had_its_messages_acknowledged_by_the_recorder(bags):
     # A node flushes its publishers at a stop until the recorder has acknowledged every message
-    # (msbs_ros_common.node_main.flush_publishers); a flush that runs out is logged. Scenarios
-    # 1-3 stop the loop nodes at a reset and at the end, scenario 4 at the end.
+    # (msbs_ros_common.node_main.flush_publishers); a flush that runs out is logged. The runner
+    # starts the graph once, and again at each reset, and stops every graph it starts.
+    scenarios = load_scenarios()
     logs = []
     for name, result in bags.items():
         logs += sorted(result.bag.parent.glob(f'{name}.logs/graph-*/graph.log'))
-    assert len(logs) == 7
+    starts = sum(1 + sum(seg.reset for seg in scenarios[name].segments[1:]) for name in bags)
+    assert len(logs) == starts
     for log in logs:
         text = log.read_text(errors='replace')
         assert 'paused at step' in text, log

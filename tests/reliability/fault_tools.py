@@ -7,6 +7,7 @@ and stopped by SIGINT to its group, escalating to SIGKILL. The test side talks t
 through a :class:`Probe`: an rclpy context of its own with one node spun in a background thread.
 """
 
+import dataclasses
 import itertools
 import math
 import os
@@ -54,6 +55,15 @@ def next_domain_id() -> int:
     return next(_DOMAIN_IDS)
 
 
+def _field_names(value):
+    """Field names of an rclpy message or of a rosbags message (a dataclass), else None."""
+    if hasattr(value, 'get_fields_and_field_types'):
+        return list(value.get_fields_and_field_types())
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return [f.name for f in dataclasses.fields(value)]
+    return None
+
+
 def non_finite_fields(msg, prefix=''):
     """
     Return the dotted names of every non-finite float in a ROS message (nested, arrays).
@@ -61,6 +71,7 @@ def non_finite_fields(msg, prefix=''):
     Parameters
     ----------
     msg : ROS message instance
+        An rclpy message, or a message deserialized from a bag by rosbags.
     prefix : str
         Name prefix of nested fields.
 
@@ -70,16 +81,16 @@ def non_finite_fields(msg, prefix=''):
 
     """
     bad = []
-    for name in msg.get_fields_and_field_types():
+    for name in _field_names(msg):
         value = getattr(msg, name)
-        if hasattr(value, 'get_fields_and_field_types'):
+        if _field_names(value) is not None:
             bad += non_finite_fields(value, f'{prefix}{name}.')
         elif isinstance(value, float):
             if not math.isfinite(value):
                 bad.append(prefix + name)
         elif hasattr(value, '__len__') and not isinstance(value, (str, bytes)):
             for index, item in enumerate(value):
-                if hasattr(item, 'get_fields_and_field_types'):
+                if _field_names(item) is not None:
                     bad += non_finite_fields(item, f'{prefix}{name}[{index}].')
                 elif isinstance(item, float) and not math.isfinite(item):
                     bad.append(f'{prefix}{name}[{index}]')

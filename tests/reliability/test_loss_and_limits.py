@@ -57,17 +57,44 @@ def _loop(graph, probe, *, steps, sensor=None, bag=None):
     return truth, status
 
 
+def _bag_messages(path, topic, keep):
+    from msbs_bringup.bag_io import project_typestore
+    store = project_typestore()
+    with Reader(path) as reader:
+        connections = [c for c in reader.connections if c.topic == topic]
+        assert connections, f'{topic} not in the bag'
+        return [keep(store.deserialize_cdr(raw, c.msgtype))
+                for c, _, raw in reader.messages(connections=connections)]
+
+
+def _stop_recorder(graph):
+    recorder = graph.processes['recorder_node']
+    recorder.send_signal(signal.SIGINT)
+    recorder.popen.wait(timeout=120.0)
+    assert recorder.popen.returncode == 0, recorder.log()
+
+
 @pytest.mark.parametrize('probability', [0.01, 0.10])
 def test_geometric_stays_stable_under_sensor_dropouts_and_status_counts_them(
-        graph, probe, probability):
-    sensor = probe.collect(Measurement, 'msbs/sensor/measurement', PUBLISHER_QOS,
-                           keep=lambda m: (m.step, m.z_front_valid))
-    truth, status = _loop(graph, probe, steps=DROPOUT_STEPS,
+        graph, probe, tmp_path, probability):
+    # every step is read from the bag: the nodes publish only once the recorder reads each
+    # topic, and it loses nothing (a live probe may match a publisher after its first steps)
+    bag = tmp_path / 'bag'
+    truth, status = _loop(graph, probe, steps=DROPOUT_STEPS, bag=bag,
                           sensor={'dropout_probability': probability, 'seed': 7})
     wait_until(lambda: status and status[-1][0] >= DROPOUT_STEPS - 1, 120.0, graph,
                f'{DROPOUT_STEPS} steps')
     time.sleep(0.3)
-    dropped = {step for step, valid in dict(sensor).items() if not valid}
+    _stop_recorder(graph)
+    sensor = _bag_messages(bag, '/msbs/sensor/measurement', lambda m: (m.step, m.z_front_valid))
+    status = _bag_messages(bag, '/msbs/controller/status', lambda m: (
+        m.step, m.measurement_valid, m.invalid_measurements, not non_finite_fields(m)))
+    assert [step for step, _ in sensor] == list(range(DROPOUT_STEPS))
+    assert [row[0] for row in status] == list(range(DROPOUT_STEPS))
+    truth = _bag_messages(bag, '/msbs/plant/truth', lambda m: (
+        m.step, m.pitch, m.contact_front or m.contact_rear, not non_finite_fields(m)))
+    assert [row[0] for row in truth] == list(range(DROPOUT_STEPS))
+    dropped = {step for step, valid in sensor if not valid}
     flagged = {step for step, valid, _, _ in status if not valid}
     assert dropped == flagged
     # the sensor's first reading is invalid by its latency; the rest are dropouts
@@ -149,10 +176,7 @@ def _long_run(graph, probe, tmp_path, steps):
                                             for name, p in graph.processes.items()}))
         time.sleep(0.5)
     time.sleep(0.5)
-    recorder = graph.processes['recorder_node']
-    recorder.send_signal(signal.SIGINT)
-    recorder.popen.wait(timeout=120.0)
-    assert recorder.popen.returncode == 0, recorder.log()
+    _stop_recorder(graph)
     for name, process in graph.processes.items():
         assert 'ERROR' not in process.log() and 'Traceback' not in process.log(), name
     with Reader(bag) as reader:
