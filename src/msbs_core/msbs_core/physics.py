@@ -25,8 +25,9 @@ plain Python with ``MSBS_JIT=0``) on floats and the plant's configuration record
 :class:`PlantConfig`, built by :func:`plant_config`): :func:`dipole_field`, :func:`pair_field`,
 :func:`end_kinematics`, :func:`pair_forces`, :func:`stop_force`, :func:`aero_force`,
 :func:`nonlinear_loads`, :func:`nonlinear_deriv`, :func:`plant_input` (saturation and
-rejection of a command) and :func:`nonlinear_integrate` (one RK4 control period in one
-compiled call). :class:`FastModel` and the functions of this module
+rejection of a command), :func:`rk4` (the one fixed-step RK4, on any vector-field kernel) and
+:func:`nonlinear_integrate` (one RK4 control period of :func:`nonlinear_deriv` in one compiled
+call). :class:`FastModel` and the functions of this module
 delegate to them, so each formula has one implementation.
 """
 
@@ -64,7 +65,7 @@ __all__ = [
     'pitch_from_ends',
     'pitch_from_ends_array',
     'plant_input',
-    'rk4_hold',
+    'rk4',
     'state_derivative',
     'state_from_xv',
     'stop_force',
@@ -443,13 +444,83 @@ def plant_input(cfg, u_f, u_b, held_f, held_b):
     return held_f, held_b, False, False, False
 
 
+@kernel(inline=True)
+def _clip(v, lo, hi):
+    """Return v clipped to [lo, hi] (NaN stays NaN)."""
+    if v < lo:
+        return lo
+    if v > hi:
+        return hi
+    return v
+
+
+@kernel(inline=True)
+def rk4(f, cfg, x, u, q, dt, substeps, bounds):
+    """
+    Integrate a 6-state vector field over ``substeps`` fixed RK4 steps of ``dt``, input held.
+
+    The one RK4 of the core: the classical scheme k1..k4, x += dt/6 (k1 + 2 (k2 + k3) + k4),
+    then every component clipped to ``bounds`` (the amplifier's current limit on the
+    currents, +-inf on the other components, which leaves them unchanged).
+
+    Parameters
+    ----------
+    f : kernel
+        The vector field ``f(cfg, x, u_f, u_b, q) -> 6 floats`` (:func:`nonlinear_deriv`, or
+        the linear variant's ``plant.linear_deriv``); compiled, it is passed as a function.
+    cfg : NamedTuple
+        The configuration record ``f`` reads.
+    x : tuple of 6 floats
+        Initial state (in ``f``'s coordinates).
+    u : tuple of 2 floats
+        Applied (saturated) voltages ``(u_f, u_b)`` [V], held (ZOH).
+    q : float
+        Dynamic pressure [Pa], held.
+    dt : float
+        RK4 step [s].
+    substeps : int
+        Number of RK4 steps.
+    bounds : tuple of two 6-tuples of floats
+        ``(lo, hi)``: after every step component j is clipped to ``[lo[j], hi[j]]``.
+
+    Returns
+    -------
+    tuple of 6 floats
+        Final state.
+
+    """
+    x0, x1, x2, x3, x4, x5 = x
+    u_f, u_b = u
+    lo, hi = bounds
+    hdt = 0.5 * dt
+    sdt = dt / 6.0
+    for _ in range(substeps):
+        a0, a1, a2, a3, a4, a5 = f(cfg, (x0, x1, x2, x3, x4, x5), u_f, u_b, q)
+        b0, b1, b2, b3, b4, b5 = f(
+            cfg, (x0 + hdt * a0, x1 + hdt * a1, x2 + hdt * a2, x3 + hdt * a3, x4 + hdt * a4,
+                  x5 + hdt * a5), u_f, u_b, q)
+        c0, c1, c2, c3, c4, c5 = f(
+            cfg, (x0 + hdt * b0, x1 + hdt * b1, x2 + hdt * b2, x3 + hdt * b3, x4 + hdt * b4,
+                  x5 + hdt * b5), u_f, u_b, q)
+        d0, d1, d2, d3, d4, d5 = f(
+            cfg, (x0 + dt * c0, x1 + dt * c1, x2 + dt * c2, x3 + dt * c3, x4 + dt * c4,
+                  x5 + dt * c5), u_f, u_b, q)
+        x0 = _clip(x0 + sdt * (a0 + 2.0 * (b0 + c0) + d0), lo[0], hi[0])
+        x1 = _clip(x1 + sdt * (a1 + 2.0 * (b1 + c1) + d1), lo[1], hi[1])
+        x2 = _clip(x2 + sdt * (a2 + 2.0 * (b2 + c2) + d2), lo[2], hi[2])
+        x3 = _clip(x3 + sdt * (a3 + 2.0 * (b3 + c3) + d3), lo[3], hi[3])
+        x4 = _clip(x4 + sdt * (a4 + 2.0 * (b4 + c4) + d4), lo[4], hi[4])
+        x5 = _clip(x5 + sdt * (a5 + 2.0 * (b5 + c5) + d5), lo[5], hi[5])
+    return x0, x1, x2, x3, x4, x5
+
+
 @kernel
 def nonlinear_integrate(cfg, x, u_f, u_b, q, dt, substeps):
     """
-    Integrate :func:`nonlinear_deriv` over ``substeps`` fixed RK4 steps of ``dt``, input held.
+    Integrate :func:`nonlinear_deriv` over ``substeps`` RK4 steps of ``dt``, input held.
 
-    After every step the currents (x4, x5) are clipped to +-i_max (the amplifier's current
-    limit), exactly as :func:`rk4_hold` with ``currents=(4, 5)``.
+    One call of :func:`rk4`; after every step the currents (x4, x5) are clipped to +-i_max
+    (the amplifier's current limit).
 
     Parameters
     ----------
@@ -472,37 +543,10 @@ def nonlinear_integrate(cfg, x, u_f, u_b, q, dt, substeps):
         Final state.
 
     """
-    x0, x1, x2, x3, x4, x5 = x
     hi = cfg.i_max
-    lo = -hi
-    hdt = 0.5 * dt
-    sdt = dt / 6.0
-    for _ in range(substeps):
-        a0, a1, a2, a3, a4, a5 = nonlinear_deriv(cfg, (x0, x1, x2, x3, x4, x5), u_f, u_b, q)
-        b0, b1, b2, b3, b4, b5 = nonlinear_deriv(
-            cfg, (x0 + hdt * a0, x1 + hdt * a1, x2 + hdt * a2, x3 + hdt * a3, x4 + hdt * a4,
-                  x5 + hdt * a5), u_f, u_b, q)
-        c0, c1, c2, c3, c4, c5 = nonlinear_deriv(
-            cfg, (x0 + hdt * b0, x1 + hdt * b1, x2 + hdt * b2, x3 + hdt * b3, x4 + hdt * b4,
-                  x5 + hdt * b5), u_f, u_b, q)
-        d0, d1, d2, d3, d4, d5 = nonlinear_deriv(
-            cfg, (x0 + dt * c0, x1 + dt * c1, x2 + dt * c2, x3 + dt * c3, x4 + dt * c4,
-                  x5 + dt * c5), u_f, u_b, q)
-        x0 += sdt * (a0 + 2.0 * (b0 + c0) + d0)
-        x1 += sdt * (a1 + 2.0 * (b1 + c1) + d1)
-        x2 += sdt * (a2 + 2.0 * (b2 + c2) + d2)
-        x3 += sdt * (a3 + 2.0 * (b3 + c3) + d3)
-        x4 += sdt * (a4 + 2.0 * (b4 + c4) + d4)
-        x5 += sdt * (a5 + 2.0 * (b5 + c5) + d5)
-        if x4 < lo:
-            x4 = lo
-        elif x4 > hi:
-            x4 = hi
-        if x5 < lo:
-            x5 = lo
-        elif x5 > hi:
-            x5 = hi
-    return x0, x1, x2, x3, x4, x5
+    inf = math.inf
+    bounds = ((-inf, -inf, -inf, -inf, -hi, -hi), (inf, inf, inf, inf, hi, hi))
+    return rk4(nonlinear_deriv, cfg, x, (u_f, u_b), q, dt, substeps, bounds)
 
 
 def dipole_field_dz(dx: float, dz: float) -> float:
@@ -681,64 +725,6 @@ class FastModel:
         """
         return nonlinear_integrate(self.config, tuple(float(v) for v in x), float(u_f),
                                    float(u_b), float(q), duration / substeps, int(substeps))
-
-
-def rk4_hold(f, x, u_f, u_b, q, dt, substeps, *, currents, current_bounds):
-    """
-    Integrate a 6-state vector field with fixed-step RK4, inputs held (zero-order hold).
-
-    Plain Python on any vector field: the linear plant variant's integrator, and the reference
-    that :func:`nonlinear_integrate` (the same scheme, compiled) is tested against.
-
-    Parameters
-    ----------
-    f : callable
-        ``f(x0, ..., x5, u_f, u_b, q) -> 6 floats``, the vector field.
-    x : sequence of 6 floats
-        Initial state.
-    u_f, u_b : float
-        Applied voltages [V].
-    q : float
-        Dynamic pressure [Pa].
-    dt : float
-        RK4 step [s].
-    substeps : int
-        Number of RK4 steps taken.
-    currents : tuple of 2 int
-        Indices of the front and rear coil-pair currents in ``x``.
-    current_bounds : tuple of 4 floats
-        (lo_f, hi_f, lo_b, hi_b): the currents are clipped to these after every step (the
-        amplifier's current limit, in the coordinates of ``x``: absolute or deviations).
-
-    Returns
-    -------
-    list of 6 floats
-
-    """
-    x0, x1, x2, x3, x4, x5 = (float(v) for v in x)
-    lo_f, hi_f, lo_b, hi_b = current_bounds
-    i_front, i_rear = currents
-    hdt = 0.5 * dt
-    sdt = dt / 6.0
-    for _ in range(substeps):
-        k1 = f(x0, x1, x2, x3, x4, x5, u_f, u_b, q)
-        k2 = f(x0 + hdt * k1[0], x1 + hdt * k1[1], x2 + hdt * k1[2], x3 + hdt * k1[3],
-               x4 + hdt * k1[4], x5 + hdt * k1[5], u_f, u_b, q)
-        k3 = f(x0 + hdt * k2[0], x1 + hdt * k2[1], x2 + hdt * k2[2], x3 + hdt * k2[3],
-               x4 + hdt * k2[4], x5 + hdt * k2[5], u_f, u_b, q)
-        k4 = f(x0 + dt * k3[0], x1 + dt * k3[1], x2 + dt * k3[2], x3 + dt * k3[3],
-               x4 + dt * k3[4], x5 + dt * k3[5], u_f, u_b, q)
-        x0 += sdt * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-        x1 += sdt * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-        x2 += sdt * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
-        x3 += sdt * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
-        x4 += sdt * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
-        x5 += sdt * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
-        state = [x0, x1, x2, x3, x4, x5]
-        state[i_front] = min(max(state[i_front], lo_f), hi_f)
-        state[i_rear] = min(max(state[i_rear], lo_b), hi_b)
-        x0, x1, x2, x3, x4, x5 = state
-    return [x0, x1, x2, x3, x4, x5]
 
 
 @lru_cache(maxsize=32)

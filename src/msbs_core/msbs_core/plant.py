@@ -12,7 +12,10 @@ are part of both variants:
 * ``'linear'`` integrates the analytic LTI model of Eq. 20-22 about the nominal equilibrium
   (the paper's Section 4.1) in X_v coordinates, plus the stop forces and the change of the
   aerodynamic loads mapped to the end accelerations; pitch is reported with the small-angle
-  kinematics of Eq. 14 that this model assumes.
+  kinematics of Eq. 14 that this model assumes. Its vector field is the kernel
+  :func:`linear_deriv` on a :class:`LinearConfig`, one step one call of :func:`linear_integrate`.
+
+Both variants integrate with the one RK4 of the core, :func:`~msbs_core.physics.rk4`.
 """
 
 import math
@@ -23,11 +26,12 @@ import numpy as np
 from .equilibrium import NoEquilibriumError, solve_equilibrium
 from .linearization import analytic_linear_model, LinearModel
 from .params import MsbsParams
-from .jit import python_source
+from .jit import kernel, python_source
 from .physics import (aero_force, fast_model, PlantConfig, nonlinear_integrate, nonlinear_loads,
-                      plant_input, rk4_hold, stop_force)
+                      plant_input, rk4, stop_force)
 
-__all__ = ['Plant', 'PlantDivergedError', 'PlantSample', 'VARIANTS']
+__all__ = ['LinearConfig', 'Plant', 'PlantDivergedError', 'PlantSample', 'VARIANTS',
+           'linear_deriv', 'linear_integrate']
 
 VARIANTS = ('nonlinear', 'linear')
 
@@ -120,15 +124,107 @@ def _kinematic_rows(a22, a55):
     return rows
 
 
-# The linear variant's vector field is plain Python, where a call of a compiled kernel costs more
-# than its formula: it runs the physics kernels interpreted, on the same PlantConfig record
-# (same source as the compiled nonlinear path).
+# The linear variant's deviation state and its pitch / loads outside the step run the physics
+# kernels interpreted, on the same PlantConfig record (same source as the compiled path).
 _aero_force_py = python_source(aero_force)
 _stop_force_py = python_source(stop_force)
 
 
+class LinearConfig(NamedTuple):
+    """
+    Configuration of the linear variant as its kernels read it (SI units).
+
+    The LTI model of Eq. 20-22 about the nominal equilibrium in X_v coordinates
+    ``(z_e1, dz_e1/dt, I_vf, z_e5, dz_e5/dt, I_vb)``, plus what maps the stop forces and the
+    change of the aerodynamic loads onto the end accelerations. Built by :class:`_LinearFast`.
+    """
+
+    #: the nonlinear plant's configuration (stops, aerodynamics, i_max)
+    plant: PlantConfig
+    #: rows 1 and 4 of A (the end accelerations) [1/s^2, 1/s, m/(s^2 A)]
+    a1: tuple
+    a4: tuple
+    #: A[2, 2], A[5, 5]: -R/L of each pair [1/s]
+    a22: float
+    a55: float
+    #: B[2, 0], B[5, 1]: 1/L of each pair [A/(V s)]
+    b_f: float
+    b_b: float
+    #: the operating point X_v,op
+    x_op: tuple
+    #: the operating voltages [V]
+    u_f0: float
+    u_b0: float
+    #: 1/m [1/kg]
+    inv_mass: float
+    #: (L_per/2)^2 / J [1/kg]
+    lever: float
+    #: (L_per/2) / J [1/(kg m)]
+    h_j: float
+    #: L_per, the magnet length [m]
+    length: float
+    #: dynamic pressure [Pa] and pitch [rad] of the operating point
+    q_op: float
+    th_op: float
+    #: aerodynamic lift [N] and moment [N m] at the operating point
+    lift_op: float
+    moment_op: float
+
+
+@kernel
+def linear_deriv(cfg, d, u_f, u_b, q):
+    """Return d(deviation)/dt: Eq. 22 plus stop forces and aerodynamic load changes."""
+    d0, d1, d2, d3, d4, d5 = d
+    a1, a4 = cfg.a1, cfg.a4
+    out1 = a1[0] * d0 + a1[1] * d1 + a1[2] * d2 + a1[3] * d3 + a1[4] * d4 + a1[5] * d5
+    out4 = a4[0] * d0 + a4[1] * d1 + a4[2] * d2 + a4[3] * d3 + a4[4] * d4 + a4[5] * d5
+    out2 = cfg.a22 * d2 + cfg.b_f * (u_f - cfg.u_f0)
+    out5 = cfg.a55 * d5 + cfg.b_b * (u_b - cfg.u_b0)
+    x_op = cfg.x_op
+    ze1 = x_op[0] + d0
+    ze5 = x_op[3] + d3
+    pc = cfg.plant
+    p, lq = cfg.inv_mass, cfg.lever
+    if ze1 < pc.z_min or ze1 > pc.z_max or ze5 < pc.z_min or ze5 > pc.z_max:
+        c_f = stop_force(pc, ze1, x_op[1] + d1)[0]
+        c_b = stop_force(pc, ze5, x_op[4] + d4)[0]
+        out1 += (p + lq) * c_f + (p - lq) * c_b
+        out4 += (p - lq) * c_f + (p + lq) * c_b
+    if q != 0.0 or cfg.q_op != 0.0:
+        lift, moment = aero_force(pc, cfg.th_op + (d0 - d3) / cfg.length, q)
+        d_lift = lift - cfg.lift_op
+        d_moment = moment - cfg.moment_op
+        out1 += p * d_lift + cfg.h_j * d_moment
+        out4 += p * d_lift - cfg.h_j * d_moment
+    i_max = pc.i_max
+    i_f = x_op[2] + d2
+    i_b = x_op[5] + d5
+    if (i_f >= i_max and out2 > 0.0) or (i_f <= -i_max and out2 < 0.0):
+        out2 = 0.0
+    if (i_b >= i_max and out5 > 0.0) or (i_b <= -i_max and out5 < 0.0):
+        out5 = 0.0
+    return d1, out1, out2, d4, out4, out5
+
+
+@kernel
+def linear_integrate(cfg, d, u_f, u_b, q, dt, substeps):
+    """
+    Integrate :func:`linear_deriv` over ``substeps`` RK4 steps of ``dt``, input held.
+
+    One call of :func:`~msbs_core.physics.rk4`; after every step the current deviations
+    (d2, d5) are clipped so that the currents stay within +-i_max.
+    """
+    i_max = cfg.plant.i_max
+    i_f0 = cfg.x_op[2]
+    i_b0 = cfg.x_op[5]
+    inf = math.inf
+    bounds = ((-inf, -inf, -i_max - i_f0, -inf, -inf, -i_max - i_b0),
+              (inf, inf, i_max - i_f0, inf, inf, i_max - i_b0))
+    return rk4(linear_deriv, cfg, d, (u_f, u_b), q, dt, substeps, bounds)
+
+
 class _LinearFast:
-    """Float-only vector field of the linear variant (deviations in X_v coordinates)."""
+    """The linear variant's :class:`LinearConfig` and its deviation kinematics."""
 
     def __init__(self, params: MsbsParams, lin: LinearModel):
         """Copy the LTI model into floats."""
@@ -137,23 +233,21 @@ class _LinearFast:
         self._p = fm.config
         if np.any(lin.A[[0, 2, 3, 5]] != _kinematic_rows(lin.A[2, 2], lin.A[5, 5])):
             raise ValueError('linear variant expects the structure of Eq. 22 in A')
-        self.a1 = [float(v) for v in lin.A[1]]
-        self.a4 = [float(v) for v in lin.A[4]]
-        self.a22 = float(lin.A[2, 2])
-        self.a55 = float(lin.A[5, 5])
-        self.b_f = float(lin.B[2, 0])
-        self.b_b = float(lin.B[5, 1])
         self.x_op = [float(v) for v in lin.x_op]
-        self.u_f0 = float(lin.u_op[0])
-        self.u_b0 = float(lin.u_op[1])
         m = params.model
-        self.p = 1.0 / m.mass
-        self.q = (0.5 * m.magnet_length) ** 2 / m.pitch_inertia
-        self.h_j = 0.5 * m.magnet_length / m.pitch_inertia
         self.length = m.magnet_length
-        self.q_op = lin.equilibrium.dynamic_pressure
         self.th_op = lin.equilibrium.pitch
-        self.lift_op, self.moment_op = self.aero(self.th_op, self.q_op)
+        q_op = lin.equilibrium.dynamic_pressure
+        lift_op, moment_op = self.aero(self.th_op, q_op)
+        self.config = LinearConfig(
+            plant=fm.config, a1=tuple(float(v) for v in lin.A[1]),
+            a4=tuple(float(v) for v in lin.A[4]), a22=float(lin.A[2, 2]),
+            a55=float(lin.A[5, 5]), b_f=float(lin.B[2, 0]), b_b=float(lin.B[5, 1]),
+            x_op=tuple(self.x_op), u_f0=float(lin.u_op[0]), u_b0=float(lin.u_op[1]),
+            inv_mass=1.0 / m.mass, lever=(0.5 * m.magnet_length) ** 2 / m.pitch_inertia,
+            h_j=0.5 * m.magnet_length / m.pitch_inertia, length=float(m.magnet_length),
+            q_op=float(q_op), th_op=float(self.th_op), lift_op=float(lift_op),
+            moment_op=float(moment_op))
 
     def aero(self, th, q):
         """Return (lift [N], moment [N m]) at pitch th [rad], dynamic pressure q [Pa]."""
@@ -168,44 +262,14 @@ class _LinearFast:
         return self.th_op + (d[0] - d[3]) / self.length
 
     def deriv(self, d0, d1, d2, d3, d4, d5, u_f, u_b, q):
-        """Return d(deviation)/dt: Eq. 22 plus stop forces and aerodynamic load changes."""
-        a1, a4 = self.a1, self.a4
-        out1 = a1[0] * d0 + a1[1] * d1 + a1[2] * d2 + a1[3] * d3 + a1[4] * d4 + a1[5] * d5
-        out4 = a4[0] * d0 + a4[1] * d1 + a4[2] * d2 + a4[3] * d3 + a4[4] * d4 + a4[5] * d5
-        out2 = self.a22 * d2 + self.b_f * (u_f - self.u_f0)
-        out5 = self.a55 * d5 + self.b_b * (u_b - self.u_b0)
-        x_op = self.x_op
-        ze1 = x_op[0] + d0
-        ze5 = x_op[3] + d3
-        cfg = self._p
-        if ze1 < cfg.z_min or ze1 > cfg.z_max or ze5 < cfg.z_min or ze5 > cfg.z_max:
-            c_f = _stop_force_py(self._p, ze1, x_op[1] + d1)[0]
-            c_b = _stop_force_py(self._p, ze5, x_op[4] + d4)[0]
-            out1 += (self.p + self.q) * c_f + (self.p - self.q) * c_b
-            out4 += (self.p - self.q) * c_f + (self.p + self.q) * c_b
-        if q != 0.0 or self.q_op != 0.0:
-            lift, moment = self.aero(self.th_op + (d0 - d3) / self.length, q)
-            d_lift = lift - self.lift_op
-            d_moment = moment - self.moment_op
-            out1 += self.p * d_lift + self.h_j * d_moment
-            out4 += self.p * d_lift - self.h_j * d_moment
-        i_max = cfg.i_max
-        i_f = x_op[2] + d2
-        i_b = x_op[5] + d5
-        if (i_f >= i_max and out2 > 0.0) or (i_f <= -i_max and out2 < 0.0):
-            out2 = 0.0
-        if (i_b >= i_max and out5 > 0.0) or (i_b <= -i_max and out5 < 0.0):
-            out5 = 0.0
-        return d1, out1, out2, d4, out4, out5
+        """Return d(deviation)/dt (:func:`linear_deriv`)."""
+        return linear_deriv(self.config, (float(d0), float(d1), float(d2), float(d3),
+                                          float(d4), float(d5)), u_f, u_b, q)
 
     def integrate(self, d, u_f, u_b, q, duration, substeps):
-        """Integrate the deviation with fixed-step RK4, input held; return a 6-list."""
-        i_max = self._p.i_max
-        i_f0 = self.x_op[2]
-        i_b0 = self.x_op[5]
-        return rk4_hold(self.deriv, d, u_f, u_b, q, duration / substeps, substeps,
-                        currents=(2, 5),
-                        current_bounds=(-i_max - i_f0, i_max - i_f0, -i_max - i_b0, i_max - i_b0))
+        """Integrate the deviation with fixed-step RK4, input held (:func:`linear_integrate`)."""
+        return linear_integrate(self.config, tuple(float(v) for v in d), float(u_f),
+                                float(u_b), float(q), duration / substeps, int(substeps))
 
 
 class Plant:

@@ -3,6 +3,7 @@
 import json
 import math
 import os
+from pathlib import Path
 import subprocess
 import sys
 
@@ -12,9 +13,12 @@ from msbs_core.physics import (
     aero_force, aero_loads, dipole_field, end_kinematics, end_positions, fast_model, loads,
     MIN_DISTANCE, nonlinear_deriv, nonlinear_integrate, nonlinear_loads, pair_field,
     pair_forces, pair_g, pair_g_dz, pitch_from_ends, pitch_from_ends_array, plant_input,
-    rk4_hold, state_derivative, state_from_xv, stop_force, xv_from_state)
+    rk4, state_derivative, state_from_xv, stop_force, xv_from_state)
 import numpy as np
 import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from reference_rk4 import rk4_reference  # noqa: E402
 
 PARAMS = load_params()
 FM = fast_model(PARAMS)
@@ -279,22 +283,53 @@ def integrate_cases():
 
 
 @pytest.mark.parametrize('substeps', [1, 4])
-def test_compiled_integrate_equals_python_source_and_rk4_hold(substeps):
+def test_compiled_integrate_equals_python_source_and_the_reference_rk4(substeps):
     p = FM.config
     dt = PARAMS.timing.control_period / substeps
     py_integrate = jit.python_source(nonlinear_integrate)
-    bounds = (-FM.config.i_max, FM.config.i_max, -FM.config.i_max, FM.config.i_max)
+    i_max = FM.config.i_max
     clamped = 0
     for x, u_f, u_b, q in integrate_cases():
         out = nonlinear_integrate(p, tuple(x), u_f, u_b, q, dt, substeps)
         assert bits(out) == bits(py_integrate(p, x, u_f, u_b, q, dt, substeps))
-        ref = rk4_hold(FM.deriv, x, u_f, u_b, q, dt, substeps, currents=(4, 5),
-                       current_bounds=bounds)
+        ref = rk4_reference(lambda s, u_f=u_f, u_b=u_b, q=q: FM.deriv(*s, u_f, u_b, q), x, dt,
+                            substeps, clip={4: (-i_max, i_max), 5: (-i_max, i_max)})
         assert bits(out) == bits(tuple(ref))
         assert bits(FM.integrate(x, u_f, u_b, q, dt * substeps, substeps)) == bits(out)
         assert abs(out[4]) <= FM.config.i_max and abs(out[5]) <= FM.config.i_max
         clamped += abs(out[4]) == FM.config.i_max or abs(out[5]) == FM.config.i_max
     assert clamped >= 2
+
+
+def _oscillator(cfg, x, u_f, u_b, q):
+    """x0'' = -cfg[0]^2 x0 (x1 = x0'), x2' = u_f, x3' = u_b, x4' = q, x5' = 0."""
+    return x[1], -cfg[0] * cfg[0] * x[0], u_f, u_b, q, 0.0
+
+
+_oscillator_kernel = jit.numba.njit(_oscillator) if jit.ENABLED else _oscillator
+_NO_BOUNDS = ((-math.inf,) * 6, (math.inf,) * 6)
+
+
+def test_rk4_is_fourth_order_on_a_harmonic_oscillator():
+    omega = 40.0
+    errors = []
+    for substeps in (50, 100):
+        dt = 0.1 / substeps
+        x = rk4(_oscillator_kernel, (omega,), (1.0, 0.0, 0.0, 0.0, 0.0, 0.0), (2.0, -3.0), 5.0,
+                dt, substeps, _NO_BOUNDS)
+        errors.append(abs(x[0] - math.cos(omega * 0.1)))
+        # the held inputs integrate exactly (a constant rate)
+        assert x[2:5] == pytest.approx((0.2, -0.3, 0.5), rel=1e-12)
+    assert 14.0 < errors[0] / errors[1] < 18.0      # 2^4 for half the step
+
+
+def test_rk4_clips_each_component_to_its_bounds_after_every_step():
+    bounds = ((-math.inf, -math.inf, -math.inf, -0.05, -math.inf, -math.inf),
+              (math.inf, math.inf, 0.01, math.inf, math.inf, math.inf))
+    # x2 rises at 1/s and stops at 0.01; x3 falls at 1/s and stops at -0.05; x4 is free
+    x = rk4(_oscillator_kernel, (0.0,), (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), (1.0, -1.0), 1.0,
+            0.001, 100, bounds)
+    assert x[2] == 0.01 and x[3] == -0.05 and x[4] == pytest.approx(0.1, rel=1e-12)
 
 
 _INTERPRETED = """

@@ -1,16 +1,25 @@
 """Tests of the stepped plant (msbs_core.plant): accuracy, stops, input handling."""
 
+import json
 import math
+import os
+from pathlib import Path
+import subprocess
+import sys
 
+import msbs_core
 from msbs_core.linearization import analytic_linear_model
 from msbs_core.params import load_params, override_params
 from msbs_core.physics import (
-    end_positions, end_velocities, fast_model, loads, rk4_hold, state_derivative, xv_from_state)
+    end_positions, end_velocities, fast_model, loads, state_derivative, xv_from_state)
 from msbs_core.plant import Plant
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm, solve_continuous_are
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from reference_rk4 import rk4_reference  # noqa: E402
 
 PARAMS = load_params()
 DT = PARAMS.timing.control_period
@@ -276,7 +285,8 @@ def test_unknown_variant_is_rejected():
 
 
 def test_nonlinear_step_is_one_rk4_period_and_the_sample_forces_follow_eq_6():
-    # the compiled step equals the generic RK4 (rk4_hold) on the vector field, bit for bit,
+    # the compiled step equals the classical RK4 written out in the test on the vector field,
+    # bit for bit,
     # through saturation, rejection, contact and the current clamp
     fm = fast_model(PARAMS)
     plant = Plant(PARAMS)
@@ -293,8 +303,8 @@ def test_nonlinear_step_is_one_rk4_period_and_the_sample_forces_follow_eq_6():
             cmd = [math.nan, 0.0]
         if all(math.isfinite(v) for v in cmd):
             u = tuple(min(max(v, -fm.config.v_max), fm.config.v_max) for v in cmd)
-        x = rk4_hold(fm.deriv, x, u[0], u[1], 0.0, DT / plant.substeps, plant.substeps,
-                     currents=(4, 5), current_bounds=bounds)
+        x = rk4_reference(lambda s, u=u: fm.deriv(*s, u[0], u[1], 0.0), x, DT / plant.substeps,
+                          plant.substeps, clip={4: bounds[:2], 5: bounds[2:]})
         s = plant.step(cmd)
         assert s.state.tolist() == x and s.step == k + 1
         # the sample's forces against the closed form of Eq. 6 written out in this test
@@ -344,3 +354,44 @@ def test_the_pid_limit_cycle_drives_the_plant_into_voltage_saturation():
     # the controller clips to +-v_max itself: every command at the limit is a saturated step
     assert at_limit.mean() > 0.3
     np.testing.assert_array_equal(flags, at_limit)
+
+
+_LINEAR_RUN = """
+import json, math, sys
+import numpy as np
+from msbs_core import jit
+from msbs_core.params import load_params, override_params
+from msbs_core.plant import Plant
+params = override_params(load_params(), {'aero.step_time': 0.05,
+                                         'aero.dynamic_pressure_after': 2000.0})
+plant = Plant(params, variant='linear', z_cm0=0.001, pitch0=0.002)
+rng = np.random.default_rng(7)
+out = []
+for k in range(400):
+    cmd = rng.uniform(-1.5, 1.5, 2) * 20.0
+    if k >= 200:
+        cmd = [40.0, -40.0] if k < 300 else [-40.0, 40.0]
+    s = plant.step(cmd)
+    out.append([float(v).hex() for v in s.state]
+               + [s.contact_front, s.contact_rear, s.current_limited_front,
+                  s.current_limited_rear])
+json.dump(dict(compiled=jit.ENABLED, run=out), sys.stdout)
+"""
+
+
+def _linear_run(jit_flag):
+    package_root = os.path.dirname(os.path.dirname(msbs_core.__file__))
+    env = dict(os.environ, MSBS_JIT=jit_flag,
+               PYTHONPATH=os.pathsep.join([package_root] + sys.path))
+    run = subprocess.run([sys.executable, '-c', _LINEAR_RUN], capture_output=True, text=True,
+                         env=env, timeout=300, check=True)
+    return json.loads(run.stdout)
+
+
+def test_linear_variant_compiled_equals_an_interpreted_run_bit_for_bit():
+    # through the stops, the current clamp and the step in dynamic pressure
+    compiled, interpreted = _linear_run('1'), _linear_run('0')
+    assert not interpreted['compiled']
+    assert compiled['run'] == interpreted['run']
+    flags = np.array([r[6:] for r in compiled['run']])
+    assert flags[:, :2].any() and flags[:, 2:].any()
