@@ -128,6 +128,25 @@ def test_geometric_pitch_recovers_the_pitch_of_ends_placed_by_eq_13():
             0.5 * exact ** 3, rel=0.1)
 
 
+def test_geometric_step_reports_the_features_and_errors_of_eq_30_to_33():
+    # the features and Eq. 37 errors of one step, against z_c = mean and the arcsin pitch
+    # written out here; the array form of geometric_features gives the same values
+    length = 0.4
+    geo = GeometricController(default_gains().geometric, magnet_length=length, dt=DT,
+                              deviation_min=[-5.0, -5.0], deviation_max=[5.0, 5.0])
+    z, reference = [0.003, -0.001], [0.0005, 0.0025]
+    out = geo.update(z, reference)
+    theta = math.asin((z[0] - z[1]) / length)
+    theta_ref = math.asin((reference[0] - reference[1]) / length)
+    assert out.features.tolist() == pytest.approx([0.001, theta], rel=1e-15)
+    assert out.error.tolist() == pytest.approx([0.001 - 0.0015, theta - theta_ref],
+                                               rel=1e-13, abs=1e-18)
+    both = geometric_features(np.array([z[0], reference[0]]), np.array([z[1], reference[1]]),
+                              length)
+    assert both[:, 0].tolist() == out.features.tolist()
+    assert (both[:, 0] - both[:, 1]).tolist() == out.error.tolist()
+
+
 def test_geometric_allocation_is_differential():
     alloc = GeometricController.allocate([1.0, 0.25])
     assert np.allclose(alloc, [1.25, 0.75])

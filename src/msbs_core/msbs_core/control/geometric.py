@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..jit import kernel
+from ..jit import kernel, python_source
 from ..physics import pitch_from_ends, pitch_from_ends_array
 from .gains import GeometricGains
 from .pid import Pid, PidArrays, pid_step
@@ -25,7 +25,9 @@ __all__ = [
     'GeometricController',
     'GeometricArrays',
     'GeometricOutput',
+    'centre_height',
     'feature_matrix',
+    'features_from_ends',
     'geometric_features',
     'geometric_step',
 ]
@@ -56,12 +58,33 @@ def geometric_features(z_front, z_rear, magnet_length: float) -> np.ndarray:
     """
     z_front = np.asarray(z_front, dtype=float)
     z_rear = np.asarray(z_rear, dtype=float)
-    z_c = 0.5 * (z_front + z_rear)                                     # Eq. 30/32
-    if z_front.ndim == 0 and z_rear.ndim == 0:                         # Eq. 33 (exact)
-        theta = pitch_from_ends(float(z_front), float(z_rear), float(magnet_length))
-    else:
-        theta = pitch_from_ends_array(z_front, z_rear, magnet_length)
-    return np.array([z_c, theta])
+    if z_front.ndim == 0 and z_rear.ndim == 0:
+        return np.array(features_from_ends(float(z_front), float(z_rear),
+                                           float(magnet_length)))
+    return np.array([_centre_height_array(z_front, z_rear),                # Eq. 30/32
+                     pitch_from_ends_array(z_front, z_rear, magnet_length)])  # Eq. 33 (exact)
+
+
+@kernel(inline=True)
+def centre_height(z_front, z_rear):
+    """Return the feature z_c = (z_e1 + z_e5) / 2 [m] of the end heights [m] (Eq. 30/32)."""
+    return 0.5 * (z_front + z_rear)
+
+
+# the same source on numpy arrays (interpreted: numpy evaluates it elementwise)
+_centre_height_array = python_source(centre_height)
+
+
+@kernel(inline=True)
+def features_from_ends(z_front, z_rear, length):
+    """
+    Return the features ``(z_c [m], theta [rad])`` of two end heights [m] (Eq. 32/33).
+
+    The same transform gives the references' features from the target end heights
+    (Eq. 30/31); ``length`` is L_per [m]. theta by
+    :func:`~msbs_core.physics.pitch_from_ends` (the exact inverse of Eq. 13).
+    """
+    return centre_height(z_front, z_rear), pitch_from_ends(z_front, z_rear, length)
 
 
 @kernel(inline=True)
@@ -75,10 +98,10 @@ def geometric_step(geo, dt, z, reference, demand, feature_demand, error, feature
     """
     length = geo.length
     alloc_limits = geo.alloc_limits
-    features[0] = 0.5 * (z[0] + z[1])                                 # Eq. 32
-    features[1] = pitch_from_ends(z[0], z[1], length)                # Eq. 33 (exact)
-    error[0] = features[0] - 0.5 * (reference[0] + reference[1])     # Eq. 30, 37
-    error[1] = features[1] - pitch_from_ends(reference[0], reference[1], length)  # Eq. 31
+    features[0], features[1] = features_from_ends(z[0], z[1], length)        # Eq. 32/33
+    ref_z_c, ref_theta = features_from_ends(reference[0], reference[1], length)  # Eq. 30/31
+    error[0] = features[0] - ref_z_c                                  # Eq. 37
+    error[1] = features[1] - ref_theta
     control_error = -error
     unclipped = np.empty(2)
     saturated = np.empty(2, dtype=np.bool_)
