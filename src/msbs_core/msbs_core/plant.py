@@ -261,11 +261,6 @@ class _LinearFast:
         """Return the pitch of a deviation state with Eq. 14 (small angle) [rad]."""
         return self.th_op + (d[0] - d[3]) / self.length
 
-    def deriv(self, d0, d1, d2, d3, d4, d5, u_f, u_b, q):
-        """Return d(deviation)/dt (:func:`linear_deriv`)."""
-        return linear_deriv(self.config, (float(d0), float(d1), float(d2), float(d3),
-                                          float(d4), float(d5)), u_f, u_b, q)
-
     def integrate(self, d, u_f, u_b, q, duration, substeps):
         """Integrate the deviation with fixed-step RK4, input held (:func:`linear_integrate`)."""
         return linear_integrate(self.config, tuple(float(v) for v in d), float(u_f),
