@@ -1,8 +1,9 @@
 """
 What the scenarios must show, from bags recorded by the real graph.
 
-Scenarios 1-4 and 8 of ``scenarios/scenarios.yaml`` run through the installed plant, sensor, controller
-and recorder executables in lockstep (as ``make demo`` runs them); every assertion reads the bag.
+Scenarios 1-4 and 8 of ``scenarios/scenarios.yaml`` run through the installed plant, sensor,
+controller and recorder executables in lockstep (as ``make demo`` runs them); every assertion
+reads the bag.
 """
 
 from concurrent.futures import ThreadPoolExecutor

@@ -21,7 +21,7 @@ import time
 
 from msbs_ros_common.environment import PUBLISHER_DEPTH
 from msbs_core.params import default_params_path
-from msbs_interfaces.msg import ControllerStatus, Measurement, PlantTruth, VoltageCommand
+from msbs_interfaces.msg import ControllerStatus, PlantTruth, VoltageCommand
 from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
 import pytest
 from rosbags.rosbag2 import Reader
