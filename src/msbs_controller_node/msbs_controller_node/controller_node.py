@@ -31,6 +31,7 @@ from msbs_core.node_parameters import (
 from msbs_core.params import default_params_path, load_params
 from msbs_interfaces.msg import (
     ControllerStatus, ControllerStatusBatch, Measurement, VoltageCommand)
+from msbs_ros_common.batch import BatchPublisher
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, rejection
 from msbs_ros_common.priority import declare_realtime_priority
@@ -70,22 +71,17 @@ class ControllerNode(Node):
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.command_pub = self.create_publisher(VoltageCommand, 'msbs/controller/command',
                                                  PUBLISHER_QOS)
-        self._batch_steps = int(self._value('batch_steps'))
-        if self._batch_steps == 1:
-            self.status_pub = self.create_publisher(ControllerStatus, 'msbs/controller/status',
-                                                    PUBLISHER_QOS)
-        else:
-            self.status_pub = self.create_publisher(
-                ControllerStatusBatch, 'msbs/controller/status_batch', PUBLISHER_QOS)
+        self._batch = BatchPublisher(
+            self, sample_type=ControllerStatus, batch_type=ControllerStatusBatch,
+            topic='msbs/controller/status', batch_topic='msbs/controller/status_batch',
+            batch_steps=int(self._value('batch_steps')))
+        self.status_pub = self._batch.publisher
+        if self._batch.steps > 1:
             # a batch not yet full goes out once no measurement came for BATCH_IDLE (a pause)
             self.create_timer(BATCH_IDLE, self._flush_idle_batch)
-        self._slots = [ControllerStatus() for _ in range(self._batch_steps)]
-        self._used = 0
-        self._last_fill = 0.0
-        self._batch = ControllerStatusBatch(samples=self._slots)
         self._reader = ReaderGate(self, (self.command_pub, self.status_pub))
         self._command_msg = VoltageCommand()
-        self._status_labels = [None] * self._batch_steps
+        self._status_labels = [None] * self._batch.steps
         self._sim_now = None
         if self.get_parameter('use_sim_time').value:
             # simulated time from /clock, reliably (rclpy's TimeSource subscription is best
@@ -212,27 +208,16 @@ class ControllerNode(Node):
         command.voltage_front = float(out.voltage[0])
         command.voltage_rear = float(out.voltage[1])
         self.command_pub.publish(command)
-        status = self._status(self._slots[self._used], self._used, msg, out)
-        if self._batch_steps == 1:
-            self.status_pub.publish(status)
-            return
-        self._used += 1
-        self._last_fill = time.monotonic()
-        if self._used == self._batch_steps:
-            self.status_pub.publish(self._batch)
-            self._used = 0
+        self._status(self._batch.next_sample(), self._batch.slot, msg, out)
+        self._batch.publish()
 
     def flush_batches(self):
         """Publish the statuses of a batch not yet full (nothing with batch_steps 1)."""
-        if self._used:
-            self._batch.samples = self._slots[:self._used]
-            self.status_pub.publish(self._batch)
-            self._batch.samples = self._slots
-            self._used = 0
+        self._batch.flush()
 
     def _flush_idle_batch(self):
-        if self._used and time.monotonic() - self._last_fill >= BATCH_IDLE:
-            self.flush_batches()
+        if self._batch.pending and time.monotonic() - self._batch.last_fill >= BATCH_IDLE:
+            self._batch.flush()
 
     def _status(self, status, slot, msg, out) -> ControllerStatus:
         # The ControllerStatus of batch slot ``slot``, filled in place; the strings and string

@@ -35,8 +35,8 @@ previous command is held, ``commands_rejected`` counts them, one log line per bu
 
 ``batch_steps`` (read-only, default 1) above 1: the truth goes out ``batch_steps`` steps per
 PlantTruthBatch on ``msbs/plant/truth_batch`` instead of one PlantTruth per step on
-``msbs/plant/truth`` (:class:`TruthBatcher`; docs/qos.md); the measurement and ``/clock`` stay
-per step.
+``msbs/plant/truth`` (``msbs_ros_common.batch.BatchPublisher``; docs/qos.md); the
+measurement and ``/clock`` stay per step.
 
 Names, types, ranges and descriptions of the parameters:
 :data:`msbs_core.node_parameters.PLANT_NODE_PARAMETERS`.
@@ -50,6 +50,7 @@ from msbs_core.node_parameters import PLANT_NODE_PARAMETERS
 from msbs_core.params import default_params_path, load_params
 from msbs_core.plant import Plant
 from msbs_interfaces.msg import Measurement, PlantTruth, PlantTruthBatch, VoltageCommand
+from msbs_ros_common.batch import BatchPublisher
 from msbs_ros_common.loop import LoopTick
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, rejection
@@ -76,51 +77,6 @@ TRUTH_FLAGS = ('contact_front', 'contact_rear', 'voltage_saturated_front',
                'voltage_saturated_rear', 'current_limited_front', 'current_limited_rear')
 _truth_floats = operator.attrgetter(*TRUTH_FLOATS)
 _truth_flags = operator.attrgetter(*TRUTH_FLAGS)
-
-
-class TruthBatcher:
-    """
-    The plant's truth publisher: one PlantTruth per step, or ``batch_steps`` per message.
-
-    With ``batch_steps`` 1 the node publishes ``msbs/plant/truth`` (one reused PlantTruth);
-    above 1, ``msbs/plant/truth_batch`` (PlantTruthBatch): :meth:`next_sample` hands out the
-    next of ``batch_steps`` preallocated PlantTruth messages, :meth:`publish` sends the batch
-    once it is full, :meth:`flush` sends a batch not yet full (pause, reset, stop).
-    """
-
-    def __init__(self, node: Node, batch_steps: int):
-        self.steps = int(batch_steps)
-        self._slots = [PlantTruth() for _ in range(self.steps)]
-        self._used = 0
-        if self.steps == 1:
-            self.publisher = node.create_publisher(PlantTruth, 'msbs/plant/truth',
-                                                   PUBLISHER_QOS)
-        else:
-            self.publisher = node.create_publisher(PlantTruthBatch, 'msbs/plant/truth_batch',
-                                                   PUBLISHER_QOS)
-            self._message = PlantTruthBatch(samples=self._slots)
-
-    def next_sample(self) -> PlantTruth:
-        """Return the PlantTruth to fill for this step."""
-        return self._slots[self._used]
-
-    def publish(self):
-        """Take the sample just filled: publish it, or the batch once full."""
-        if self.steps == 1:
-            self.publisher.publish(self._slots[0])
-            return
-        self._used += 1
-        if self._used == self.steps:
-            self.publisher.publish(self._message)
-            self._used = 0
-
-    def flush(self):
-        """Publish the samples of a batch not yet full (nothing with batch_steps 1)."""
-        if self._used:
-            self._message.samples = self._slots[:self._used]
-            self.publisher.publish(self._message)
-            self._message.samples = self._slots
-            self._used = 0
 
 
 class PlantNode(Node):
@@ -161,7 +117,10 @@ class PlantNode(Node):
                                      current_front_valid=True, current_rear_valid=True)
         self._meas_msg.header.stamp = self._stamp
         self.clock_pub = self.create_publisher(Clock, '/clock', PUBLISHER_QOS)
-        self._batch = TruthBatcher(self, int(self.get_parameter('batch_steps').value))
+        self._batch = BatchPublisher(
+            self, sample_type=PlantTruth, batch_type=PlantTruthBatch, topic='msbs/plant/truth',
+            batch_topic='msbs/plant/truth_batch',
+            batch_steps=int(self.get_parameter('batch_steps').value))
         self.truth_pub = self._batch.publisher
         self.meas_pub = self.create_publisher(Measurement, 'msbs/plant/measurement',
                                               PUBLISHER_QOS)
