@@ -1,7 +1,7 @@
 """
 What the scenarios must show, from bags recorded by the real graph.
 
-Scenarios 1-4 and 8 of ``scenarios/scenarios.yaml`` run through the installed plant, sensor,
+Scenarios 1-4 and 6-8 of ``scenarios/scenarios.yaml`` run through the installed plant, sensor,
 controller and recorder executables in lockstep (as ``make demo`` runs them); every assertion
 reads the bag.
 """
@@ -23,6 +23,7 @@ from msbs_core.params import load_params  # noqa: E402
 
 SCENARIOS = ['s1_linear_pid_vs_feedback_decoupling', 's2_nonlinear_pid_vs_geometric',
              's3_nonlinear_feedback_decoupling_mismatch', 's4_live_switch_pid_to_geometric',
+             's6_live_switch_pid_to_feedback_decoupling', 's7_live_switch_geometric_pid_geometric',
              's8_live_switch_under_wind_on']
 SENSOR_RESOLUTION = 14e-6  # one effective CCD pixel [m] (docs/sensor.md)
 
@@ -144,6 +145,38 @@ def test_scenario4_live_switch_touches_no_stop_and_settles(rows):
     assert row['stop_contact_steps'] == 0
     assert row['pitch_max_abs_deg'] < 0.57
     assert row['end_error_max_after_settle'] < 50e-6
+
+
+def _held_after_switch(row):
+    # no stop contact, peak |pitch| below 0.57 deg, ends within 50 um from 0.3 s after it
+    assert row['stop_contact_steps'] == 0
+    assert row['pitch_max_abs_deg'] < 0.57
+    assert row['end_error_max_after_settle'] < 50e-6
+
+
+@pytest.mark.graph
+def test_scenario6_live_switch_out_of_the_pid_limit_cycle_into_feedback_decoupling_is_held(
+        bags, rows):
+    # the staged switch: geometric captures the model, then feedback_decoupling takes over
+    # (docs/control.md)
+    run = load_run(bags['s6_live_switch_pid_to_feedback_decoupling'].bag)
+    assert [(s.previous, s.strategy) for s in run.switches] == [
+        ('pid', 'geometric'), ('geometric', 'feedback_decoupling')]
+    row = rows[('s6_live_switch_pid_to_feedback_decoupling', 1)]   # from the request on
+    assert row['strategy'] == 'feedback_decoupling'
+    _held_after_switch(row)
+
+
+@pytest.mark.graph
+def test_scenario7_geometric_pid_geometric_comes_back_to_a_held_model(bags, rows):
+    # into pid the model enters pid's limit cycle (on no stop); back into geometric it is held
+    run = load_run(bags['s7_live_switch_geometric_pid_geometric'].bag)
+    assert [(s.previous, s.strategy) for s in run.switches] == [
+        ('geometric', 'pid'), ('pid', 'geometric')]
+    assert rows[('s7_live_switch_geometric_pid_geometric', 1)]['stop_contact_steps'] == 0
+    row = rows[('s7_live_switch_geometric_pid_geometric', 2)]
+    assert row['strategy'] == 'geometric'
+    _held_after_switch(row)
 
 
 @pytest.mark.graph

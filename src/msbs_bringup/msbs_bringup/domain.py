@@ -88,8 +88,9 @@ def _probe(domain_id: int, wait: float) -> List[str]:
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain_id)
     try:
+        # no /rosout publisher: the probes of a block share one process and one logger name
         node = rclpy.create_node('msbs_domain_probe', context=context,
-                                 start_parameter_services=False)
+                                 start_parameter_services=False, enable_rosout=False)
         try:
             return graph_nodes(node, wait=wait)
         finally:
