@@ -296,14 +296,17 @@ def stamp_ns_from_cdr(data: bytes) -> int:
     buf = memoryview(data)
     if len(buf) < 12:
         raise BagIoError(f'CDR buffer of {len(buf)} bytes is too short for a stamp')
+    return time_to_ns(*struct.unpack_from(_byte_order(buf) + 'iI', buf, 4))
+
+
+def _byte_order(buf) -> str:
+    """Return the struct byte order ('<' or '>') of a CDR buffer's encapsulation header."""
     kind = buf[1]
     if kind == 0x01:
-        fmt = '<iI'
-    elif kind == 0x00:
-        fmt = '>iI'
-    else:
-        raise BagIoError(f'unknown CDR encapsulation 0x{kind:02x}')
-    return time_to_ns(*struct.unpack_from(fmt, buf, 4))
+        return '<'
+    if kind == 0x00:
+        return '>'
+    raise BagIoError(f'unknown CDR encapsulation 0x{kind:02x}')
 
 
 class StatusLabels(NamedTuple):
@@ -354,7 +357,7 @@ def status_labels_from_cdr(data: bytes) -> StatusLabels:
 
     """
     stamp = stamp_ns_from_cdr(data)
-    fmt = '<' if data[1] == 0x01 else '>'
+    fmt = _byte_order(data)
     body = memoryview(data)[4:]
     try:
         _, pos = _cdr_string(body, 8, fmt)                   # header.frame_id
