@@ -171,13 +171,8 @@ class RecorderNode(Node):
         is_status = spec.msgtype == _STATUS_TYPE
 
         def callback(data):
-            # A lockstep plant re-publishes the step it waits on (start-up, restart of the
-            # loop nodes at a segment boundary): a byte-identical repeat of the previous
-            # message of a topic carries nothing new and is not recorded again.
-            if data == self._last_raw.get(topic):
-                self.repeats_dropped += 1
+            if self._is_repeat(topic, data):
                 return
-            self._last_raw[topic] = data
             if spec.stamp == 'receive':
                 stamp = self._sim_now_ns
             else:
@@ -187,9 +182,22 @@ class RecorderNode(Node):
             self._bag.add(topic, stamp, data)
             if is_status:
                 self._take_status(data)
-            if self._stop_after and self._recorded_all_steps():
-                raise RecordingComplete(f'{self._stop_after} steps recorded')
+            self._check_complete()
         return callback
+
+    def _is_repeat(self, topic, raw) -> bool:
+        # A lockstep plant re-publishes the step it waits on (start-up, restart of the loop
+        # nodes at a segment boundary): a byte-identical repeat of the previous message of a
+        # topic carries nothing new and is not recorded again.
+        if raw == self._last_raw.get(topic):
+            self.repeats_dropped += 1
+            return True
+        self._last_raw[topic] = raw
+        return False
+
+    def _check_complete(self):
+        if self._stop_after and self._recorded_all_steps():
+            raise RecordingComplete(f'{self._stop_after} steps recorded')
 
     def _make_batch_callback(self, batch, topics):
         topic = self.resolve_topic_name(batch.topic)
@@ -202,17 +210,14 @@ class RecorderNode(Node):
             # run's bag is the per-step run's bag
             for sample in deserialize(data, batch.msgtype).samples:
                 raw = serialize(sample, sample_type)
-                if raw == self._last_raw.get(topic):
-                    self.repeats_dropped += 1   # a lockstep re-publication (see above)
+                if self._is_repeat(topic, raw):
                     continue
-                self._last_raw[topic] = raw
                 self._bag.add(topic, stamp_to_ns(sample.header.stamp), raw)
                 if is_status:
                     self._update_timeline(StatusLabels(
                         stamp_to_ns(sample.header.stamp), sample.step, sample.strategy,
                         sample.previous_strategy, sample.switch_count))
-            if self._stop_after and self._recorded_all_steps():
-                raise RecordingComplete(f'{self._stop_after} steps recorded')
+            self._check_complete()
         return callback
 
     def settle(self) -> int:
