@@ -1,12 +1,13 @@
 """
 What the scenarios must show, from bags recorded by the real graph.
 
-Scenarios 1-4 and 6-8 of ``scenarios/scenarios.yaml`` run through the installed plant, sensor,
+Scenarios 1-8 of ``scenarios/scenarios.yaml`` run through the installed plant, sensor,
 controller and recorder executables in lockstep (as ``make demo`` runs them); every assertion
 reads the bag.
 """
 
 from concurrent.futures import ThreadPoolExecutor
+import json
 import math
 
 import pytest
@@ -15,16 +16,17 @@ pytest.importorskip('rclpy')
 
 from msbs_analysis.comparisons import degradation, switch_bumps  # noqa: E402
 from msbs_analysis.evaluate import run_metrics  # noqa: E402
+from msbs_analysis.report import balance_config_from_params, write_report  # noqa: E402
 from msbs_analysis.run import load_run  # noqa: E402
 from msbs_bringup.run_scenarios import run_scenario  # noqa: E402
 from msbs_bringup.scenario import load_scenarios  # noqa: E402
 from msbs_core.control.controller import SWITCH_MAX_DELAY  # noqa: E402
-from msbs_core.params import load_params  # noqa: E402
+from msbs_core.params import default_params_path, load_params  # noqa: E402
 
 SCENARIOS = ['s1_linear_pid_vs_feedback_decoupling', 's2_nonlinear_pid_vs_geometric',
              's3_nonlinear_feedback_decoupling_mismatch', 's4_live_switch_pid_to_geometric',
              's6_live_switch_pid_to_feedback_decoupling', 's7_live_switch_geometric_pid_geometric',
-             's8_live_switch_under_wind_on']
+             's8_live_switch_under_wind_on', 's5_wind_on_step']
 SENSOR_RESOLUTION = 14e-6  # one effective CCD pixel [m] (docs/sensor.md)
 
 
@@ -210,3 +212,15 @@ def test_a_demo_bag_opens_with_the_independent_mcap_reader_and_every_message_dec
             if channel.topic.endswith('plant/truth'):
                 assert math.isfinite(msg.z_front) and msg.variant == 'nonlinear'
     assert decoded == dict(load_run(bag).counts)
+
+
+@pytest.mark.graph
+def test_scenario5_balance_estimate_under_pid_is_within_0_05_n_of_the_true_lift(bags, tmp_path):
+    # the report's balance table (as make demo writes it) against the plant's true lift
+    run = load_run(bags['s5_wind_on_step'].bag)
+    write_report([run], tmp_path, plots_enabled=False,
+                 balance=balance_config_from_params(load_params(default_params_path())))
+    rows = json.loads((tmp_path / 'balance.json').read_text())['rows']
+    (pid,) = [row for row in rows if row['strategy'] == 'pid']
+    assert pid['samples'] > 1000
+    assert pid['lift_rms'] < 0.05
