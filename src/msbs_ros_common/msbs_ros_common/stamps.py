@@ -9,8 +9,8 @@ run do not depend on which node converted them). A stamp is anything with ``sec`
 No rclpy import.
 """
 
-__all__ = ['NS_PER_S', 'stamp_from_ns', 'stamp_from_seconds', 'stamp_to_ns', 'stamp_to_seconds',
-           'time_to_ns']
+__all__ = ['NS_PER_S', 'ns_from_seconds', 'stamp_from_ns', 'stamp_from_seconds', 'stamp_to_ns',
+           'stamp_to_seconds', 'time_to_ns', 'time_to_seconds']
 
 #: Nanoseconds per second.
 NS_PER_S = 1_000_000_000
@@ -21,6 +21,16 @@ def time_to_ns(sec: int, nanosec: int) -> int:
     return sec * NS_PER_S + nanosec
 
 
+def time_to_seconds(sec: int, nanosec: int) -> float:
+    """Return the fields of a Time as seconds, ``sec + nanosec * 1e-9`` [s]."""
+    return sec + nanosec * 1e-9
+
+
+def ns_from_seconds(seconds: float) -> int:
+    """Return ``seconds`` rounded to integer nanoseconds, 0 if negative (a Time is not)."""
+    return max(0, int(round(seconds * 1e9)))
+
+
 def stamp_to_ns(stamp) -> int:
     """Return a stamp as integer nanoseconds."""
     return time_to_ns(stamp.sec, stamp.nanosec)
@@ -28,7 +38,7 @@ def stamp_to_ns(stamp) -> int:
 
 def stamp_to_seconds(stamp) -> float:
     """Return a stamp in seconds, ``sec + nanosec * 1e-9`` [s]."""
-    return stamp.sec + stamp.nanosec * 1e-9
+    return time_to_seconds(stamp.sec, stamp.nanosec)
 
 
 def stamp_from_ns(ns: int, stamp=None):
@@ -57,4 +67,4 @@ def stamp_from_ns(ns: int, stamp=None):
 
 def stamp_from_seconds(seconds: float, stamp=None):
     """Set ``stamp`` to ``seconds`` rounded to the nanosecond, 0 if negative (a Time is not)."""
-    return stamp_from_ns(max(0, int(round(seconds * 1e9))), stamp)
+    return stamp_from_ns(ns_from_seconds(seconds), stamp)
