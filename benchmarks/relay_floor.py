@@ -4,8 +4,10 @@ The floor of the lockstep loop: bare rclpy relays plant -> sensor -> controller 
 The relays exchange the graph's own messages with the graph's QoS and do no work in their
 callbacks: the "plant" publishes /clock, PlantTruth and Measurement of step k and, on the
 VoltageCommand of step k, publishes step k+1; the "sensor" republishes the Measurement; the
-"controller" answers with a VoltageCommand and a ControllerStatus. The wall time per step of
-this loop is the floor the real graph is compared with (benchmarks/run_all.py).
+"controller" answers with a VoltageCommand and a ControllerStatus. They publish and take the
+way the nodes do: CDR bytes packed with ``msbs_ros_common.cdr`` (``Publisher.publish(bytes)``)
+and raw subscriptions (``raw=True``) that read the step from the bytes. The wall time per step
+of this loop is the floor the real graph is compared with (benchmarks/run_all.py).
 
 Three arrangements: by default three processes served by ``rclpy.spin``; ``--lean``: the same
 three processes served by ``msbs_ros_common.loop.spin_loop`` (the events executor the nodes
@@ -48,6 +50,17 @@ def _qos(kind='pub'):
     return PUBLISHER_QOS if kind == 'pub' else LOOP_QOS
 
 
+#: The strings of the relay's status (what the pid controller publishes) and their pack values.
+_STATUS_LABELS = ('pid', '', ('e_front', 'e_rear'), 2, ('m', 'm'))
+
+
+def _status_values():
+    from msbs_ros_common.cdr import string_values
+    names = (2,) + string_values('e_front') + string_values('e_rear')
+    units = (2,) + string_values('m') * 2
+    return string_values('pid'), string_values(''), names, units
+
+
 def _relay(role, node, batch=1):
     """
     Give ``node`` the publishers and the subscription of the sensor or controller relay.
@@ -57,35 +70,28 @@ def _relay(role, node, batch=1):
     """
     from msbs_interfaces.msg import (
         ControllerStatus, ControllerStatusBatch, Measurement, VoltageCommand)
+    from msbs_ros_common.batch import BatchPublisher
+    from msbs_ros_common.cdr import COMMAND, ENCAPSULATION, read_measurement, status_layout
     if role == 'sensor':
         pub = node.create_publisher(Measurement, 'msbs/sensor/measurement', _qos())
         node.create_subscription(Measurement, 'msbs/plant/measurement', pub.publish,
-                                 _qos('sub'))
+                                 _qos('sub'), raw=True)
         return
     cmd_pub = node.create_publisher(VoltageCommand, 'msbs/controller/command', _qos())
-    if batch > 1:
-        status_pub = node.create_publisher(ControllerStatusBatch,
-                                           'msbs/controller/status_batch', _qos())
-    else:
-        status_pub = node.create_publisher(ControllerStatus, 'msbs/controller/status', _qos())
-    slots = [ControllerStatus(strategy='pid', error_names=['e_front', 'e_rear'],
-                              errors=[0.0, 0.0], error_units=['m', 'm']) for _ in range(batch)]
-    message = ControllerStatusBatch(samples=slots)
-    used = [0]
+    status = BatchPublisher(node, sample_type=ControllerStatus,
+                            batch_type=ControllerStatusBatch, topic='msbs/controller/status',
+                            batch_topic='msbs/controller/status_batch', batch_steps=batch,
+                            layout=status_layout)
+    strategy, previous, names, units = _status_values()
 
-    def answer(msg):
-        cmd_pub.publish(VoltageCommand(header=msg.header, step=msg.step))
-        status = slots[used[0]]
-        status.header = msg.header
-        status.step = msg.step
-        if batch == 1:
-            status_pub.publish(status)
-            return
-        used[0] += 1
-        if used[0] == batch:
-            status_pub.publish(message)
-            used[0] = 0
-    node.create_subscription(Measurement, 'msbs/sensor/measurement', answer, _qos('sub'))
+    def answer(data):
+        _, sec, nanosec, _, _, step = read_measurement(data)[:6]
+        cmd_pub.publish(COMMAND.pack(ENCAPSULATION, sec, nanosec, 1, b'', step, 0.0, 0.0))
+        status.publish(_STATUS_LABELS, sec, nanosec, 1, b'', step, *strategy, *previous, 0, 0,
+                       0, *names, 2, 0.0, 0.0, *units, *[0.0] * 4, *[False] * 4, 0, 0,
+                       *[0.0] * 8)
+    node.create_subscription(Measurement, 'msbs/sensor/measurement', answer, _qos('sub'),
+                             raw=True)
 
 
 def _serve(node, lean):
@@ -167,7 +173,10 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
     from rclpy.executors import SingleThreadedExecutor
     from msbs_interfaces.msg import Measurement, PlantTruth, PlantTruthBatch, VoltageCommand
     from rosgraph_msgs.msg import Clock
-    from msbs_ros_common.stamps import stamp_from_ns
+    from msbs_ros_common.batch import BatchPublisher
+    from msbs_ros_common.cdr import (
+        CLOCK, ENCAPSULATION, MEASUREMENT, read_command, string_values, truth_layout)
+    from msbs_ros_common.stamps import NS_PER_S
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
                ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
                                                             'LOCALHOST'))
@@ -181,42 +190,31 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     clock_pub = node.create_publisher(Clock, '/clock', _qos())
-    if batch > 1:
-        truth_pub = node.create_publisher(PlantTruthBatch, 'msbs/plant/truth_batch', _qos())
-    else:
-        truth_pub = node.create_publisher(PlantTruth, 'msbs/plant/truth', _qos())
-    truths = []
+    truth = BatchPublisher(node, sample_type=PlantTruth, batch_type=PlantTruthBatch,
+                           topic='msbs/plant/truth', batch_topic='msbs/plant/truth_batch',
+                           batch_steps=batch, layout=truth_layout)
+    variant = string_values('nonlinear')
     meas_pub = node.create_publisher(Measurement, 'msbs/plant/measurement', _qos())
     state = {'k': 0, 'times': []}
     total = warmup + steps
 
     def publish(k):
-        ns = int(round(k * dt * 1e9))
-        clock = Clock()
-        stamp_from_ns(ns, clock.clock)
-        meas = Measurement(step=k)
-        meas.header.stamp = clock.clock
-        meas_pub.publish(meas)
-        clock_pub.publish(clock)
-        truth = PlantTruth(step=k, variant='nonlinear')
-        truth.header.stamp = clock.clock
-        if batch == 1:
-            truth_pub.publish(truth)
-            return
-        truths.append(truth)
-        if len(truths) == batch:
-            truth_pub.publish(PlantTruthBatch(samples=truths))
-            truths.clear()
+        sec, nanosec = divmod(int(round(k * dt * 1e9)), NS_PER_S)
+        meas_pub.publish(MEASUREMENT.pack(ENCAPSULATION, sec, nanosec, 1, b'', k, 0.0, 0.0,
+                                          0.0, 0.0, True, True, True, True))
+        clock_pub.publish(CLOCK.pack(ENCAPSULATION, sec, nanosec))
+        truth.publish(('nonlinear',), sec, nanosec, 1, b'', k, *variant, *[0.0] * 19,
+                      *[False] * 6, 0, 0, False, 0, 0.0, 0)
 
-    def on_command(msg):
-        if msg.step != state['k']:
+    def on_command(data):
+        if read_command(data)[5] != state['k']:
             return
         state['times'].append(time.perf_counter())
         state['k'] += 1
         if state['k'] <= total:
             publish(state['k'])
     command_sub = node.create_subscription(VoltageCommand, 'msbs/controller/command',
-                                           on_command, _qos('sub'))
+                                           on_command, _qos('sub'), raw=True)
     relays = []
     if composed:
         for role in ROLES:

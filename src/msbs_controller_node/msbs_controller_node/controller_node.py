@@ -18,7 +18,6 @@ types, ranges and descriptions are :data:`msbs_core.node_parameters.CONTROLLER_N
 See ``docs/control.md``.
 """
 
-from array import array
 import math
 import sys
 import time
@@ -32,12 +31,14 @@ from msbs_core.params import default_params_path, load_params
 from msbs_interfaces.msg import (
     ControllerStatus, ControllerStatusBatch, Measurement, VoltageCommand)
 from msbs_ros_common.batch import BatchPublisher
+from msbs_ros_common.cdr import (
+    command_layout, COMMAND, ENCAPSULATION, read_clock, read_measurement, status_layout,
+    string_values)
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, rejection
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate
-from msbs_ros_common.stamps import stamp_from_seconds, stamp_to_seconds
-import numpy as np
+from msbs_ros_common.stamps import NS_PER_S, ns_from_seconds, time_to_seconds
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -74,23 +75,23 @@ class ControllerNode(Node):
         self._batch = BatchPublisher(
             self, sample_type=ControllerStatus, batch_type=ControllerStatusBatch,
             topic='msbs/controller/status', batch_topic='msbs/controller/status_batch',
-            batch_steps=int(self._value('batch_steps')))
+            batch_steps=int(self._value('batch_steps')), layout=status_layout)
         self.status_pub = self._batch.publisher
         if self._batch.steps > 1:
             # a batch not yet full goes out once no measurement came for BATCH_IDLE (a pause)
             self.create_timer(BATCH_IDLE, self._flush_idle_batch)
         self._reader = ReaderGate(self, (self.command_pub, self.status_pub))
-        self._command_msg = VoltageCommand()
-        self._status_labels = [None] * self._batch.steps
+        self._labels = None                 # (strategy, previous, names, units) of the last
+        self._label_values = ()             # status, and their pack values
         self._sim_now = None
         if self.get_parameter('use_sim_time').value:
             # simulated time from /clock, reliably (rclpy's TimeSource subscription is best
             # effort): the plant publishes the /clock of a step before the sensor can answer
             # its measurement, so the executor (arrival order) takes it before the measurement
             # it stamps
-            self.create_subscription(Clock, '/clock', self._on_clock, LOOP_QOS)
+            self.create_subscription(Clock, '/clock', self._on_clock, LOOP_QOS, raw=True)
         self.create_subscription(Measurement, 'msbs/sensor/measurement', self._on_measurement,
-                                 LOOP_QOS)
+                                 LOOP_QOS, raw=True)
         self.get_logger().info(f'controller ready, strategy {self._controller.strategy}')
 
     # ------------------------------------------------------------------ build
@@ -171,30 +172,31 @@ class ControllerNode(Node):
                     f'strategy switch requested: {old} -> {new} (t = {self._last_stamp:.6f} s)')
 
     # ------------------------------------------------------------------ loop
-    def _on_clock(self, msg: Clock):
-        self._sim_now = stamp_to_seconds(msg.clock)
+    def _on_clock(self, data):
+        # the /clock's CDR bytes (a raw subscription)
+        self._sim_now = time_to_seconds(*read_clock(data))
 
-    def _on_measurement(self, msg: Measurement):
+    def _on_measurement(self, data):
         """Answer one measurement with one command and one status (lockstep)."""
+        # CDR bytes in and out (raw subscription, serialized publish; msbs_ros_common.cdr)
         if not self._reader:
             return                          # the lockstep plant offers the step again
-        t = stamp_to_seconds(msg.header.stamp)
+        fields = read_measurement(data)
+        sec, nanosec, frame_length, frame_id, step = fields[1:6]
+        t = time_to_seconds(sec, nanosec)
         self._last_stamp = t
         now = None
         if self.get_parameter('use_sim_time').value:
             now = self._sim_now if self._sim_now is not None \
                 else self.get_clock().now().nanoseconds * 1e-9
-        z = (msg.z_front, msg.z_rear)
-        i = (msg.current_front, msg.current_rear)
-        valid = (msg.z_front_valid, msg.z_rear_valid, msg.current_front_valid,
-                 msg.current_rear_valid)
+        z, i, valid = fields[6:8], fields[8:10], fields[10:14]
         try:
-            out = self._controller.update(msg.step, t, z, i, valid, now=now)
+            out = self._controller.update(step, t, z, i, valid, now=now)
         except ControllerStepError as error:
             self.get_logger().warn(f'{error}: the plant restarted, restarting the controller')
             self._controller = self._build_controller()
             self._switches_logged = 0
-            out = self._controller.update(msg.step, t, z, i, valid, now=now)
+            out = self._controller.update(step, t, z, i, valid, now=now)
         switches = self._controller.switches
         for record in switches[self._switches_logged:]:
             self.get_logger().info(
@@ -202,14 +204,12 @@ class ControllerNode(Node):
                 f'step {record.step} (requested t = {record.t:.6f} s), voltage jump '
                 f'[{record.voltage_jump[0]:+.2e}, {record.voltage_jump[1]:+.2e}] V')
         self._switches_logged = len(switches)
-        command = self._command_msg
-        command.header = msg.header
-        command.step = msg.step
-        command.voltage_front = float(out.voltage[0])
-        command.voltage_rear = float(out.voltage[1])
-        self.command_pub.publish(command)
-        self._status(self._batch.next_sample(), self._batch.slot, msg, out)
-        self._batch.publish()
+        voltage_front, voltage_rear = float(out.voltage[0]), float(out.voltage[1])
+        layout = COMMAND if frame_length == 1 else command_layout(
+            frame_id.rstrip(b'\0').decode())
+        self.command_pub.publish(layout.pack(ENCAPSULATION, sec, nanosec, frame_length,
+                                             frame_id, step, voltage_front, voltage_rear))
+        self._status(sec, nanosec, step, out, voltage_front, voltage_rear)
 
     def flush_batches(self):
         """Publish the statuses of a batch not yet full (nothing with batch_steps 1)."""
@@ -219,39 +219,38 @@ class ControllerNode(Node):
         if self._batch.pending and time.monotonic() - self._batch.last_fill >= BATCH_IDLE:
             self._batch.flush()
 
-    def _status(self, status, slot, msg, out) -> ControllerStatus:
-        # The ControllerStatus of batch slot ``slot``, filled in place; the strings and string
-        # arrays (strategy, error names and units) are set only when they change.
-        # No NaN leaves the node: a quantity that does not apply (current demand under
-        # feedback_decoupling, errors in the fail-safe) is published as 0.0.
-        status.header = msg.header
-        status.step = msg.step
-        labels = (out.strategy, out.previous_strategy, out.error_names, out.error_units)
-        if labels != self._status_labels[slot]:
-            status.strategy = out.strategy
-            status.previous_strategy = out.previous_strategy
-            status.error_names = list(out.error_names)
-            status.error_units = list(out.error_units)
-            self._status_labels[slot] = labels
-        stamp_from_seconds(out.last_switch_time, status.last_switch_stamp)
-        status.switch_count = out.switch_count
-        status.errors = array('d', map(_finite, out.errors))
-        status.current_demand_front = _finite(out.current_demand[0])
-        status.current_demand_rear = _finite(out.current_demand[1])
-        status.voltage_front = float(out.voltage[0])
-        status.voltage_rear = float(out.voltage[1])
-        status.voltage_saturated_front = bool(out.voltage_saturated[0])
-        status.voltage_saturated_rear = bool(out.voltage_saturated[1])
-        status.failsafe_active = bool(out.failsafe_active)
-        status.measurement_valid = bool(out.measurement_valid)
-        status.invalid_measurements = int(out.invalid_measurements)
-        status.stale_measurements = int(out.stale_measurements)
-        estimate = status.state_estimate          # float64[6]: a numpy array of the message
-        estimate[:] = out.state_estimate
-        estimate[~np.isfinite(estimate)] = 0.0
-        status.z_cm_estimate = _finite(out.z_cm_estimate)
-        status.pitch_estimate = _finite(out.pitch_estimate)
-        return status
+    def _status(self, sec, nanosec, step, out, voltage_front, voltage_rear):
+        # The ControllerStatus of this step, packed as CDR (msbs_ros_common.cdr.status_layout;
+        # frame_id empty): the pack values of the strings (strategy, error names and units)
+        # are made only when they change. No NaN leaves the node: a quantity that does not
+        # apply (current demand under feedback_decoupling, errors in the fail-safe) is
+        # published as 0.0.
+        errors = [_finite(value) for value in out.errors]
+        labels = (out.strategy, out.previous_strategy, tuple(out.error_names), len(errors),
+                  tuple(out.error_units))
+        if labels != self._labels:
+            self._labels = labels
+            self._label_values = _label_values(*labels)
+        strategy, previous, names, units = self._label_values
+        switch_sec, switch_nanosec = divmod(ns_from_seconds(out.last_switch_time), NS_PER_S)
+        demand = out.current_demand
+        saturated = out.voltage_saturated
+        self._batch.publish(
+            labels, sec, nanosec, 1, b'', step, *strategy, *previous, switch_sec,
+            switch_nanosec, out.switch_count, *names, len(errors), *errors, *units,
+            _finite(demand[0]), _finite(demand[1]), voltage_front, voltage_rear,
+            saturated[0], saturated[1], out.failsafe_active, out.measurement_valid,
+            out.invalid_measurements, out.stale_measurements,
+            *map(_finite, out.state_estimate), _finite(out.z_cm_estimate),
+            _finite(out.pitch_estimate))
+
+
+def _label_values(strategy, previous_strategy, error_names, errors, error_units):
+    """Return the pack values of a status's strings (cdr.status_layout's order)."""
+    def sequence(values):
+        return (len(values),) + tuple(v for value in values for v in string_values(value))
+    return (string_values(strategy), string_values(previous_strategy), sequence(error_names),
+            sequence(error_units))
 
 
 def main(args=None):

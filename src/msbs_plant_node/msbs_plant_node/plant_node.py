@@ -51,13 +51,14 @@ from msbs_core.params import default_params_path, load_params
 from msbs_core.plant import Plant
 from msbs_interfaces.msg import Measurement, PlantTruth, PlantTruthBatch, VoltageCommand
 from msbs_ros_common.batch import BatchPublisher
+from msbs_ros_common.cdr import (
+    CLOCK, ENCAPSULATION, MEASUREMENT, read_command, string_values, truth_layout)
 from msbs_ros_common.loop import LoopTick
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, rejection
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate
-from msbs_ros_common.stamps import stamp_from_ns
-from builtin_interfaces.msg import Time
+from msbs_ros_common.stamps import NS_PER_S
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -111,22 +112,18 @@ class PlantNode(Node):
         self._plant = None
         self._build_plant()
 
-        self._stamp = Time()
-        self._clock_msg = Clock(clock=self._stamp)
-        self._meas_msg = Measurement(z_front_valid=True, z_rear_valid=True,
-                                     current_front_valid=True, current_rear_valid=True)
-        self._meas_msg.header.stamp = self._stamp
+        self._variant_values = {}
         self.clock_pub = self.create_publisher(Clock, '/clock', PUBLISHER_QOS)
         self._batch = BatchPublisher(
             self, sample_type=PlantTruth, batch_type=PlantTruthBatch, topic='msbs/plant/truth',
             batch_topic='msbs/plant/truth_batch',
-            batch_steps=int(self.get_parameter('batch_steps').value))
+            batch_steps=int(self.get_parameter('batch_steps').value), layout=truth_layout)
         self.truth_pub = self._batch.publisher
         self.meas_pub = self.create_publisher(Measurement, 'msbs/plant/measurement',
                                               PUBLISHER_QOS)
         self._reader = ReaderGate(self, (self.clock_pub, self.truth_pub, self.meas_pub))
         self.create_subscription(VoltageCommand, 'msbs/controller/command', self._on_command,
-                                 LOOP_QOS)
+                                 LOOP_QOS, raw=True)
         self.loop_tick = None
         self.create_service(Trigger, 'msbs/plant/reset', self._on_reset)
 
@@ -203,13 +200,16 @@ class PlantNode(Node):
             elif p.name in ('variant', 'initial_z_cm', 'initial_pitch_deg'):
                 self.get_logger().info(f'{p.name} = {p.value} (applies at the next reset)')
 
+    def _clock_bytes(self, step) -> bytes:
+        """Return the serialized /clock of ``step``."""
+        return CLOCK.pack(ENCAPSULATION, *divmod(step * self.period_ns, NS_PER_S))
+
     def _publish(self, s, clock_only_if_paused=False):
         step = s.step + self._step0
         if not clock_only_if_paused:
             self._withheld = None
         if clock_only_if_paused and self._paused_at(step):
-            stamp_from_ns(step * self.period_ns, self._stamp)
-            self.clock_pub.publish(self._clock_msg)
+            self.clock_pub.publish(self._clock_bytes(step))
             self._withheld = s
             self._batch.flush()                 # the truth up to the pause, at the pause
             self._log_pause(step)
@@ -217,47 +217,35 @@ class PlantNode(Node):
         self._publish_state(s, with_clock=True)
 
     def _publish_state(self, s, *, with_clock=False):
-        # One message of each type, filled in place every step (constructing three messages
-        # per step cost more than publishing them); the measurement's header stamp and
-        # /clock's clock are the one Time object self._stamp, the truth is the batcher's.
-        # The measurement first: it is the only one of the three on the loop's critical path.
+        # Every message goes out as CDR bytes packed from the sample (msbs_ros_common.cdr):
+        # converting Python messages cost more than publishing them. The measurement first:
+        # it is the only one of the three on the loop's critical path.
         step = s.step + self._step0
-        stamp_from_ns(step * self.period_ns, self._stamp)
-        measurement = self._fill_measurement(s, step)
+        sec, nanosec = divmod(step * self.period_ns, NS_PER_S)
+        measurement = self._measurement(s, step, sec, nanosec)
         self._sent[step % LATENCY_SLOTS] = (step, time.monotonic())
         self.meas_pub.publish(measurement)
         if with_clock:
-            self.clock_pub.publish(self._clock_msg)
+            self.clock_pub.publish(CLOCK.pack(ENCAPSULATION, sec, nanosec))
+        variant = s.variant
+        variant_values = self._variant_values.get(variant)
+        if variant_values is None:
+            variant_values = self._variant_values[variant] = string_values(variant)
+        self._batch.publish(
+            (variant,), sec, nanosec, 1, b'', step, *variant_values, *_truth_floats(s),
+            *_truth_flags(s), self.commands_missed,
+            self.commands_rejected + s.commands_rejected, self.failsafe_active,
+            self._command_step, self._command_latency,
+            self.loop_tick.late_ticks if self.loop_tick is not None else 0)
 
-        t = self._batch.next_sample()
-        stamp_from_ns(step * self.period_ns, t.header.stamp)
-        t.step = step
-        t.variant = s.variant
-        for name, value in zip(TRUTH_FLOATS, _truth_floats(s)):
-            setattr(t, name, float(value))
-        for name, value in zip(TRUTH_FLAGS, _truth_flags(s)):
-            setattr(t, name, bool(value))
-        t.commands_missed = self.commands_missed
-        t.commands_rejected = self.commands_rejected + s.commands_rejected
-        t.failsafe_active = self.failsafe_active
-        t.command_step = self._command_step
-        t.command_latency = self._command_latency
-        t.late_ticks = self.loop_tick.late_ticks if self.loop_tick is not None else 0
-        self._batch.publish()
+    @staticmethod
+    def _measurement(s, step, sec, nanosec) -> bytes:
+        """Return the serialized Measurement of the clean values of ``s`` (all valid)."""
+        return MEASUREMENT.pack(ENCAPSULATION, sec, nanosec, 1, b'', step, s.z_front, s.z_rear,
+                                s.current_front, s.current_rear, True, True, True, True)
 
-    def _fill_measurement(self, s, step):
-        """Return the reused Measurement set to the clean values of ``s`` (stamp: _stamp)."""
-        m = self._meas_msg
-        m.step = step
-        m.z_front = float(s.z_front)
-        m.z_rear = float(s.z_rear)
-        m.current_front = float(s.current_front)
-        m.current_rear = float(s.current_rear)
-        return m
-
-    def _checked_voltages(self, msg):
-        """Return the command's voltages, or None (counted, logged once per burst)."""
-        u = (msg.voltage_front, msg.voltage_rear)
+    def _checked_voltages(self, step, u):
+        """Return the command's voltages ``u``, or None (counted, logged once per burst)."""
         limit = self._cfg['command_reject_voltage']
         if all(math.isfinite(v) and abs(v) <= limit for v in u):
             if self._rejecting:
@@ -267,7 +255,7 @@ class PlantNode(Node):
         self.commands_rejected += 1
         if not self._rejecting:
             self.get_logger().warning(
-                f'rejecting command {u} of step {msg.step} (non-finite or |u| > {limit} V); '
+                f'rejecting command {u} of step {step} (non-finite or |u| > {limit} V); '
                 'holding the previous command')
         self._rejecting = True
         return None
@@ -303,30 +291,33 @@ class PlantNode(Node):
         return s.voltage_front, s.voltage_rear
 
     # ------------------------------------------------------------------ callbacks
-    def _note_latency(self, msg):
-        """Record the round trip of the command answering the measurement of msg.step."""
-        sent_step, sent_at = self._sent[msg.step % LATENCY_SLOTS]
-        if sent_step == msg.step:
-            self._command_step = msg.step
+    def _note_latency(self, step):
+        """Record the round trip of the command answering the measurement of ``step``."""
+        sent_step, sent_at = self._sent[step % LATENCY_SLOTS]
+        if sent_step == step:
+            self._command_step = step
             self._command_latency = time.monotonic() - sent_at
 
-    def _on_command(self, msg):
+    def _on_command(self, data):
+        # the VoltageCommand's CDR bytes (a raw subscription): step and the two voltages
+        fields = read_command(data)
+        step, u = fields[5], fields[6:8]
         if self.mode == 'realtime':
-            self._note_latency(msg)
-            u = self._checked_voltages(msg)
+            self._note_latency(step)
+            u = self._checked_voltages(step, u)
             if u is not None:
                 self._latest_command = u
             self._latest_command_time = self._wall()
             return
         k = self._plant.step_index + self._step0
-        if msg.step != k:
-            self.get_logger().debug(f'ignoring command for step {msg.step} (at step {k})')
+        if step != k:
+            self.get_logger().debug(f'ignoring command for step {step} (at step {k})')
             return
         if self._limit_reached():
             return
-        self._note_latency(msg)
+        self._note_latency(step)
         self._waiting_first = False
-        u = self._checked_voltages(msg)
+        u = self._checked_voltages(step, u)
         if u is None:
             u = self._held_voltages()
         self._last_advance = self._wall()
@@ -340,17 +331,15 @@ class PlantNode(Node):
         if self._withheld is not None:
             # paused at max_steps: the /clock of the pause again, for a reader that matched
             # after it (no history is kept for late readers; the recorder drops the repeat)
-            step = self._withheld.step + self._step0
-            stamp_from_ns(step * self.period_ns, self._stamp)
-            self.clock_pub.publish(self._clock_msg)
+            self.clock_pub.publish(self._clock_bytes(self._withheld.step + self._step0))
             return
         overdue = self._wall() - self._last_advance >= self._cfg['republish_period']
         if overdue and self._withheld is None and not self._limit_reached():
             # a loop node restarted mid-run waits for a step it never saw: offer it again
             s = self._plant.sample()
             step = s.step + self._step0
-            stamp_from_ns(step * self.period_ns, self._stamp)
-            self.meas_pub.publish(self._fill_measurement(s, step))
+            self.meas_pub.publish(self._measurement(
+                s, step, *divmod(step * self.period_ns, NS_PER_S)))
 
     def _tick(self):
         if self._limit_reached():

@@ -1,16 +1,19 @@
 """
-Per-step samples published one per message, or ``batch_steps`` per message.
+Per-step samples published one per message, or ``batch_steps`` per message, as CDR bytes.
 
 The plant's truth and the controller's status are read by the recorder and the analysis; a
-live reader follows them too. With ``batch_steps`` 1 a node publishes one reused sample
-message per step on ``topic``; above 1 it publishes a batch message (a ``samples`` array of
-the sample type) on ``batch_topic`` once ``batch_steps`` samples are filled. The recorder
-writes every sample of a batch as one message on ``topic``, so the bag is the same either
-way (docs/qos.md).
+live reader follows them too. With ``batch_steps`` 1 a node publishes one sample message per
+step on ``topic``; above 1 it publishes a batch message (a ``samples`` array of the sample
+type) on ``batch_topic`` once ``batch_steps`` samples are packed. The recorder writes every
+sample of a batch as one message on ``topic``, so the bag is the same either way
+(docs/qos.md). Samples are packed into CDR as they come (:class:`msbs_ros_common.cdr.SampleBatch`)
+and the message goes out as bytes: the same message for every reader, without the conversion of
+a Python message of 20 samples to C (``benchmarks/publish_cost.py``).
 """
 
 import time
 
+from msbs_ros_common.cdr import SampleBatch
 from msbs_ros_common.qos import PUBLISHER_QOS
 
 __all__ = ['BatchPublisher']
@@ -30,57 +33,48 @@ class BatchPublisher:
         Topic of the per-step messages (``batch_steps`` 1) and of the batches (above 1).
     batch_steps : int
         Samples per message (>= 1).
+    layout : callable
+        ``layout(offset, *strings)`` -> ``struct.Struct`` of one sample starting at
+        ``offset`` (:func:`msbs_ros_common.cdr.truth_layout`, ``status_layout``).
 
     Notes
     -----
-    :meth:`next_sample` hands out the preallocated message to fill for this step;
-    :meth:`publish` takes it (publishes it, or the batch once full); :meth:`flush` publishes
-    a batch not yet full (a pause, a reset, a stop). ``last_fill`` is the monotonic time of
-    the last sample taken.
+    :meth:`publish` packs one sample (and publishes it, or the batch once full); :meth:`flush`
+    publishes a batch not yet full (a pause, a reset, a stop). ``last_fill`` is the monotonic
+    time of the last sample taken.
 
     """
 
     def __init__(self, node, *, sample_type, batch_type, topic: str, batch_topic: str,
-                 batch_steps: int):
+                 batch_steps: int, layout):
         self.steps = int(batch_steps)
-        self._slots = [sample_type() for _ in range(self.steps)]
-        self._used = 0
+        self._packed = SampleBatch(layout, single=self.steps == 1)
         self.last_fill = 0.0
         if self.steps == 1:
             self.publisher = node.create_publisher(sample_type, topic, PUBLISHER_QOS)
         else:
             self.publisher = node.create_publisher(batch_type, batch_topic, PUBLISHER_QOS)
-            self._message = batch_type(samples=self._slots)
-
-    @property
-    def slot(self) -> int:
-        """Index of the sample :meth:`next_sample` returns, 0 .. ``batch_steps - 1``."""
-        return self._used
 
     @property
     def pending(self) -> int:
-        """Count the samples taken but not yet published."""
-        return self._used
+        """Count the samples packed but not yet published."""
+        return self._packed.count
 
-    def next_sample(self):
-        """Return the sample message to fill for this step."""
-        return self._slots[self._used]
+    def publish(self, strings: tuple, *values):
+        """
+        Pack one sample (the layout's ``strings``, then its values) and publish when due.
 
-    def publish(self):
-        """Take the sample just filled: publish it, or the batch once full."""
-        if self.steps == 1:
-            self.publisher.publish(self._slots[0])
-            return
-        self._used += 1
+        With ``batch_steps`` 1 the sample goes out at once; above, the batch once full.
+        """
+        packed = self._packed
+        packed.add(strings, *values)
         self.last_fill = time.monotonic()
-        if self._used == self.steps:
-            self.publisher.publish(self._message)
-            self._used = 0
+        if packed.count == self.steps:
+            self.publisher.publish(packed.payload())
+            packed.clear()
 
     def flush(self):
         """Publish the samples of a batch not yet full (nothing with batch_steps 1)."""
-        if self._used:
-            self._message.samples = self._slots[:self._used]
-            self.publisher.publish(self._message)
-            self._message.samples = self._slots
-            self._used = 0
+        if self._packed.count:
+            self.publisher.publish(self._packed.payload())
+            self._packed.clear()

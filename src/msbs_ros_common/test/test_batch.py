@@ -1,28 +1,22 @@
-"""BatchPublisher: one sample per message, or batch_steps samples per message."""
+"""BatchPublisher: one sample per message, or batch_steps samples per message, as CDR bytes."""
 
-from dataclasses import dataclass, field
-
+from msbs_interfaces.msg import PlantTruth, PlantTruthBatch
+from msbs_ros_common import cdr
 from msbs_ros_common.batch import BatchPublisher
-
-
-@dataclass
-class Sample:
-    step: int = -1
-
-
-@dataclass
-class Batch:
-    samples: list = field(default_factory=list)
+from rclpy.serialization import deserialize_message
 
 
 class FakePublisher:
-    def __init__(self, topic):
+    def __init__(self, msg_type, topic):
+        self.msg_type = msg_type
         self.topic = topic
         self.sent = []
 
-    def publish(self, msg):
-        # what the middleware would serialize at this moment
-        if isinstance(msg, Batch):
+    def publish(self, data):
+        # what a reader of the topic gets: the steps of the message(s)
+        assert isinstance(data, bytes)          # rclpy publishes bytes as serialized
+        msg = deserialize_message(data, self.msg_type)
+        if isinstance(msg, PlantTruthBatch):
             self.sent.append([s.step for s in msg.samples])
         else:
             self.sent.append(msg.step)
@@ -30,18 +24,19 @@ class FakePublisher:
 
 class FakeNode:
     def create_publisher(self, msg_type, topic, qos):
-        return FakePublisher(topic)
+        return FakePublisher(msg_type, topic)
 
 
 def _fill(batch, steps):
     for step in steps:
-        batch.next_sample().step = step
-        batch.publish()
+        batch.publish(('nonlinear',), 0, step, 1, b'', step, *cdr.string_values('nonlinear'),
+                      *[0.0] * 19, *[False] * 6, 0, 0, False, 0, 0.0, 0)
 
 
 def _publisher(steps):
-    return BatchPublisher(FakeNode(), sample_type=Sample, batch_type=Batch, topic='t',
-                          batch_topic='t_batch', batch_steps=steps)
+    return BatchPublisher(FakeNode(), sample_type=PlantTruth, batch_type=PlantTruthBatch,
+                          topic='t', batch_topic='t_batch', batch_steps=steps,
+                          layout=cdr.truth_layout)
 
 
 def test_one_step_per_message_publishes_every_sample_on_the_per_step_topic():

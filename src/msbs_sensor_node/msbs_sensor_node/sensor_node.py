@@ -16,11 +16,12 @@ from msbs_core.sensor import (
     SensorModel, SensorParameterError, params_from_flat, sample_ratio)
 from msbs_core.sensor_params import SENSOR_NODE_PARAMETERS
 from msbs_interfaces.msg import Measurement
+from msbs_ros_common.cdr import ENCAPSULATION, MEASUREMENT, measurement_layout, read_measurement
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, ParameterValueError, rejection
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate
-from msbs_ros_common.stamps import stamp_to_seconds
+from msbs_ros_common.stamps import time_to_seconds
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
 
@@ -47,8 +48,8 @@ class SensorNode(Node):
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._publisher = self.create_publisher(Measurement, OUTPUT_TOPIC, PUBLISHER_QOS)
         self._reader = ReaderGate(self, (self._publisher,))
-        self._out_msg = Measurement()
-        self.create_subscription(Measurement, INPUT_TOPIC, self._on_measurement, LOOP_QOS)
+        self.create_subscription(Measurement, INPUT_TOPIC, self._on_measurement, LOOP_QOS,
+                                 raw=True)
         self.get_logger().info(
             'sensor model: effective pitch %.3g m, %d control steps per sample, latency %d '
             'samples, seed %d' % (params.effective_pitch, sample_ratio(params, control_period),
@@ -86,32 +87,34 @@ class SensorNode(Node):
         self.get_logger().info('sensor parameters updated: %s' % ', '.join(
             '%s=%r' % (p.name, p.value) for p in parameters))
 
-    def _on_measurement(self, msg):
+    def _on_measurement(self, data):
+        # CDR bytes in and out (raw subscription, serialized publish; msbs_ros_common.cdr)
         if not self._reader:
             return                          # the lockstep plant offers the step again
+        (_, sec, nanosec, frame_length, frame_id, step, z_front, z_rear, current_front,
+         current_rear, z_front_valid, z_rear_valid, current_front_valid,
+         current_rear_valid) = read_measurement(data)
         last = self._model.last_step
-        if last is not None and msg.step < last:
+        if last is not None and step < last:
             self.get_logger().warning(
                 'input step %d after step %d: the plant restarted, resetting the sensor model'
-                % (msg.step, last))
+                % (step, last))
             self._model.reset()
-        truth = [value if valid else math.nan for value, valid in (
-            (msg.z_front, msg.z_front_valid), (msg.z_rear, msg.z_rear_valid),
-            (msg.current_front, msg.current_front_valid),
-            (msg.current_rear, msg.current_rear_valid))]
-        reading = self._model.sample(msg.step, stamp_to_seconds(msg.header.stamp), *truth)
-        out = self._out_msg                 # one message, filled in place every step
-        out.header = msg.header
-        out.step = msg.step
-        out.z_front = reading.z_front
-        out.z_rear = reading.z_rear
-        out.current_front = reading.current_front
-        out.current_rear = reading.current_rear
-        out.z_front_valid = reading.z_front_valid
-        out.z_rear_valid = reading.z_rear_valid
-        out.current_front_valid = reading.current_front_valid
-        out.current_rear_valid = reading.current_rear_valid
-        self._publisher.publish(out)
+        reading = self._model.sample(
+            step, time_to_seconds(sec, nanosec),
+            z_front if z_front_valid else math.nan, z_rear if z_rear_valid else math.nan,
+            current_front if current_front_valid else math.nan,
+            current_rear if current_rear_valid else math.nan)
+        layout = MEASUREMENT if frame_length == 1 else self._layout(frame_id)
+        self._publisher.publish(layout.pack(
+            ENCAPSULATION, sec, nanosec, frame_length, frame_id, step, reading.z_front,
+            reading.z_rear, reading.current_front, reading.current_rear, reading.z_front_valid,
+            reading.z_rear_valid, reading.current_front_valid, reading.current_rear_valid))
+
+    @staticmethod
+    def _layout(frame_id: bytes):
+        """Return the Measurement layout of an input's frame_id (the header passes through)."""
+        return measurement_layout(frame_id.rstrip(b'\0').decode())
 
 
 def main(args=None):
