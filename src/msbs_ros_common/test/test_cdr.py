@@ -15,13 +15,12 @@ from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
 
-TRUTH_FLOATS = ('z_cm', 'pitch', 'z_cm_rate', 'pitch_rate', 'z_front', 'z_rear',
-                'z_front_rate', 'z_rear_rate', 'current_front', 'current_rear',
-                'voltage_front', 'voltage_rear', 'force_front', 'force_rear',
-                'contact_force_front', 'contact_force_rear', 'aero_lift',
-                'aero_pitching_moment', 'dynamic_pressure')
-TRUTH_FLAGS = ('contact_front', 'contact_rear', 'voltage_saturated_front',
-               'voltage_saturated_rear', 'current_limited_front', 'current_limited_rear')
+#: PlantTruth's doubles and flags in .msg order, without the counters that follow them.
+_TRUTH_TYPES = PlantTruth.get_fields_and_field_types()
+TRUTH_FLOATS = tuple(n for n, t in _TRUTH_TYPES.items()
+                     if t == 'double' and n != 'command_latency')
+TRUTH_FLAGS = tuple(n for n, t in _TRUTH_TYPES.items()
+                    if t == 'boolean' and n != 'failsafe_active')
 
 
 def _fields(msg):
