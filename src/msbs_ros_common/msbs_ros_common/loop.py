@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import time
 from typing import Callable, Optional, Sequence
 
+from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
@@ -66,7 +67,8 @@ def spin_loop(nodes: Sequence[Node], *, tick: Optional[LoopTick] = None,
         Periodic function (real-time stepping).
     should_stop : callable
         Asked after each callback and at least every :data:`WAKE_PERIOD`; true ends the loop
-        (a :class:`msbs_ros_common.shutdown.StopRequest`).
+        (a :class:`msbs_ros_common.shutdown.StopRequest`). The context's shutdown ends it
+        too, seen within :data:`WAKE_PERIOD` of the next callback or wait.
     settle : callable, optional
         Returns a count that grows while messages are still being taken (the recorder's).
         After a stop the executor is served on while it grows (at most ``SETTLE_LIMIT``), so
@@ -85,30 +87,43 @@ def spin_loop(nodes: Sequence[Node], *, tick: Optional[LoopTick] = None,
         executor.add_node(node)
     clock = time.monotonic
     next_tick = clock() + tick.period if tick is not None else None
+    next_check = 0.0
     try:
-        while context.ok() and not should_stop():
-            if next_tick is None:
-                executor.spin_once(timeout_sec=WAKE_PERIOD)
-                continue
-            now = clock()
-            if now >= next_tick:
-                late = now - next_tick
-                if late >= tick.period:
-                    tick.late_ticks += 1
-                if late >= MAX_CATCH_UP * tick.period:     # too far behind: drop the rest
-                    skipped = int(late // tick.period)
-                    tick.late_ticks += skipped
-                    next_tick += skipped * tick.period
-                tick.callback()
-                next_tick += tick.period
-                if clock() >= next_tick:
-                    # behind: the other nodes of the process answer this tick before the
-                    # next made-up one (in one thread they would starve otherwise)
-                    # (a wait of one period at most: it ends with the first event delivered)
-                    for _ in range(EVENTS_PER_LATE_TICK):
-                        executor.spin_once(timeout_sec=tick.period)
-                continue
-            executor.spin_once(timeout_sec=min(next_tick - now, WAKE_PERIOD))
+        try:
+            while not should_stop():
+                now = clock()
+                if now >= next_check:
+                    # rclpy's Context.ok takes a lock and the context's handle: once per
+                    # WAKE_PERIOD, not once per message (it cost 7 % of the composed graph)
+                    if not context.ok():
+                        break
+                    next_check = now + WAKE_PERIOD
+                if next_tick is None:
+                    executor.spin_once(timeout_sec=WAKE_PERIOD)
+                    continue
+                if now >= next_tick:
+                    late = now - next_tick
+                    if late >= tick.period:
+                        tick.late_ticks += 1
+                    if late >= MAX_CATCH_UP * tick.period:     # too far behind: drop the rest
+                        skipped = int(late // tick.period)
+                        tick.late_ticks += skipped
+                        next_tick += skipped * tick.period
+                    tick.callback()
+                    next_tick += tick.period
+                    if clock() >= next_tick:
+                        # behind: the other nodes of the process answer this tick before the
+                        # next made-up one (in one thread they would starve otherwise)
+                        # (a wait of one period at most: it ends with the first event delivered)
+                        for _ in range(EVENTS_PER_LATE_TICK):
+                            executor.spin_once(timeout_sec=tick.period)
+                    continue
+                executor.spin_once(timeout_sec=min(next_tick - now, WAKE_PERIOD))
+        except ExternalShutdownException:
+            # the context shut down between two looks at it (spin_once raises then): the
+            # loop ends as it would have at the next look
+            if context.ok():
+                raise
         if settle is not None and context.ok():
             idle, seen = 0, settle()
             limit = clock() + SETTLE_LIMIT

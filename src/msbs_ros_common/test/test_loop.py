@@ -131,3 +131,23 @@ def test_a_late_tick_is_made_up_by_one_call_per_elapsed_period(context, monkeypa
     assert np.abs(on_grid - np.round(on_grid)).max() < 0.1
     # and over the whole run there is one call per elapsed period
     assert len(calls) == int((calls[-1] - start) / period)
+
+
+@pytest.mark.parametrize('with_tick', [False, True])
+def test_a_context_shut_down_from_a_callback_ends_the_loop_without_an_error(context, with_tick):
+    # the context is looked at once per WAKE_PERIOD: a shutdown between two looks surfaces as
+    # ExternalShutdownException from the executor, which the loop takes as its end
+    node = Node('loop_shutdown', context=context)
+    calls = []
+
+    def shut_down():
+        calls.append(time.monotonic())
+        if len(calls) == 3:
+            rclpy.shutdown(context=context)
+    node.create_timer(0.01, shut_down)
+    tick = LoopTick(0.001, lambda: None) if with_tick else None
+    started = time.monotonic()
+    spin_loop([node], tick=tick)                # returns; raises nothing
+    assert len(calls) == 3
+    assert not context.ok()
+    assert time.monotonic() - started < 5.0
