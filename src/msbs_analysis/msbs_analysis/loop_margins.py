@@ -18,12 +18,13 @@ from typing import Dict, List, Mapping, Sequence, Tuple
 import numpy as np
 
 from .evaluate import MetricOptions
+from .executors import InlineExecutor
 from .metrics import window_mask
 from .run import Run
 from .segments import segment_series, split_segments
 from .spectrum import amplitude_spectrum
 
-__all__ = ['MarginsConfig', 'SATURATED_SHARE', 'margins_config_from_params',
+__all__ = ['MarginsConfig', 'MarginsWork', 'SATURATED_SHARE', 'margins_config_from_params',
            'margins_section', 'pid_oscillations']
 
 #: Share of commands at the voltage limit from which the saturation explains an oscillation
@@ -132,9 +133,85 @@ def _saturated_oscillation(params, current_amplitude, gains):
         return None
 
 
+def _margins_table(config: MarginsConfig):
+    """Return the margins table of ``config`` (a pool task: it needs the parameters only)."""
+    from msbs_core.control import margins as core
+    return core.margins_table(config.params, gains=config.gains, break_points=core.BREAK_POINTS)
+
+
+def _bode_figure(config: MarginsConfig, path: Path) -> Path:
+    """Compute the loop of every strategy and mode and draw their Bode plot (a pool task)."""
+    from msbs_core.control import margins as core
+    from . import plots
+    loops = []
+    for strategy in ('pid', 'geometric', 'feedback_decoupling'):
+        point = core.default_break_point(strategy)
+        for mode in core.MODES:
+            loop = core.mode_loop(config.params, strategy, mode, gains=config.gains,
+                                  break_point=point)
+            bode = core.bode_data(loop.loop)
+            loops.append((f'{strategy} {mode} ({point})', bode.omega, bode.magnitude,
+                          bode.phase_deg))
+    return plots.plot_bode(loops, path,
+                           title='Loop transfer per mode, broken at each law\'s output '
+                                 '(python -m msbs_core.control.margins)')
+
+
+class MarginsWork:
+    """
+    The parts of the margins section that can start before the section is written.
+
+    The margins table and the Bode figure depend on the parameters only: they are submitted
+    to ``executor`` on construction. The describing function of a pid oscillation needs its
+    run: :meth:`add_run` submits those of one run as soon as the run is there (``make demo``
+    while other scenarios still run). :func:`margins_section` then takes the results; the
+    section is the same as without this head start.
+
+    Parameters
+    ----------
+    config : MarginsConfig
+        Parameters and gains of the analysed loop.
+    fig_dir : pathlib.Path
+        Directory of the Bode figure.
+    plots_enabled : bool
+        Draw the Bode figure.
+    executor : concurrent.futures.Executor, optional
+        Where the work runs (default: in this process, when submitted).
+
+    """
+
+    def __init__(self, config: MarginsConfig, fig_dir: Path, *, plots_enabled: bool = True,
+                 executor=None):
+        self.config = config
+        self.executor = executor if executor is not None else InlineExecutor()
+        self.table = self.executor.submit(_margins_table, config)
+        self.bode = (self.executor.submit(_bode_figure, config, Path(fig_dir)
+                                          / 'loop_margins_bode.png')
+                     if plots_enabled else None)
+        self._oscillations: Dict[Tuple[str, int, float], object] = {}
+
+    def add_run(self, run: Run, rows: Sequence[Mapping],
+                options: MetricOptions = MetricOptions()) -> None:
+        """Submit the describing functions of the pid oscillations of ``run`` (its ``rows``)."""
+        for item in pid_oscillations([run], rows, options,
+                                     v_max=self.config.params.coils.v_max):
+            self.oscillation(item)
+
+    def oscillation(self, item: Mapping):
+        """Return the future result of the describing function of a measured oscillation item."""
+        amplitude = item['current_amplitude']
+        if not math.isfinite(amplitude):
+            return None
+        key = (item['run'], int(item['segment']), float(amplitude))
+        if key not in self._oscillations:
+            self._oscillations[key] = self.executor.submit(
+                _saturated_oscillation, self.config.params, amplitude, self.config.gains)
+        return self._oscillations[key]
+
+
 def margins_section(runs: Sequence[Run], rows: Sequence[Mapping], config: MarginsConfig,
                     fig_dir: Path, *, options: MetricOptions = MetricOptions(),
-                    plots_enabled: bool = True, executor=None
+                    plots_enabled: bool = True, executor=None, work: 'MarginsWork' = None
                     ) -> Tuple[List[str], List[Path], List[Dict[str, object]]]:
     """
     Return the report lines, the figures written and the margin rows (for a CSV).
@@ -157,15 +234,18 @@ def margins_section(runs: Sequence[Run], rows: Sequence[Mapping], config: Margin
         Where the Bode figure is drawn and the describing functions of the measured pid
         oscillations are solved (default: in this process, one after another); the figure
         list then holds the figure's future.
+    work : MarginsWork, optional
+        The table, figure and describing functions already started (on ``executor``'s
+        behalf: ``executor`` is then not used); default: started here.
 
     """
     from msbs_core.control import margins as core
     from msbs_core.sensor import SensorParams
-    from . import plots
 
+    if work is None:
+        work = MarginsWork(config, fig_dir, plots_enabled=plots_enabled, executor=executor)
     params = config.params
-    gains = config.gains
-    table = core.margins_table(params, gains=gains, break_points=core.BREAK_POINTS)
+    table = work.table.result()
     by_key = {(r.strategy, r.mode, r.break_point): r for r in table}
     latency = SensorParams().latency_samples
     lines = ['', '## Loop margins per mode', '',
@@ -188,21 +268,9 @@ def margins_section(runs: Sequence[Run], rows: Sequence[Mapping], config: Margin
              '`python -m msbs_core.control.margins`.', '']
     lines += core.format_margins_table(table).split('\n')
     figures: List[Path] = []
-    if plots_enabled:
-        loops = []
-        for strategy in ('pid', 'geometric', 'feedback_decoupling'):
-            point = core.default_break_point(strategy)
-            for mode in core.MODES:
-                loop = core.mode_loop(params, strategy, mode, gains=gains, break_point=point)
-                bode = core.bode_data(loop.loop)
-                loops.append((f'{strategy} {mode} ({point})', bode.omega, bode.magnitude,
-                              bode.phase_deg))
-        bode_path = fig_dir / 'loop_margins_bode.png'
-        draw = executor.submit if executor is not None else (lambda f, *a, **k: f(*a, **k))
-        figures.append(draw(plots.plot_bode, loops, bode_path,
-                            title='Loop transfer per mode, broken at each law\'s output '
-                                  '(python -m msbs_core.control.margins)'))
-        lines += ['', f'![loop_margins_bode](figures/{bode_path.name})']
+    if work.bode is not None:
+        figures.append(work.bode if executor is not None else work.bode.result())
+        lines += ['', '![loop_margins_bode](figures/loop_margins_bode.png)']
     heave = by_key[('pid', 'heave', 'demand')]
     pitch = by_key[('pid', 'pitch', 'demand')]
     from msbs_core.linearization import analytic_linear_model
@@ -221,10 +289,7 @@ def margins_section(runs: Sequence[Run], rows: Sequence[Mapping], config: Margin
               f'{pitch.growth_rate:.1f} 1/s; the heave loop is '
               f'{"stable" if heave.stable else "unstable"}.']
     measured = pid_oscillations(runs, rows, options, v_max=params.coils.v_max)
-    balances = [executor.submit(_saturated_oscillation, params, item['current_amplitude'],
-                                gains)
-                if executor is not None and math.isfinite(item['current_amplitude']) else None
-                for item in measured]
+    balances = [work.oscillation(item) for item in measured]
     if measured:
         lines += ['', '### Predicted vs measured pid oscillation', '',
                   'Measured: spectral peak of the pitch over the last '
@@ -243,11 +308,7 @@ def margins_section(runs: Sequence[Run], rows: Sequence[Mapping], config: Margin
         for item, balance in zip(measured, balances):
             f = item['frequency']
             linear_diff = 100.0 * (pitch.dominant_frequency - f) / f
-            df = None
-            if balance is not None:
-                df = balance.result()
-            elif math.isfinite(item['current_amplitude']):
-                df = _saturated_oscillation(params, item['current_amplitude'], gains)
+            df = balance.result() if balance is not None else None
             df_f = df.frequency if df else math.nan
             df_diff = 100.0 * (df_f - f) / f if df else math.nan
             lines.append(f'| {item["run"]} | {item["segment"]} | {f:.2f} | '

@@ -6,15 +6,14 @@ Everything measured comes from the bags; the paper's claims are data passed in (
 
 """
 
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import Future
 import csv
 from dataclasses import dataclass
-import multiprocessing
 import json
 import math
 from pathlib import Path
 import re
-from typing import Callable, Dict, List, Mapping, Optional, Sequence
+from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -22,13 +21,14 @@ from . import plots
 from .balance import load_errors, run_loads
 from .claims import Claim, ClaimResult, evaluate_claims
 from .evaluate import METRIC_UNITS, MetricOptions, run_metrics
-from .loop_margins import MarginsConfig, margins_section
+from .executors import report_executor
+from .loop_margins import MarginsConfig, margins_section, MarginsWork
 from .run import Run
 from .segments import split_segments
 
-__all__ = ['BalanceConfig', 'Report', 'SUMMARY_COLUMNS', 'balance_config_from_params',
-           'format_value', 'summary_table',
-           'write_report', 'write_table']
+__all__ = ['BalanceConfig', 'Report', 'ReportWork', 'SUMMARY_COLUMNS',
+           'balance_config_from_params', 'format_value', 'summary_table', 'write_report',
+           'write_table']
 
 #: Columns of the summary table (CLI and report), in order.
 SUMMARY_COLUMNS = (
@@ -163,27 +163,6 @@ def write_table(rows: Sequence[Mapping], stem: Path) -> List[Path]:
     return [csv_path, json_path]
 
 
-class _Inline:
-    """The executor of a report written in one process: each call runs when submitted."""
-
-    def submit(self, function, *args, **kwargs) -> Future:
-        future: Future = Future()
-        future.set_result(function(*args, **kwargs))
-        return future
-
-    def shutdown(self) -> None:
-        """Nothing to stop."""
-
-
-def _executor(jobs: int):
-    """Return where the figures and the describing functions are computed (``jobs`` workers)."""
-    if int(jobs) <= 1:
-        return _Inline()
-    # spawn: the caller (make demo) may hold ROS threads, which a fork would copy mid-state
-    return ProcessPoolExecutor(max_workers=int(jobs),
-                               mp_context=multiprocessing.get_context('spawn'))
-
-
 def _slug(text: str) -> str:
     return re.sub(r'[^A-Za-z0-9_.-]+', '_', text).strip('_') or 'run'
 
@@ -258,23 +237,108 @@ def write_report(runs: Sequence[Run], out_dir, *, claims: Sequence[Claim] = (),
     Report
 
     """
-    out = Path(out_dir)
-    fig_dir = out / 'figures'
-    out.mkdir(parents=True, exist_ok=True)
-    pool = _executor(jobs if plots_enabled or margins is not None else 1)
-    try:
-        return _write_report(runs, out, fig_dir, pool, claims=claims, options=options,
-                             balance=balance, plots_enabled=plots_enabled, title=title,
-                             margins=margins)
-    finally:
-        pool.shutdown()
+    with ReportWork(out_dir, options=options, balance=balance, plots_enabled=plots_enabled,
+                    margins=margins, jobs=jobs) as work:
+        for run in runs:
+            work.add_run(run)
+        return work.write(runs, claims=claims, title=title)
 
 
-def _write_report(runs, out, fig_dir, pool, *, claims, options, balance, plots_enabled, title,
-                  margins) -> Report:
+class ReportWork:
+    """
+    A report whose work starts before every run is there (:func:`write_report` in steps).
+
+    On construction the work that depends on the parameters only starts (the margins table
+    and the Bode figure); :meth:`add_run` starts a run's figures, its balance estimate and the
+    describing functions of its pid oscillations as soon as the run is there (``make demo``
+    adds each bag while the other scenarios still run); :meth:`write` writes the report of
+    the runs, adding those not added yet. The report is the one :func:`write_report` writes
+    (which is this in one go), for any ``jobs`` and any order of :meth:`add_run`.
+
+    Parameters
+    ----------
+    out_dir : str or pathlib.Path
+        Output directory (created); figures go to ``out_dir/figures``.
+    options, balance, plots_enabled, margins, jobs
+        As for :func:`write_report`.
+    nice : int
+        Added to the nice value of the ``jobs`` processes (0: the caller's priority).
+
+    """
+
+    def __init__(self, out_dir, *, options: MetricOptions = MetricOptions(),
+                 balance: Optional[BalanceConfig] = None, plots_enabled: bool = True,
+                 margins: Optional[MarginsConfig] = None, jobs: int = 1, nice: int = 0):
+        self.out = Path(out_dir)
+        self.fig_dir = self.out / 'figures'
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.options = options
+        self.balance = balance
+        self.plots_enabled = plots_enabled
+        self.margins = margins
+        self.pool = report_executor(jobs if plots_enabled or margins is not None else 1,
+                                    nice=nice)
+        self._margins = (MarginsWork(margins, self.fig_dir, plots_enabled=plots_enabled,
+                                     executor=self.pool) if margins is not None else None)
+        self._added: Dict[str, Tuple[List[Dict[str, object]], List[Future], Optional[tuple]]] \
+            = {}
+
+    def __enter__(self) -> 'ReportWork':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop the worker processes (after :meth:`write`, or to abandon the report)."""
+        self.pool.shutdown()
+
+    def add_run(self, run: Run) -> None:
+        """Compute the metrics of ``run`` and start its figures and describing functions."""
+        if run.name in self._added:
+            return
+        rows = run_metrics(run, self.options)
+        made: List[Future] = []
+        if self.plots_enabled:
+            slug = _slug(run.name)
+            pool, fig_dir = self.pool, self.fig_dir
+            made = [pool.submit(plots.plot_ends, run, fig_dir / f'{slug}_ends.png'),
+                    pool.submit(plots.plot_centroid, run, fig_dir / f'{slug}_centroid.png'),
+                    pool.submit(plots.plot_spectra, run, fig_dir / f'{slug}_spectra.png',
+                                window=self.options.spectrum_window)]
+            if run.truth is not None and 'pitch' in run.truth.fields:
+                made.insert(1, pool.submit(plots.plot_pitch, run, fig_dir / f'{slug}_pitch.png'))
+        balance = None
+        if self.balance is not None and run.measurement is not None:
+            estimate, true_lift, true_moment, brows = _balance_rows(run, self.balance)
+            figure = None
+            if self.plots_enabled:
+                figure = self.pool.submit(
+                    plots.plot_loads, estimate.t, estimate.lift, estimate.pitching_moment,
+                    true_lift, true_moment, self.fig_dir / f'{_slug(run.name)}_balance.png',
+                    title=f'{run.name}: balance estimate vs plant truth',
+                    switches=[s.t for s in run.switches])
+            balance = (brows, figure)
+        if self._margins is not None:
+            self._margins.add_run(run, rows, self.options)
+        self._added[run.name] = (rows, made, balance)
+
+    def write(self, runs: Sequence[Run], *, claims: Sequence[Claim] = (),
+              title: str = 'msbs strategy comparison') -> Report:
+        """Write ``report.md`` of ``runs`` (in this order) and return what was written."""
+        for run in runs:
+            self.add_run(run)
+        return _write_report(runs, self.out, self._added, self.pool, claims=claims,
+                             balance=self.balance, plots_enabled=self.plots_enabled,
+                             title=title, margins=self.margins, margins_work=self._margins,
+                             options=self.options)
+
+
+def _write_report(runs, out, added, pool, *, claims, options, balance, plots_enabled, title,
+                  margins, margins_work) -> Report:
     rows: List[Dict[str, object]] = []
     for run in runs:
-        rows += run_metrics(run, options)
+        rows += added[run.name][0]
     tables = write_table(rows, out / 'metrics')
     results = evaluate_claims(claims, rows) if claims else []
     figures: List[Path] = []
@@ -295,31 +359,14 @@ def _write_report(runs, out, fig_dir, pool, *, claims, options, balance, plots_e
     lines += ['', '## Metrics per strategy segment', '',
               f'All metrics: [metrics.csv]({tables[0].name}), [metrics.json]({tables[1].name}).',
               '', summary_table(rows)]
-    # every run's figures are drawn by the pool while the balance and the margins are
-    # computed here
-    drawn = []
-    if plots_enabled:
-        for run in runs:
-            slug = _slug(run.name)
-            made = [pool.submit(plots.plot_ends, run, fig_dir / f'{slug}_ends.png'),
-                    pool.submit(plots.plot_centroid, run, fig_dir / f'{slug}_centroid.png'),
-                    pool.submit(plots.plot_spectra, run, fig_dir / f'{slug}_spectra.png',
-                                window=options.spectrum_window)]
-            if run.truth is not None and 'pitch' in run.truth.fields:
-                made.insert(1, pool.submit(plots.plot_pitch, run, fig_dir / f'{slug}_pitch.png'))
-            drawn.append((run, made))
     if balance is not None:
         for run in runs:
-            if run.measurement is None:
+            if added[run.name][2] is None:
                 continue
-            estimate, true_lift, true_moment, brow = _balance_rows(run, balance)
+            brow, figure = added[run.name][2]
             balance_rows += brow
-            if plots_enabled:
-                figures.append(pool.submit(
-                    plots.plot_loads, estimate.t, estimate.lift, estimate.pitching_moment,
-                    true_lift, true_moment, fig_dir / f'{_slug(run.name)}_balance.png',
-                    title=f'{run.name}: balance estimate vs plant truth',
-                    switches=[s.t for s in run.switches]))
+            if figure is not None:
+                figures.append(figure)
         if balance_rows:
             btables = write_table(balance_rows, out / 'balance')
             cols = ['run', 'segment', 'strategy', 'lift_mean', 'lift_rms', 'lift_max_abs',
@@ -329,18 +376,18 @@ def _write_report(runs, out, fig_dir, pool, *, claims, options, balance, plots_e
                       f'excluded ([balance.csv]({btables[0].name})).', '',
                       summary_table(balance_rows, cols)]
     if margins is not None:
-        mlines, mfigures, mrows = margins_section(runs, rows, margins, fig_dir,
+        mlines, mfigures, mrows = margins_section(runs, rows, margins, out / 'figures',
                                                   options=options, plots_enabled=plots_enabled,
-                                                  executor=pool)
+                                                  executor=pool, work=margins_work)
         mtables = write_table(mrows, out / 'margins')
         lines += mlines + ['', f'Margins table: [margins.csv]({mtables[0].name}).']
         figures += mfigures
     figures = [f.result() if isinstance(f, Future) else f for f in figures]
     if plots_enabled:
         lines += ['', '## Figures']
-        for run, made in drawn:
+        for run in runs:
             slug = _slug(run.name)
-            made = [f.result() for f in made]
+            made = [f.result() for f in added[run.name][1]]
             figures += made
             lines += ['', f'### {run.name}', '']
             lines += [f'![{p.stem}](figures/{p.name})' for p in made]

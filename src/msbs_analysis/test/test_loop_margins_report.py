@@ -124,3 +124,33 @@ def test_a_report_written_by_two_processes_equals_the_one_written_by_one(
     assert sorted(p.name for p in written.figures) == names
     assert sorted(p.name for p in (out / 'figures').iterdir()) == names
     assert all(p.stat().st_size > 0 for p in written.figures)
+
+
+def test_a_report_whose_runs_were_added_early_and_out_of_order_equals_the_one_in_one_go(
+        bag, params, tmp_path):
+    # make demo: the margins start first, each run's work as its bag closes, in the order
+    # the scenarios finish, in processes of lower priority; the report is write_report's
+    from msbs_analysis.report import balance_config_from_params, ReportWork
+    other = syn.write_synthetic_bag(tmp_path / 'bags' / 'other', scenario='other')
+    runs = [load_run(bag), load_run(other)]
+    options = dict(margins=MarginsConfig(params), balance=balance_config_from_params(params))
+    once = write_report(runs, tmp_path / 'once', **options)
+    with ReportWork(tmp_path / 'steps', jobs=2, nice=5, **options) as work:
+        work.add_run(runs[1])
+        work.add_run(runs[0])
+        work.add_run(runs[1])                    # a second add changes nothing
+        steps = work.write(runs)
+    assert steps.path.read_text() == once.path.read_text()
+    for table in ('metrics.json', 'margins.json', 'balance.json'):
+        assert (tmp_path / 'steps' / table).read_text() == (tmp_path / 'once' / table).read_text()
+    assert sorted(p.name for p in steps.figures) == sorted(p.name for p in once.figures)
+
+
+def test_report_processes_run_at_the_lower_priority_asked_for():
+    import os
+    from msbs_analysis.executors import report_executor
+    pool = report_executor(2, nice=7)
+    try:
+        assert pool.submit(os.nice, 0).result() == os.nice(0) + 7
+    finally:
+        pool.shutdown()

@@ -6,10 +6,13 @@ It runs every scenario through the ROS graph, analyses the bags and writes
 ``MSBS_ROS_DOMAIN_ID``, else a free private one: :mod:`msbs_bringup.domain`), printed at the
 start, so it neither drives nor records another graph on the same host. ``--jobs N`` (default 2,
 1 on a one-CPU machine) runs N scenarios at a time, each alone in one of N consecutive domains
-(the first one named, or a free private block), and draws the report's figures in N
-processes; a lockstep run does not depend on the others, so the bags and the report are the
-same for any N. Each scenario's line gives where its wall time went (process start and
-discovery, stepping, stops: :attr:`msbs_bringup.run_scenarios.RunResult.phases`). Each scenario of
+(the first one named, or a free private block), and computes the report in N processes of
+lower priority (nice +10) from the start: the loop margins at once, each bag's figures and
+describing functions as soon as the bag is closed, while the other scenarios still run
+(:class:`msbs_analysis.report.ReportWork`). A lockstep run does not depend on the others, so
+the bags and the report are the same for any N. Each scenario's line gives where its wall
+time went (process start and discovery, stepping, stops:
+:attr:`msbs_bringup.run_scenarios.RunResult.phases`). Each scenario of
 ``scenarios/scenarios.yaml`` runs in lockstep (plant, sensor and controller in the one process
 of the composed ``graph`` executable, or with ``--separate`` in three, and the recorder in its
 own, all from their installed executables) and writes one MCAP bag under
@@ -34,7 +37,7 @@ import time
 from msbs_analysis.claims import load_claims
 from msbs_analysis.comparisons import degradation, switch_bumps
 from msbs_analysis.loop_margins import margins_config_from_params
-from msbs_analysis.report import balance_config_from_params, format_value, write_report
+from msbs_analysis.report import balance_config_from_params, format_value, ReportWork
 from msbs_analysis.run import load_run
 from msbs_bringup.domain import choose_domain_block, DomainInUseError, requested_domain
 from msbs_bringup.run_scenarios import (
@@ -46,6 +49,8 @@ from msbs_core.params import default_params_path, load_params
 __all__ = ['main']
 
 MISMATCH_SCENARIO = 's3_nonlinear_feedback_decoupling_mismatch'
+#: Nice increment of the report's processes while scenarios run beside them.
+REPORT_NICE = 10
 
 
 def _comparison_sections(runs, rows, v_max):
@@ -97,9 +102,12 @@ def _run_one(scenario, bags_dir, params_file, composed, domains):
         domains.put(domain_id)
 
 
-def _run_all(scenarios, names, bags_dir, params_file, args):
+def _run_all(scenarios, names, bags_dir, params_file, args, on_bag=lambda name, bag: None):
     """
     Run the named scenarios, ``args.jobs`` at a time, and return their bags in ``names`` order.
+
+    ``on_bag(name, bag)`` is called in this thread with each bag as soon as it is closed (in
+    the order the scenarios finish), while the other scenarios still run.
 
     Each scenario runs alone in its domain: with one job in the domain of
     :func:`resolve_domain`, with N in a block of N domains (:func:`choose_domain_block`), each
@@ -136,6 +144,7 @@ def _run_all(scenarios, names, bags_dir, params_file, args):
                   f'{result.wall_seconds:.1f} s wall ({format_phases(result)}) -> '
                   f'{result.bag}', flush=True)
             bags[name] = result.bag
+            on_bag(name, result.bag)
     return [bags[name] for name in names]
 
 
@@ -159,23 +168,34 @@ def main(argv=None) -> int:
     params_file = str(default_params_path())
     bags_dir = args.out / 'bags'
     started = time.monotonic()
-    if args.skip_runs:
-        bags = [bags_dir / name for name in names]
-    else:
-        try:
-            bags = _run_all(scenarios, names, bags_dir, params_file, args)
-        except DomainInUseError as error:
-            print(f'demo: error: {error}', file=sys.stderr)
-            return 2
-    print('analysing %d bag(s) ...' % len(bags), flush=True)
-    runs = [load_run(bag) for bag in bags]
     params = load_params(params_file)
-    claims = load_claims(scenarios_path.parent / 'paper_claims.yaml')
-    report = write_report(runs, args.out, claims=claims, plots_enabled=not args.no_plots,
-                          balance=balance_config_from_params(params),
-                          margins=margins_config_from_params(params),
-                          title='msbs: strategy comparison on the nonlinear MSBS model',
-                          jobs=args.jobs)
+    # The report's work starts now: the loop margins need the parameters only, and each
+    # bag's figures and describing functions start as soon as the bag is closed, in
+    # processes of lower priority than the scenarios' (they take the CPU the runs leave).
+    work = ReportWork(args.out, plots_enabled=not args.no_plots,
+                      balance=balance_config_from_params(params),
+                      margins=margins_config_from_params(params), jobs=args.jobs,
+                      nice=REPORT_NICE)
+    runs = {}
+
+    def analyse(name, bag):
+        runs[name] = load_run(bag)
+        work.add_run(runs[name])
+
+    with work:
+        if args.skip_runs:
+            bags = [bags_dir / name for name in names]
+        else:
+            try:
+                bags = _run_all(scenarios, names, bags_dir, params_file, args, on_bag=analyse)
+            except DomainInUseError as error:
+                print(f'demo: error: {error}', file=sys.stderr)
+                return 2
+        print('analysing %d bag(s) ...' % len(bags), flush=True)
+        runs = [runs[name] if name in runs else load_run(bag) for name, bag in zip(names, bags)]
+        claims = load_claims(scenarios_path.parent / 'paper_claims.yaml')
+        report = work.write(runs, claims=claims,
+                            title='msbs: strategy comparison on the nonlinear MSBS model')
     extra = _comparison_sections(runs, report.rows, params.coils.v_max)
     if extra:
         with open(report.path, 'a', encoding='utf-8') as handle:

@@ -63,3 +63,25 @@ def test_scenarios_run_jobs_at_a_time_each_alone_in_a_domain_of_the_block(monkey
         assert f'ROS domains 40-{39 + jobs} (private, chosen free; {jobs} scenarios' in out
     for i, name in enumerate(names, 1):
         assert f'[{i}/5] {name}: 10 steps in' in out
+
+
+def test_each_bag_is_handed_to_the_analysis_while_the_other_scenarios_still_run(
+        monkeypatch, tmp_path):
+    names = ['a', 'b', 'c']
+    fake = _Recorder({'a': 0.4, 'b': 0.05, 'c': 0.05})
+    monkeypatch.setattr(demo, 'run_scenario', fake)
+    monkeypatch.setattr(demo, 'choose_domain_block', lambda size, named: 40)
+    handed = []
+
+    def on_bag(name, bag):
+        with fake.lock:
+            handed.append((name, bag, sorted(fake.busy.values())))
+
+    args = types.SimpleNamespace(jobs=2, domain_id=None, separate=False)
+    demo._run_all({n: _scenario(n) for n in names}, names, tmp_path, 'p.yaml', args,
+                  on_bag=on_bag)
+    assert sorted(name for name, _, _ in handed) == names
+    assert all(bag == tmp_path / name for name, bag, _ in handed)
+    # b and c finish (and are analysed) while a still runs
+    assert [name for name, _, _ in handed] == ['b', 'c', 'a']
+    assert all('a' in busy for _, _, busy in handed[:2])
