@@ -17,6 +17,7 @@ request before it imports the node's module (rclpy, numba, about a second), so a
 after the start ends the node cleanly too.
 """
 
+import gc
 import importlib
 import signal
 import threading
@@ -110,6 +111,11 @@ def deferred_main(module: str, name: str = 'main') -> Callable[..., int]:
     """
     def main(args=None) -> int:
         process_stop_request()
-        return getattr(importlib.import_module(module), name)(args)
-    main.__doc__ = f'Take over SIGINT/SIGTERM, then run {module}.{name}.'
+        code = getattr(importlib.import_module(module), name)(args)
+        # The process exits next, its nodes destroyed and its bag closed: with the heap
+        # frozen, the interpreter's last collections do not walk every object of the imported
+        # modules (numba, scipy: 0.3-0.9 s of the stop of a loop node).
+        gc.freeze()
+        return code
+    main.__doc__ = f'Take over SIGINT/SIGTERM, run {module}.{name}, freeze the heap for the exit.'
     return main
