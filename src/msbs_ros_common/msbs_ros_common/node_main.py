@@ -18,8 +18,10 @@ from rclpy.signals import SignalHandlerOptions
 __all__ = ['FLUSH_TIMEOUT', 'flush_publishers', 'run_node', 'run_nodes', 'serve']
 
 #: Longest wait at shutdown for the matched reliable readers (the recorder) to acknowledge
-#: every message already published [s].
-FLUSH_TIMEOUT = 2.0
+#: every message already published [s]. The wait ends as soon as they have; a recorder that
+#: falls seconds behind on a loaded machine is waited for up to the participant lease (5 s,
+#: the project's Fast DDS profile), after which a reader that died is unmatched anyway.
+FLUSH_TIMEOUT = 5.0
 
 
 def serve(nodes: Sequence[Node], stop: StopRequest) -> None:
