@@ -57,6 +57,8 @@ __all__ = ['PHASES', 'REFERENCE_PERIOD', 'RunResult', 'ScenarioRunError', 'Scena
 
 #: Control period the wait budgets are stated for [s] (the default parameter set's, 0.5 ms).
 REFERENCE_PERIOD = 0.5e-3
+#: How often a wait for ``/clock`` looks whether the graph's processes still run [s].
+WAIT_POLL = 0.05
 #: Node names: the executables' own defaults, so ``ros2 param set /controller_node strategy ...``
 #: addresses a node of a scenario run exactly as one started with ``ros2 run``.
 NODE_NAMES = {'plant': 'plant_node', 'sensor': 'sensor_node', 'controller': 'controller_node',
@@ -114,7 +116,7 @@ class ScenarioRunner:
 
     def __init__(self, domain_id: int):
         import rclpy
-        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.experimental import EventsExecutor
         from msbs_ros_common.qos import LOOP_QOS
         from rosgraph_msgs.msg import Clock
         self._rclpy = rclpy
@@ -123,9 +125,13 @@ class ScenarioRunner:
         # no /rosout: it logs nothing there, and the demo runs several runners in one process
         self.node = rclpy.create_node('scenario_runner', context=self.context,
                                       enable_rosout=False)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        # The events executor: the runner takes every step's /clock, about 40 us each where
+        # SingleThreadedExecutor spends a few hundred (msbs_ros_common.loop)
+        self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._clock_ns = -1
+        self._target_ns = math.inf
+        self._reached = threading.Event()
         self._lock = threading.Lock()
         # Reliable, the latest message only: the runner waits for a /clock value. The plant
         # publishes nothing before every reader of /clock in the graph, this one too, matched
@@ -147,6 +153,8 @@ class ScenarioRunner:
     def _on_clock(self, msg):
         with self._lock:
             self._clock_ns = stamp_to_ns(msg.clock)
+            if self._clock_ns >= self._target_ns:
+                self._reached.set()
 
     @property
     def clock_ns(self) -> int:
@@ -162,7 +170,12 @@ class ScenarioRunner:
     def wait_clock(self, target_ns: int, timeout: float, processes=()) -> None:
         """Wait until ``/clock`` reaches ``target_ns``; raise if a process dies or on timeout."""
         deadline = time.monotonic() + timeout
-        while self.clock_ns < target_ns:
+        with self._lock:
+            self._target_ns = target_ns
+            self._reached.clear()
+        # woken by the /clock that reaches the target (not by every step's), else every
+        # WAIT_POLL to look at the processes
+        while not self._reached.wait(WAIT_POLL) and self.clock_ns < target_ns:
             if self._spin_error is not None:
                 raise ScenarioRunError(f'runner stopped receiving: {self._spin_error!r}')
             for proc in processes:
@@ -173,7 +186,6 @@ class ScenarioRunner:
                 raise ScenarioRunError(
                     f'/clock did not reach {target_ns * 1e-9:.4f} s within {timeout} s '
                     f'(last {self.clock_ns * 1e-9:.4f} s)')
-            time.sleep(0.002)
 
     def set_parameters(self, node_name: str, values: Mapping[str, object],
                        timeout: float = 10.0) -> None:
@@ -380,8 +392,9 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
                 lap('params')
             runner.wait_clock(int(round(next_pause * dt * 1e9)), budget, procs.values())
             lap('step')
-        # Let the recorder take the last step's messages, then close the bag.
-        time.sleep(0.5)
+        # The loop nodes' stop waits until the recorder has acknowledged every message
+        # (msbs_ros_common.node_main.flush_publishers); the recorder's stop takes what it has
+        # not written yet before it closes the bag.
         stop_loop_nodes()
         lap('stop')
         code = procs.pop('recorder').stop(timeout=30.0)
