@@ -34,11 +34,6 @@ import queue
 import sys
 import time
 
-from msbs_analysis.claims import load_claims
-from msbs_analysis.comparisons import degradation, switch_bumps
-from msbs_analysis.loop_margins import margins_config_from_params
-from msbs_analysis.report import balance_config_from_params, format_value, ReportWork
-from msbs_analysis.run import load_run
 from msbs_bringup.domain import choose_domain_block, DomainInUseError, requested_domain
 from msbs_bringup.run_scenarios import (
     add_graph_arguments, format_phases, resolve_domain, run_scenario)
@@ -54,6 +49,8 @@ REPORT_NICE = 10
 
 
 def _comparison_sections(runs, rows, v_max):
+    from msbs_analysis.comparisons import degradation, switch_bumps
+    from msbs_analysis.report import format_value
     lines = []
     names = {run.name for run in runs}
     if MISMATCH_SCENARIO in names:
@@ -148,6 +145,16 @@ def _run_all(scenarios, names, bags_dir, params_file, args, on_bag=lambda name, 
     return [bags[name] for name in names]
 
 
+def _report_work(args, params):
+    """Return the :class:`msbs_analysis.report.ReportWork` of the demo, its margins started."""
+    from msbs_analysis.loop_margins import margins_config_from_params
+    from msbs_analysis.report import balance_config_from_params, ReportWork
+    return ReportWork(args.out, plots_enabled=not args.no_plots,
+                      balance=balance_config_from_params(params),
+                      margins=margins_config_from_params(params), jobs=args.jobs,
+                      nice=REPORT_NICE)
+
+
 def main(argv=None) -> int:
     """Run the scenarios, analyse the bags and write the report; print where it is."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
@@ -169,20 +176,20 @@ def main(argv=None) -> int:
     bags_dir = args.out / 'bags'
     started = time.monotonic()
     params = load_params(params_file)
-    # The report's work starts now: the loop margins need the parameters only, and each
-    # bag's figures and describing functions start as soon as the bag is closed, in
-    # processes of lower priority than the scenarios' (they take the CPU the runs leave).
-    work = ReportWork(args.out, plots_enabled=not args.no_plots,
-                      balance=balance_config_from_params(params),
-                      margins=margins_config_from_params(params), jobs=args.jobs,
-                      nice=REPORT_NICE)
+    # The report's work starts now, beside the domain check and the first scenarios (the
+    # analysis' imports take about 2 s): the loop margins need the parameters only, and each
+    # bag's figures and describing functions start as soon as the bag is closed, in processes
+    # of lower priority than the scenarios' (they take the CPU the runs leave).
+    starter = ThreadPoolExecutor(max_workers=1)
+    starting = starter.submit(_report_work, args, params)
     runs = {}
 
     def analyse(name, bag):
+        from msbs_analysis.run import load_run
         runs[name] = load_run(bag)
-        work.add_run(runs[name])
+        starting.result().add_run(runs[name])
 
-    with work:
+    try:
         if args.skip_runs:
             bags = [bags_dir / name for name in names]
         else:
@@ -192,10 +199,17 @@ def main(argv=None) -> int:
                 print(f'demo: error: {error}', file=sys.stderr)
                 return 2
         print('analysing %d bag(s) ...' % len(bags), flush=True)
+        from msbs_analysis.claims import load_claims
+        from msbs_analysis.run import load_run
+        work = starting.result()
+        work.hurry()                    # nothing left to make way for
         runs = [runs[name] if name in runs else load_run(bag) for name, bag in zip(names, bags)]
         claims = load_claims(scenarios_path.parent / 'paper_claims.yaml')
         report = work.write(runs, claims=claims,
                             title='msbs: strategy comparison on the nonlinear MSBS model')
+    finally:
+        starter.shutdown()
+        starting.result().close()
     extra = _comparison_sections(runs, report.rows, params.coils.v_max)
     if extra:
         with open(report.path, 'a', encoding='utf-8') as handle:
