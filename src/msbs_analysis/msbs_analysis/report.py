@@ -289,12 +289,6 @@ class ReportWork:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def hurry(self) -> None:
-        """Give the processes their normal priority back (the runs they made way for are done)."""
-        restore = getattr(self.pool, 'restore_priority', None)
-        if restore is not None:
-            restore()
-
     def close(self) -> None:
         """Stop the worker processes (after :meth:`write`, or to abandon the report)."""
         self.pool.shutdown()

@@ -6,8 +6,8 @@ It runs every scenario through the ROS graph, analyses the bags and writes
 ``MSBS_ROS_DOMAIN_ID``, else a free private one: :mod:`msbs_bringup.domain`), printed at the
 start, so it neither drives nor records another graph on the same host. ``--jobs N`` (default 2,
 1 on a one-CPU machine) runs N scenarios at a time, each alone in one of N consecutive domains
-(the first one named, or a free private block), and computes the report in N processes of
-lower priority (nice +10) from the start: the loop margins at once, each bag's figures and
+(the first one named, or a free private block), and computes the report in N processes
+(nice +10) from the start: the loop margins at once, each bag's figures and
 describing functions as soon as the bag is closed, while the other scenarios still run
 (:class:`msbs_analysis.report.ReportWork`). A lockstep run does not depend on the others, so
 the bags and the report are the same for any N. Each scenario's line gives where its wall
@@ -44,7 +44,7 @@ from msbs_core.params import default_params_path, load_params
 __all__ = ['main']
 
 MISMATCH_SCENARIO = 's3_nonlinear_feedback_decoupling_mismatch'
-#: Nice increment of the report's processes while scenarios run beside them.
+#: Nice increment of the report's processes (they run beside the scenarios).
 REPORT_NICE = 10
 
 
@@ -179,7 +179,7 @@ def main(argv=None) -> int:
     # The report's work starts now, beside the domain check and the first scenarios (the
     # analysis' imports take about 2 s): the loop margins need the parameters only, and each
     # bag's figures and describing functions start as soon as the bag is closed, in processes
-    # of lower priority than the scenarios' (they take the CPU the runs leave).
+    # that give way to this one's (msbs_analysis.executors).
     starter = ThreadPoolExecutor(max_workers=1)
     starting = starter.submit(_report_work, args, params)
     runs = {}
@@ -202,7 +202,6 @@ def main(argv=None) -> int:
         from msbs_analysis.claims import load_claims
         from msbs_analysis.run import load_run
         work = starting.result()
-        work.hurry()                    # nothing left to make way for
         runs = [runs[name] if name in runs else load_run(bag) for name, bag in zip(names, bags)]
         claims = load_claims(scenarios_path.parent / 'paper_claims.yaml')
         report = work.write(runs, claims=claims,
