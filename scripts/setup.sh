@@ -63,13 +63,21 @@ if [ "$(cat "$VENV/.msbs-requirements.sha256" 2>/dev/null)" != "$REQ_HASH" ]; th
         2> >(grep -v "^WARNING: Location '" >&2 || true) \
         || fail "pip could not install requirements/requirements.in (see the pip error above)"
     echo "$REQ_HASH" > "$VENV/.msbs-requirements.sha256"
+    INSTALLED=1
 else
     log "virtualenv up to date"
 fi
 
+# After an install the packages are imported (about 2 s); on an unchanged venv finding them
+# is enough (a fraction of a second: make demo and make test run this script first).
 STEP="check virtualenv"
-"$VENV/bin/python" -c 'import rclpy, rosidl_adapter, numpy, scipy, rosbags, matplotlib, pytest, colcon_core' \
-    || fail "the virtualenv lacks a package it should have; remove .venv and run make setup again"
+VENV_PACKAGES="rclpy rosidl_adapter numpy scipy rosbags matplotlib pytest colcon_core"
+if [ -n "${INSTALLED:-}" ]; then
+    "$VENV/bin/python" -c "import ${VENV_PACKAGES// /, }"
+else
+    "$VENV/bin/python" -c 'import importlib.util, sys
+sys.exit(any(importlib.util.find_spec(name) is None for name in sys.argv[1:]))' $VENV_PACKAGES
+fi || fail "the virtualenv lacks a package it should have; remove .venv and run make setup again"
 
 # --- 3. colcon build ------------------------------------------------------------------------
 STEP="colcon build"
