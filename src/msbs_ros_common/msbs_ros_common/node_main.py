@@ -18,9 +18,10 @@ from rclpy.signals import SignalHandlerOptions
 __all__ = ['FLUSH_TIMEOUT', 'flush_publishers', 'run_node', 'run_nodes', 'serve']
 
 #: Longest wait at shutdown for the matched reliable readers (the recorder) to acknowledge
-#: every message already published [s]. The wait ends as soon as they have; a recorder that
-#: falls seconds behind on a loaded machine is waited for up to the participant lease (5 s,
-#: the project's Fast DDS profile), after which a reader that died is unmatched anyway.
+#: every message already published [s], for all nodes of a process together. The wait ends as
+#: soon as they have; a recorder that falls seconds behind on a loaded machine is waited for
+#: up to the participant lease (5 s, the project's Fast DDS profile), after which a reader
+#: that died is unmatched anyway.
 FLUSH_TIMEOUT = 5.0
 
 
@@ -133,8 +134,12 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Optional[Sequence[s
         for node in nodes:
             if node.context.ok() and hasattr(node, 'flush_batches'):
                 node.flush_batches()            # a batch not yet full (batch_steps > 1)
+        # one deadline for all nodes of the process (the composed graph: three), so that the
+        # whole flush stays within FLUSH_TIMEOUT and a caller's stop timeout (10 s) holds
+        flush_end = time.monotonic() + FLUSH_TIMEOUT
         for node in nodes:
-            if node.context.ok() and not flush_publishers(node):
+            left = max(flush_end - time.monotonic(), 0.0)
+            if node.context.ok() and not flush_publishers(node, left):
                 node.get_logger().warn(
                     f'a reader did not acknowledge every message within {FLUSH_TIMEOUT} s')
         for node in reversed(nodes):
