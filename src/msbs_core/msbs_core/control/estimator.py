@@ -34,7 +34,8 @@ import scipy.signal
 from ..jit import kernel
 
 __all__ = ['EstimatorArrays', 'EstimatorOutput', 'LOAD_STATES', 'MAX_GAP_STEPS',
-           'SteadyStateKalman', 'discretise', 'kalman_predict_forward', 'kalman_push_input',
+           'SteadyStateKalman', 'discretise', 'kalman_clear_load', 'kalman_predict_forward',
+           'kalman_push_input',
            'kalman_update', 'load_augmented', 'measurement_matrix']
 
 #: X_v indices of the sensor channels [z_front, z_rear, current_front, current_rear].
@@ -195,6 +196,14 @@ def kalman_push_input(inputs, ring, u_op, voltage_front, voltage_rear):
     du = voltage_rear - u_op[1]
     inputs[head, 1] = du if np.isfinite(du) else 0.0
     ring[0] = (head + 1) % m
+
+
+@kernel(inline=True)
+def kalman_clear_load(est):
+    """Set the load states (if any) of the delayed and the current estimate to zero."""
+    for r in range(6, est.x.shape[0]):
+        est.x_delayed[r] = 0.0
+        est.x[r] = 0.0
 
 
 @kernel(inline=True)
@@ -422,8 +431,7 @@ class SteadyStateKalman:
 
     def clear_load(self):
         """Set the load states to zero (delayed and current estimate; restart from a stop)."""
-        self._xd[6:] = 0.0
-        self._x[6:] = 0.0
+        kalman_clear_load(self.arrays)
 
     def push_input(self, voltage):
         """

@@ -30,8 +30,11 @@ __all__ = [
     'FeedbackDecouplingController',
     'FeedbackDecouplingOutput',
     'SingularDecouplingError',
+    'decoupling_absorb',
+    'decoupling_absorb_transient',
     'decoupling_law',
     'decoupling_output',
+    'decoupling_start',
     'decoupling_step',
     'relative_degrees',
 ]
@@ -182,6 +185,8 @@ class DecouplingArrays(NamedTuple):
     k_bar: np.ndarray
     #: F_bar of Eq. 27, (m, p).
     f_bar: np.ndarray
+    #: E_v of Eq. 24 (F_bar^-1), (p, m).
+    e: np.ndarray
     #: Nominal gains [ki, kp, kd, kdd] of Eq. 29, (4,).
     gains: np.ndarray
     #: Integral of e per channel [m s], (p,); updated.
@@ -276,6 +281,58 @@ def decoupling_step(law, cfg, x, r, out):
             integral[i] = integral[i] + cfg.dt * error[i]
 
 
+@kernel(inline=True)
+def decoupling_start(law, steady_state, r):
+    """
+    Set the integrators so that the law holds ``steady_state`` at rest, in place.
+
+    At a steady state the new input v of Eq. 27 is zero, so I = v_0 / ki with v_0 the law's
+    v at ``steady_state`` with I = 0 (:meth:`FeedbackDecouplingController.start`); with
+    ki = 0 the integrators are zero.
+    """
+    integral = law.integral
+    p = integral.shape[0]
+    ki = law.gains[0]
+    if ki <= 0.0:
+        integral[:] = 0.0
+        return
+    du = np.empty(law.f_bar.shape[0])
+    v = np.empty(p)
+    error = np.empty(p)
+    decoupling_output(law, np.zeros(p), steady_state, r, du, v, error)
+    for i in range(p):
+        integral[i] = v[i] / ki
+
+
+@kernel(inline=True)
+def decoupling_absorb_transient(law, x, r):
+    """
+    Lower the integrators by what they gather while the start transient from ``x`` decays.
+
+    Without the integral each decoupled channel is e^(3) + kdd e^(2) + kd e^(1) + kp e = 0,
+    whose error integrates to (kd e_0 + kdd e^(1)_0 + e^(2)_0) / kp
+    (:meth:`FeedbackDecouplingController.absorb_transient`).
+    """
+    integral = law.integral
+    k = law.gains
+    for i in range(integral.shape[0]):
+        d = law.maps[i] @ x                         # [y_i, dy_i/dt, d2y_i/dt2]
+        e0 = d[0] - r[i]
+        integral[i] = integral[i] - (k[2] * e0 + k[3] * d[1] + d[2]) / k[1]
+
+
+@kernel(inline=True)
+def decoupling_absorb(law, voltage_deviation):
+    """Change the integrators so that the output moves by ``voltage_deviation`` [V]."""
+    ki = law.gains[0]
+    if ki <= 0.0:
+        return
+    dv = law.e @ voltage_deviation
+    integral = law.integral
+    for i in range(integral.shape[0]):
+        integral[i] = integral[i] - dv[i] / ki
+
+
 class FeedbackDecouplingController:
     """
     Decoupling law (Eq. 27) with the nominal controllers K_vn of Eq. 29.
@@ -308,6 +365,7 @@ class FeedbackDecouplingController:
         self._maps = np.ascontiguousarray(np.stack(self.law.derivative_maps))
         self._k_bar = np.ascontiguousarray(self.law.K_bar)
         self._f_bar = np.ascontiguousarray(self.law.F_bar)
+        self._e = np.ascontiguousarray(self.law.E)
         self._k = np.zeros(4)
         self.set_gains(gains)
         self._integral = np.zeros(len(self.law.relative_degrees))
@@ -315,7 +373,8 @@ class FeedbackDecouplingController:
     @property
     def arrays(self) -> DecouplingArrays:
         """Return the arrays of the kernels (the integral and gains updated in place)."""
-        return DecouplingArrays(self._maps, self._k_bar, self._f_bar, self._k, self._integral)
+        return DecouplingArrays(self._maps, self._k_bar, self._f_bar, self._e, self._k,
+                                self._integral)
 
     def set_gains(self, gains: DecouplingGains):
         """Replace the nominal gains (the integral of e is kept)."""
@@ -391,11 +450,8 @@ class FeedbackDecouplingController:
             Output references as deviations [m].
 
         """
-        if self.gains.ki <= 0.0:
-            self._integral[:] = 0.0
-            return
-        v_zero = self._evaluate(steady_state, r, integral=np.zeros_like(self._integral))[1]
-        self._integral[:] = v_zero / self.gains.ki
+        decoupling_start(self.arrays, np.asarray(steady_state, dtype=float).reshape(-1),
+                         np.asarray(r, dtype=float).reshape(self._integral.shape))
 
     def absorb_transient(self, *, x, r):
         """
@@ -406,17 +462,13 @@ class FeedbackDecouplingController:
         that much below their steady value, the integrators end at it, and the slow integral
         pole is not excited by the state a switch starts from.
         """
-        d = self.output_derivatives(x)
-        e0 = d[:, 0] - np.asarray(r, dtype=float)
-        k = self.gains
-        self._integral[:] = self._integral - (k.kd * e0 + k.kdd * d[:, 1] + d[:, 2]) / k.kp
+        decoupling_absorb_transient(self.arrays, np.asarray(x, dtype=float).reshape(-1),
+                                    np.asarray(r, dtype=float).reshape(self._integral.shape))
 
     def absorb(self, *, voltage_deviation):
         """Change the integrators so that the output moves by ``voltage_deviation`` [V]."""
-        if self.gains.ki <= 0.0:
-            return
-        dv = self.law.E @ np.asarray(voltage_deviation, dtype=float)
-        self._integral[:] = self._integral - dv / self.gains.ki
+        decoupling_absorb(self.arrays,
+                          np.asarray(voltage_deviation, dtype=float).reshape(self._e.shape[1]))
 
     def update(self, x, r, *, u_op, v_max: float) -> FeedbackDecouplingOutput:
         """

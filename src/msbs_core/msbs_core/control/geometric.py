@@ -19,7 +19,7 @@ import numpy as np
 from ..jit import kernel, python_source
 from ..physics import pitch_from_ends, pitch_from_ends_array
 from .gains import GeometricGains
-from .pid import Pid, PidArrays, pid_step
+from .pid import Pid, PidArrays, pid_preview, pid_start, pid_step
 
 __all__ = [
     'GeometricController',
@@ -29,6 +29,8 @@ __all__ = [
     'feature_matrix',
     'features_from_ends',
     'geometric_features',
+    'geometric_preview',
+    'geometric_start',
     'geometric_step',
 ]
 
@@ -111,6 +113,48 @@ def geometric_step(geo, dt, z, reference, demand, feature_demand, error, feature
     u_r = feature_demand[0] - feature_demand[1]
     demand[0] = min(max(u_l, alloc_limits[0, 0]), alloc_limits[1, 0])
     demand[1] = min(max(u_r, alloc_limits[0, 1]), alloc_limits[1, 1])
+
+
+@kernel(inline=True)
+def feature_rates(rate, length, out):
+    """Write [dz_c/dt [m/s], dtheta/dt [rad/s]] of the end velocities ``rate`` [m/s]."""
+    out[0] = 0.5 * (rate[0] + rate[1])
+    out[1] = (rate[0] - rate[1]) / length
+
+
+@kernel(inline=True)
+def geometric_start(geo, dt, current_deviation, z, rate):
+    """
+    Start the feature PIDs from a measured state, in place (:func:`~.pid.pid_start`).
+
+    The integrators hold ``current_deviation`` [front, rear] [A] deallocated into
+    [u_c,z, u_c,theta]; the derivative filters take the feature rates of the end velocities
+    ``rate`` [m/s]; ``z`` the end heights [m].
+    """
+    features = np.empty(2)
+    features[0], features[1] = features_from_ends(z[0], z[1], geo.length)     # Eq. 32/33
+    rates = np.empty(2)
+    feature_rates(rate, geo.length, rates)
+    integral = np.empty(2)
+    integral[0] = 0.5 * (current_deviation[0] + current_deviation[1])       # deallocation
+    integral[1] = 0.5 * (current_deviation[0] - current_deviation[1])
+    pid_start(geo.pid, dt, integral, features, rates)
+
+
+@kernel(inline=True)
+def geometric_preview(geo, dt, z, reference, demand):
+    """Write the allocated demand :func:`geometric_step` would give [A]; no state change."""
+    length = geo.length
+    features = np.empty(2)
+    features[0], features[1] = features_from_ends(z[0], z[1], length)         # Eq. 32/33
+    ref_z_c, ref_theta = features_from_ends(reference[0], reference[1], length)
+    control_error = np.empty(2)
+    control_error[0] = -(features[0] - ref_z_c)                               # -Eq. 37
+    control_error[1] = -(features[1] - ref_theta)
+    feature_demand = np.empty(2)
+    pid_preview(geo.pid, dt, control_error, features, feature_demand)
+    demand[0] = feature_demand[0] + feature_demand[1]                         # allocation
+    demand[1] = feature_demand[0] - feature_demand[1]
 
 
 class GeometricArrays(NamedTuple):
@@ -216,9 +260,9 @@ class GeometricController:
         """
         z = np.asarray(z, dtype=float)
         features, error = self._errors(z, np.asarray(reference, dtype=float))
-        rate = np.asarray(rate, dtype=float)
-        feature_rate = np.array([0.5 * (rate[0] + rate[1]),
-                                 (rate[0] - rate[1]) / self.magnet_length])
+        feature_rate = np.empty(2)
+        feature_rates(np.asarray(rate, dtype=float).reshape(2), self.magnet_length,
+                      feature_rate)
         self._pid.initialise(output=self.deallocate(current_deviation), error=-error,
                              measurement=features, rate=feature_rate,
                              integral_limit=integral_limit)
@@ -237,13 +281,9 @@ class GeometricController:
             Estimated end velocities [m/s].
 
         """
-        z = np.asarray(z, dtype=float)
-        features = geometric_features(z[0], z[1], self.magnet_length)
-        rate = np.asarray(rate, dtype=float)
-        feature_rate = np.array([0.5 * (rate[0] + rate[1]),
-                                 (rate[0] - rate[1]) / self.magnet_length])
-        self._pid.start(integral=self.deallocate(current_deviation), measurement=features,
-                        rate=feature_rate)
+        geometric_start(self.arrays, self._pid.dt,
+                        *(np.asarray(v, dtype=float).reshape(2)
+                          for v in (current_deviation, z, rate)))
 
     def set_integral(self, current_deviation):
         """Set the integrators to hold ``current_deviation`` [front, rear] [A] (deallocated)."""
@@ -251,9 +291,10 @@ class GeometricController:
 
     def preview(self, z, reference) -> np.ndarray:
         """Return the allocated demand update() would give, without changing the state."""
-        features, error = self._errors(np.asarray(z, dtype=float),
-                                       np.asarray(reference, dtype=float))
-        return self.allocate(self._pid.preview(-error, features))
+        demand = np.empty(2)
+        geometric_preview(self.arrays, self._pid.dt, np.asarray(z, dtype=float).reshape(2),
+                          np.asarray(reference, dtype=float).reshape(2), demand)
+        return demand
 
     @property
     def arrays(self) -> GeometricArrays:

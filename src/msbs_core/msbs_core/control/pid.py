@@ -30,7 +30,7 @@ from ..jit import kernel
 from .gains import ANTI_WINDUP_STRATEGIES, PID_OUTPUTS, PidGains
 
 __all__ = ['OUT_VOLTAGE', 'Pid', 'PidArrays', 'PidConfig', 'PidOutput', 'PidState',
-           'pid_derivative', 'pid_step']
+           'pid_derivative', 'pid_preview', 'pid_start', 'pid_step']
 
 #: Output code of :attr:`PidConfig.output` for a coil-voltage output.
 OUT_VOLTAGE = PID_OUTPUTS.index('voltage')
@@ -164,6 +164,35 @@ def pid_step(pid, dt, error, y, output, unclipped, saturated):
                 step = 0.0
         state.integral[k] = state.integral[k] + step
     state.has_prev[0] = True
+
+
+@kernel(inline=True)
+def pid_start(pid, dt, integral, measurement, rate):
+    """
+    Start a multi-channel PID from a measured state, in place (:meth:`Pid.start`).
+
+    The integrator takes ``integral``, the derivative filter its steady state for the
+    estimated ``rate``, D = -kd * rate (pre-scaled by 1 + N T, which the next step with this
+    ``measurement`` divides out), and ``measurement`` becomes the previous input.
+    """
+    cfg = pid.cfg
+    state = pid.state
+    for k in range(integral.shape[0]):
+        d_now = -cfg.kd[k] * rate[k]
+        state.derivative[k] = d_now * (1.0 + cfg.n[k] * dt)
+        state.y_prev[k] = measurement[k]
+        state.integral[k] = integral[k]
+    state.has_prev[0] = True
+
+
+@kernel(inline=True)
+def pid_preview(pid, dt, error, y, output):
+    """Write the unclipped output :func:`pid_step` would give into ``output``; no state change."""
+    cfg = pid.cfg
+    state = pid.state
+    for k in range(error.shape[0]):
+        output[k] = (pid_proportional(cfg, k, error[k], y[k]) + state.integral[k]
+                     + pid_derivative(cfg, state, dt, k, y[k]))
 
 
 class Pid:
@@ -314,12 +343,9 @@ class Pid:
             Estimated dy/dt now [unit/s].
 
         """
-        cfg, state = self._cfg, self._state
-        d_now = -cfg.kd * np.asarray(rate, dtype=float)
-        state.derivative[:] = d_now * (1.0 + cfg.n * self.dt)
-        state.y_prev[:] = np.asarray(measurement, dtype=float)
-        state.has_prev[0] = True
-        state.integral[:] = np.asarray(integral, dtype=float)
+        n = self.n_channels
+        pid_start(self.arrays, self.dt,
+                  *(np.asarray(v, dtype=float).reshape(n) for v in (integral, measurement, rate)))
 
     def set_integral(self, integral):
         """Set the integrator contribution to the output [output unit], shape (n,)."""
@@ -327,13 +353,11 @@ class Pid:
 
     def preview(self, error, measurement) -> np.ndarray:
         """Return the unclipped output update() would give, without changing the state."""
-        error = np.asarray(error, dtype=float)
-        y = np.asarray(measurement, dtype=float)
-        d = np.array([pid_derivative(self._cfg, self._state, self.dt, k, float(y[k]))
-                      for k in range(self.n_channels)])
-        p = np.array([pid_proportional(self._cfg, k, float(error[k]), float(y[k]))
-                      for k in range(self.n_channels)])
-        return p + self._state.integral + d
+        n = self.n_channels
+        output = np.empty(n)
+        pid_preview(self.arrays, self.dt, np.asarray(error, dtype=float).reshape(n),
+                    np.asarray(measurement, dtype=float).reshape(n), output)
+        return output
 
     def update(self, error, measurement) -> PidOutput:
         """
