@@ -10,16 +10,15 @@ their work in kernels (:mod:`msbs_core.jit`): :func:`~msbs_core.physics.nonlinea
 runs the same kernels on the same arrays from one compiled loop, :func:`closed_loop`, so that
 nothing of the physics, the sensor or the control laws is written twice.
 
-The compiled loop runs the ordinary steps. It hands a step back to Python, which runs it with
-the classes, when
-
-* a strategy switch is due at that step (``Controller.switch`` then ``Controller.update``),
-* the controller declines the step (:func:`controller_step` returns 1: stale measurement,
-  bumpless restart after the fail-safe),
-
-and then resumes with the next plant step. Only the nonlinear plant variant runs here; the
-linear variant and live changes (dynamic pressure set by hand, parameter updates) stay with
-the step-by-step classes.
+The loop runs every step, switches included: the switch schedule is data
+(:class:`SwitchSchedule`), and at a scheduled step the loop requests the switch in the
+controller's state record (:func:`~msbs_core.control.controller.request_switch`, what
+``Controller.switch`` does) before the controller answers; the wait for a braking instant,
+the transfer, the staged capture, the fail-safe and the restart after it are inside
+:func:`~msbs_core.control.controller.controller_step`. Only the nonlinear plant variant runs
+here; the linear variant and live changes (dynamic pressure set by hand, parameter updates)
+stay with the step-by-step classes; a setpoint change re-linearises the controller's model
+between two runs of the loop.
 """
 
 from typing import NamedTuple
@@ -28,10 +27,11 @@ import numpy as np
 
 from .jit import kernel
 from .physics import end_kinematics, nonlinear_integrate, plant_input, stop_force
-from .control.controller import controller_step, Measurement, StepOutput
+from .control.controller import controller_step, Measurement, request_switch, StepOutput
 from .sensor import sensor_step_drawn
 
-__all__ = ['DIVERGED', 'LoopRecord', 'PlantRun', 'closed_loop']
+__all__ = ['DIVERGED', 'LoopRecord', 'PlantRun', 'SwitchLog', 'SwitchSchedule', 'closed_loop',
+           'loop_record']
 
 #: Returned by :func:`closed_loop` (as ``DIVERGED - k``) when the state of step k+1 is not
 #: finite.
@@ -53,6 +53,32 @@ class PlantRun(NamedTuple):
     x: np.ndarray
     #: Voltages applied over the last period [V], shape (2,); updated.
     u_applied: np.ndarray
+
+
+class SwitchSchedule(NamedTuple):
+    """Strategy switches requested during a run of :func:`closed_loop`, in request order."""
+
+    #: Step at which each request is made (non-decreasing), int64 (M,).
+    steps: np.ndarray
+    #: Requested strategy codes (index in ``msbs_core.control.STRATEGIES``), int64 (M,).
+    codes: np.ndarray
+
+
+class SwitchLog(NamedTuple):
+    """The switches a run of :func:`closed_loop` applied (``count[0]`` rows used)."""
+
+    #: Request time of each switch [s], (N,).
+    t: np.ndarray
+    #: Outgoing strategy code, int64 (N,).
+    from_code: np.ndarray
+    #: Incoming strategy code, int64 (N,).
+    to_code: np.ndarray
+    #: Step of the incoming strategy's first command, int64 (N,).
+    step: np.ndarray
+    #: Incoming minus outgoing command on the same measurement [V], (N, 2).
+    jump: np.ndarray
+    #: Rows used, int64 (1,).
+    count: np.ndarray
 
 
 class LoopRecord(NamedTuple):
@@ -78,29 +104,44 @@ class LoopRecord(NamedTuple):
     failsafe: np.ndarray
     #: Estimated X_v after the step, (N, 6).
     state_estimate: np.ndarray
+    #: The strategy code after the step, int64 (N,).
+    strategy: np.ndarray
+    #: The switches applied.
+    switches: SwitchLog
+
+
+def loop_record(n: int) -> LoopRecord:
+    """Return a :class:`LoopRecord` for ``n`` steps (zeros; no switch logged)."""
+    return LoopRecord(
+        truth=np.zeros((n, 6)), z_true=np.zeros((n, 2)), contact=np.zeros(n, dtype=bool),
+        measured=np.zeros((n, 4)), measured_valid=np.zeros((n, 4), dtype=bool),
+        voltage=np.zeros((n, 2)), demand=np.zeros((n, 2)),
+        saturated=np.zeros((n, 2), dtype=bool), failsafe=np.zeros(n, dtype=bool),
+        state_estimate=np.full((n, 6), np.nan), strategy=np.zeros(n, dtype=np.int64),
+        switches=SwitchLog(np.zeros(n), np.zeros(n, dtype=np.int64),
+                           np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
+                           np.zeros((n, 2)), np.zeros(1, dtype=np.int64)))
 
 
 @kernel
-def closed_loop(start, given, stop, events, plant, sensor, controller, record):
+def closed_loop(start, stop, schedule, plant, sensor, controller, record):
     """
     Run control steps ``start`` .. ``stop - 1`` of the closed loop, in place.
 
     Step k: the plant's state of step k is recorded; the sensor reads it
-    (:func:`~msbs_core.sensor.sensor_step_drawn`); the controller answers
-    (:func:`~msbs_core.control.controller.controller_step`); the plant integrates one period
-    with the answer held (:func:`~msbs_core.physics.nonlinear_integrate`).
+    (:func:`~msbs_core.sensor.sensor_step_drawn`); the switches scheduled for step k are
+    requested (:func:`~msbs_core.control.controller.request_switch`, at t = k dt); the
+    controller answers (:func:`~msbs_core.control.controller.controller_step`); the plant
+    integrates one period with the answer held (:func:`~msbs_core.physics.nonlinear_integrate`).
 
     Parameters
     ----------
     start : int
         First step.
-    given : bool
-        Step ``start`` was read and answered by the caller (its rows of ``record.measured``
-        .. ``record.state_estimate`` are filled); only its plant step is run.
     stop : int
         One past the last step.
-    events : ndarray of int64
-        Steps the caller runs itself (sorted): the loop returns at them.
+    schedule : SwitchSchedule
+        Switch requests (those before ``start`` are skipped).
     plant : PlantRun
         The plant's configuration, schedule and state (updated).
     sensor : SensorArrays
@@ -108,14 +149,13 @@ def closed_loop(start, given, stop, events, plant, sensor, controller, record):
     controller : ControllerArrays
         ``Controller.arrays`` (the active strategy is ``controller.state.strategy``).
     record : LoopRecord
-        Written: the rows of the steps run.
+        Written: the rows of the steps run, and the switches applied.
 
     Returns
     -------
     int
-        ``stop`` when done; a step in ``events`` or declined by the controller (its sensor
-        reading is in ``record.measured``/``measured_valid``, nothing else of it is done); or
-        ``DIVERGED - k`` when the plant state became non-finite after step k.
+        ``stop`` when done, or ``DIVERGED - k`` when the plant state became non-finite
+        after step k.
 
     """
     p = plant.cfg
@@ -127,37 +167,47 @@ def closed_loop(start, given, stop, events, plant, sensor, controller, record):
     estimator = parts.estimator
     measured = record.measured
     measured_valid = record.measured_valid
-    next_event = 0
-    while next_event < events.shape[0] and events[next_event] < start + (1 if given else 0):
-        next_event += 1
+    log = record.switches
+    request = 0
+    while request < schedule.steps.shape[0] and schedule.steps[request] < start:
+        request += 1
     y = np.empty(4)
     errors = np.empty(2)
     used = np.empty(4, dtype=np.bool_)
     for k in range(start, stop):
-        if not (given and k == start):
-            t = k * dt
-            # end heights (Eq. 13) and contact flags as Plant.sample reports them, without
-            # the forces nothing here records
-            _, ze1, ze5, zd1, zd5 = end_kinematics(p, x[0], x[1], x[2], x[3])
-            record.truth[k, :] = x
-            record.z_true[k, 0] = ze1
-            record.z_true[k, 1] = ze5
-            record.contact[k] = stop_force(p, ze1, zd1)[1] or stop_force(p, ze5, zd5)[1]
-            sensor_step_drawn(sensor.cfg, sensor.state, sensor.draws, k, t,
-                              (ze1, ze5, x[4], x[5]))
-            measured[k] = sensor.state.values
-            measured_valid[k] = sensor.state.valid
-            if next_event < events.shape[0] and events[next_event] == k:
-                return k
-            y[:] = measured[k]
-            out = StepOutput(record.voltage[k], record.demand[k], record.saturated[k], errors,
-                             used)
-            if controller_step(cfg, cs, parts, Measurement(t, np.nan, y, measured_valid[k], 1),
-                               out):
-                return k
-            record.failsafe[k] = cs.failsafe
-            for c in range(6):
-                record.state_estimate[k, c] = estimator.x_op[c] + estimator.x[c]
+        t = k * dt
+        # end heights (Eq. 13) and contact flags as Plant.sample reports them, without
+        # the forces nothing here records
+        _, ze1, ze5, zd1, zd5 = end_kinematics(p, x[0], x[1], x[2], x[3])
+        record.truth[k, :] = x
+        record.z_true[k, 0] = ze1
+        record.z_true[k, 1] = ze5
+        record.contact[k] = stop_force(p, ze1, zd1)[1] or stop_force(p, ze5, zd5)[1]
+        sensor_step_drawn(sensor.cfg, sensor.state, sensor.draws, k, t,
+                          (ze1, ze5, x[4], x[5]))
+        measured[k] = sensor.state.values
+        measured_valid[k] = sensor.state.valid
+        while request < schedule.steps.shape[0] and schedule.steps[request] == k:
+            request_switch(cs, schedule.codes[request], t)
+            request += 1
+        y[:] = measured[k]
+        out = StepOutput(record.voltage[k], record.demand[k], record.saturated[k], errors,
+                         used)
+        switches = cs.switch_count
+        controller_step(cfg, cs, parts, Measurement(t, np.nan, y, measured_valid[k], 1), out)
+        if cs.switch_count != switches:
+            row = log.count[0]
+            log.t[row] = cs.switch_time
+            log.from_code[row] = cs.previous
+            log.to_code[row] = cs.strategy
+            log.step[row] = k
+            log.jump[row, 0] = cs.jump[0]
+            log.jump[row, 1] = cs.jump[1]
+            log.count[0] = row + 1
+        record.strategy[k] = cs.strategy
+        record.failsafe[k] = cs.failsafe
+        for c in range(6):
+            record.state_estimate[k, c] = estimator.x_op[c] + estimator.x[c]
         u_f, u_b = plant_input(p, record.voltage[k, 0], record.voltage[k, 1], u_applied[0],
                                u_applied[1])[:2]
         u_applied[0] = u_f

@@ -8,8 +8,8 @@ period to step k+1. The controller sees only the sensor readings, never the plan
 
 Two engines run it: ``'python'`` steps the three objects from a Python loop, ``'compiled'``
 runs the same kernels on the same objects' arrays from one compiled loop
-(:mod:`msbs_core.fast_loop`), handing the steps it does not run (strategy switches, the
-fail-safe and the restart after it) to the objects. ``'auto'`` (default) takes
+(:mod:`msbs_core.fast_loop`), switches, fail-safe and restart included (a setpoint change
+re-linearises the controller's model between two runs of that loop). ``'auto'`` (default) takes
 ``'compiled'`` for the nonlinear plant when the kernels are compiled (:mod:`msbs_core.jit`).
 Both give the same result (the tests compare them).
 """
@@ -21,7 +21,7 @@ import numpy as np
 
 from . import jit
 from .control import STRATEGIES
-from .control.controller import Controller, EstimatorSettings
+from .control.controller import Controller, EstimatorSettings, SwitchRecord
 from .control.gains import ControllerGains
 from .control.geometric import geometric_features
 from .params import MsbsParams
@@ -203,62 +203,62 @@ def _apply_due(controller, pending, t):
             controller.set_setpoints(*value)
 
 
-def _switch_steps(pending, n, dt):
-    """Return the first step k (< n) at which each switch request is due (sorted, unique)."""
-    steps = set()
-    for time, _ in pending:
-        k = max(0, math.ceil(time / dt))                # then guard the rounding both ways
-        while k > 0 and _switch_due((k - 1) * dt, time):
-            k -= 1
-        while not _switch_due(k * dt, time):
-            k += 1
-        if k < n:
-            steps.add(k)
-    return np.array(sorted(steps), dtype=np.int64)
+def _due_step(time: float, dt: float) -> int:
+    """Return the first step k at which a request for ``time`` [s] is due (:func:`_switch_due`)."""
+    k = max(0, math.ceil(time / dt))                    # then guard the rounding both ways
+    while k > 0 and _switch_due((k - 1) * dt, time):
+        k -= 1
+    while not _switch_due(k * dt, time):
+        k += 1
+    return k
+
+
+def _switch_schedule(pending, n, dt):
+    """Return the :class:`~msbs_core.fast_loop.SwitchSchedule` of the switches in ``pending``."""
+    from .fast_loop import SwitchSchedule
+    requests = [(_due_step(time, dt), STRATEGIES.index(value))
+                for time, (kind, value) in pending if kind == 'switch']
+    requests = [(k, code) for k, code in requests if k < n]
+    return SwitchSchedule(np.array([k for k, _ in requests], dtype=np.int64),
+                          np.array([code for _, code in requests], dtype=np.int64))
 
 
 def _simulate_compiled(plant: Plant, sensor_params: SensorParams, controller: Controller,
                        n: int, pending) -> SimulationResult:
     """Run :func:`simulate` with :func:`msbs_core.fast_loop.closed_loop`."""
-    from .fast_loop import closed_loop, DIVERGED, LoopRecord, PlantRun
+    from .fast_loop import closed_loop, DIVERGED, loop_record, PlantRun
     dt = plant.dt
     run = PlantRun(plant.kernel_config, dt, plant.substeps, plant.dynamic_pressure_schedule(n),
                    np.array(plant.state), np.array(plant.applied_voltage))
     sensor = sensor_arrays(sensor_params, dt, n)
-    record = LoopRecord(
-        truth=np.zeros((n, 6)), z_true=np.zeros((n, 2)), contact=np.zeros(n, dtype=bool),
-        measured=np.zeros((n, 4)), measured_valid=np.zeros((n, 4), dtype=bool),
-        voltage=np.zeros((n, 2)), demand=np.zeros((n, 2)), saturated=np.zeros((n, 2), dtype=bool),
-        failsafe=np.zeros(n, dtype=bool), state_estimate=np.full((n, 6), np.nan))
-    truth, z_true, contact, measured, valid, voltage, demand, sat, failsafe, xhat = record
-    strategy = np.zeros(n, dtype=np.int64)
-    events = _switch_steps(pending, n, dt)
-    start, given, code_from = 0, False, [(0, controller.strategy_code)]
-    while True:
-        k = closed_loop(start, given, n, events, run, sensor, controller.arrays, record)
-        if k == n:
-            break
-        if k < 0:
-            raise PlantDivergedError(f'non-finite plant state at step {DIVERGED - k + 1}')
-        t = k * dt
-        _apply_due(controller, pending, t)
-        controller.resume_at(k)
-        command = controller.update(k, t, measured[k, :2], measured[k, 2:], valid[k])
-        voltage[k], demand[k] = command.voltage, command.current_demand
-        sat[k], failsafe[k] = command.voltage_saturated, command.failsafe_active
-        xhat[k] = command.state_estimate
-        code_from.append((k, controller.strategy_code))
-        start, given = k, True
-    controller.resume_at(n)
-    for k, code in code_from:
-        strategy[k:] = code
+    record = loop_record(n)
+    schedule = _switch_schedule(pending, n, dt)
+    # setpoint changes re-linearise the model between runs of the loop (in request order)
+    changes = [(_due_step(time, dt), value) for time, (kind, value) in pending
+               if kind == 'setpoint']
+    start = 0
+    for k, setpoints in [c for c in changes if c[0] < n] + [(n, None)]:
+        if k > start:
+            end = closed_loop(start, k, schedule, run, sensor, controller.arrays, record)
+            if end < 0:
+                raise PlantDivergedError(f'non-finite plant state at step {DIVERGED - end + 1}')
+            start = k
+        if setpoints is not None:
+            controller.set_setpoints(*setpoints)
+    xhat = record.state_estimate
     pitch_hat = geometric_features(xhat[:, 0], xhat[:, 3], controller.length)[1]
-    names = np.array([STRATEGIES[code] for code in strategy])    # as the Python loop's
+    names = np.array([STRATEGIES[code] for code in record.strategy])    # as the Python loop's
+    log = record.switches
+    switches = [SwitchRecord(float(log.t[r]), STRATEGIES[log.from_code[r]],
+                             STRATEGIES[log.to_code[r]], int(log.step[r]), log.jump[r].copy())
+                for r in range(int(log.count[0]))]
     return SimulationResult(
-        t=np.arange(n) * dt, truth=truth, z_true=z_true, measured=measured,
-        measured_valid=valid, voltage=voltage, current_demand=demand, voltage_saturated=sat,
-        failsafe=failsafe, strategy=names, state_estimate=xhat, pitch_estimate=pitch_hat,
-        contact=contact, switches=controller.switches)
+        t=np.arange(n) * dt, truth=record.truth, z_true=record.z_true,
+        measured=record.measured, measured_valid=record.measured_valid,
+        voltage=record.voltage, current_demand=record.demand,
+        voltage_saturated=record.saturated, failsafe=record.failsafe, strategy=names,
+        state_estimate=xhat, pitch_estimate=pitch_hat, contact=record.contact,
+        switches=switches)
 
 
 class ResponseMetrics(NamedTuple):

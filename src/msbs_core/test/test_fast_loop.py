@@ -8,10 +8,12 @@ import numpy as np
 import pytest
 
 from msbs_core import jit
-from msbs_core.control.controller import Controller, controller_step, Measurement, step_output
+from msbs_core.control.controller import (Controller, controller_step, Measurement,
+                                          request_switch, step_output)
 from msbs_core.params import load_params, override_params
 from msbs_core.sensor import SensorParams, StuckFault
-from msbs_core.simulation import _switch_steps, simulate
+from msbs_core.control import STRATEGIES
+from msbs_core.simulation import _switch_schedule, simulate
 
 PARAMS = load_params()
 FIELDS = ('t', 'truth', 'z_true', 'measured', 'measured_valid', 'voltage', 'current_demand',
@@ -103,26 +105,56 @@ def test_the_compiled_engine_refuses_the_linear_plant_and_unknown_engines():
         simulate(PARAMS, engine='numba', duration=0.01)
 
 
-def test_switch_steps_are_the_first_steps_at_or_after_the_request():
+def test_the_switch_schedule_holds_the_first_step_at_or_after_each_request_in_order():
     dt = PARAMS.timing.control_period
-    steps = _switch_steps([(0.0, 'pid'), (0.1, 'pid'), (0.1 + dt / 2, 'pid'), (10.0, 'pid')],
-                          1000, dt)
-    assert steps.tolist() == [0, 200, 201]
+    pending = [(0.0, ('switch', 'geometric')), (0.1, ('switch', 'pid')),
+               (0.1, ('setpoint', (0.001, 0.001))), (0.1 + dt / 2, ('switch', 'geometric')),
+               (10.0, ('switch', 'pid'))]
+    schedule = _switch_schedule(pending, 1000, dt)
+    assert schedule.steps.tolist() == [0, 200, 201]
+    assert [STRATEGIES[c] for c in schedule.codes] == ['geometric', 'pid', 'geometric']
 
 
-def test_controller_step_declines_a_stale_measurement_without_changing_anything():
-    ctrl = Controller(PARAMS, strategy='geometric', max_measurement_age=0.001)
+def _settled_controller(strategy, **kw):
+    ctrl = Controller(PARAMS, strategy=strategy, **kw)
     y = np.array([0.0, 0.0, *ctrl.bias])
-    assert controller_step(*ctrl.arrays, Measurement(0.0, np.nan, y, np.ones(4, dtype=bool), 1),
-                           step_output()) == 0
-    before = [np.copy(a) for a in (ctrl.arrays.state, ctrl.estimator.arrays.x_delayed)]
-    # no valid positions for longer than the age: stale, declined, nothing touched
+    for k in range(200):
+        command = ctrl.update(k, k * ctrl.dt, y[:2], y[2:], np.ones(4, dtype=bool))
+    return ctrl, y, command
+
+
+def test_the_kernel_answers_a_stale_measurement_with_the_bias_voltage_and_counts_it():
+    ctrl, y, _ = _settled_controller('geometric', max_measurement_age=0.001)
+    out = step_output()
     invalid = np.array([False, False, True, True])
-    assert controller_step(*ctrl.arrays, Measurement(0.005, np.nan, y, invalid, 1),
-                           step_output()) == 1
-    after = (ctrl.arrays.state, ctrl.estimator.arrays.x_delayed)
-    assert before[0].tobytes() == np.copy(after[0]).tobytes()
-    assert np.array_equal(before[1], after[1], equal_nan=True)
+    # no valid positions for longer than the age: the fail-safe output, R I_bias
+    t = 200 * ctrl.dt + 0.002
+    controller_step(*ctrl.arrays, Measurement(t, np.nan, y, invalid, 1), out)
+    state = ctrl.arrays.state
+    assert state.failsafe and state.needs_init and state.stale == 1
+    resistance = np.array([PARAMS.coils.resistance_front, PARAMS.coils.resistance_rear])
+    assert np.allclose(out.voltage, resistance * ctrl.bias, rtol=1e-9)
+    assert np.isnan(out.demand).all() and not out.saturated.any()
+    # fresh again: the kernel restarts the strategy from that voltage and leaves the fail-safe
+    controller_step(*ctrl.arrays, Measurement(t + ctrl.dt, np.nan, y, np.ones(4, dtype=bool),
+                                              1), out)
+    assert not state.failsafe and not state.needs_init
+    assert np.allclose(out.voltage, resistance * ctrl.bias, atol=0.05)
+
+
+def test_a_switch_requested_in_the_state_record_is_applied_by_the_kernel():
+    ctrl, y, before = _settled_controller('pid')
+    assert request_switch(ctrl.arrays.state, STRATEGIES.index('geometric'), 1.0)
+    assert ctrl.strategy == 'geometric'                 # requested: it already counts
+    assert not request_switch(ctrl.arrays.state, STRATEGIES.index('geometric'), 1.0)
+    command = ctrl.update(200, 200 * ctrl.dt, y[:2], y[2:], np.ones(4, dtype=bool))
+    # settled at the setpoints: quiet, so the switch applies at once and is bumpless
+    assert command.strategy == 'geometric' and command.previous_strategy == 'pid'
+    assert command.switch_count == 1 and command.last_switch_time == 1.0
+    [record] = ctrl.switches
+    assert (record.from_strategy, record.to_strategy, record.step) == ('pid', 'geometric', 200)
+    assert np.max(np.abs(record.voltage_jump)) < 1e-3
+    assert np.max(np.abs(command.voltage - before.voltage)) < 1e-3
 
 
 def test_interpreted_kernels_give_the_compiled_run(tmp_path):
@@ -140,5 +172,25 @@ def test_interpreted_kernels_give_the_compiled_run(tmp_path):
         path = tmp_path / f'run{flag}.npy'
         subprocess.run([sys.executable, '-c', script, 'geometric', str(path)], env=env,
                        check=True, timeout=300)
+        results[flag] = np.load(path)
+    assert np.array_equal(results['0'], results['1'])
+
+
+def test_interpreted_kernels_give_the_compiled_loop_through_a_staged_switch(tmp_path):
+    """The compiled loop's switch, staged capture and transfers, run by Python, are the same."""
+    script = (
+        'import sys, numpy as np\n'
+        'from msbs_core.params import load_params\n'
+        'from msbs_core.simulation import simulate\n'
+        'r = simulate(load_params(), strategy="pid", duration=0.25, pitch0_deg=0.57, seed=5,'
+        ' switch_at=[(0.01, "feedback_decoupling")], engine="compiled")\n'
+        'assert [s.to_strategy for s in r.switches] == ["geometric", "feedback_decoupling"]\n'
+        'np.save(sys.argv[1], np.hstack([r.truth, r.voltage, r.state_estimate]))\n')
+    results = {}
+    for flag in ('0', '1'):
+        env = dict(os.environ, MSBS_JIT=flag)
+        path = tmp_path / f'run{flag}.npy'
+        subprocess.run([sys.executable, '-c', script, str(path)], env=env, check=True,
+                       timeout=300)
         results[flag] = np.load(path)
     assert np.array_equal(results['0'], results['1'])

@@ -36,12 +36,16 @@ from ..params import MsbsParams
 from ..physics import pitch_from_ends
 from . import STRATEGIES
 from .current_loop import CurrentLoop
-from .estimator import (kalman_push_input, kalman_update, load_augmented, LOAD_STATES,
-                        SteadyStateKalman)
-from .feedback_decoupling import decoupling_step, FeedbackDecouplingController
+from .estimator import (kalman_clear_load, kalman_push_input, kalman_update, load_augmented,
+                        LOAD_STATES, SteadyStateKalman)
+from .feedback_decoupling import (decoupling_absorb, decoupling_absorb_transient,
+                                  decoupling_output, decoupling_start, decoupling_step,
+                                  FeedbackDecouplingController)
 from .gains import ControllerGains, default_gains, DecouplingGains, GainError
-from .geometric import geometric_features, geometric_step, GeometricController
-from .pid import OUT_VOLTAGE, Pid, pid_step
+from .geometric import (feature_rates, features_from_ends, geometric_features,
+                        geometric_preview, geometric_start, geometric_step,
+                        GeometricController)
+from .pid import OUT_VOLTAGE, Pid, pid_preview, pid_start, pid_step
 
 __all__ = [
     'ControlOutput',
@@ -52,10 +56,13 @@ __all__ = [
     'ControllerStepError',
     'CONTROLLER_STATE',
     'EstimatorSettings',
+    'Inputs',
     'Measurement',
+    'NO_STRATEGY',
     'SetpointError',
     'StepOutput',
     'SwitchRecord',
+    'Transfer',
     'CAPTURE_BAND',
     'CAPTURE_MAX_TIME',
     'CAPTURE_MIN_TIME',
@@ -70,10 +77,16 @@ __all__ = [
     'SWITCH_RATE_LIMIT',
     'TRANSFER_INTEGRAL_LIMIT',
     'UnknownStrategyError',
+    'apply_switch',
     'controller_step',
+    'geometric_transient_integral',
+    'held_load_current',
     'load_observer_step',
     'measurement_age',
+    'observed_load_current',
+    'request_switch',
     'run_strategy',
+    'start_strategy',
     'step_output',
 ]
 
@@ -157,15 +170,36 @@ class ControllerConfig(NamedTuple):
     setpoint: np.ndarray
     #: Setpoints as deviations from the operating point [m], shape (2,).
     r_dev: np.ndarray
+    #: Coil-pair resistances of the model [ohm], shape (2,).
+    resistance: np.ndarray
+    #: End accelerations per end-height deviation, rows 1 and 4, columns 0 and 3 of the
+    #: linear model's A (Eq. 22) [1/s^2], shape (2, 2).
+    a_z: np.ndarray
+    #: End accelerations per current deviation, rows 1 and 4, columns 2 and 5 of A
+    #: [m/(s^2 A)], shape (2, 2).
+    a_i: np.ndarray
 
+
+#: Code of "no strategy" in the state record (no switch requested, none before).
+NO_STRATEGY = -1
 
 #: The controller kernels' state record (``numpy.record`` of this dtype, updated in place).
 CONTROLLER_STATE = np.dtype([
     ('t_valid', np.float64),        # time of the last valid pair of positions [s] (NaN: none)
     ('failsafe', np.bool_),         # the fail-safe output is active
     ('needs_init', np.bool_),       # the strategy restarts from the measured state next step
-    ('pending', np.bool_),          # a switch or its transfer is under way: general path
     ('strategy', np.int64),         # active strategy code (index in STRATEGIES)
+    ('requested', np.int64),        # strategy of a requested switch (NO_STRATEGY: none)
+    ('request_time', np.float64),   # time given with that request [s]
+    ('staged', np.bool_),           # geometric captures before a staged switch hands over
+    ('staged_target', np.int64),    # the staged switch's target strategy
+    ('staged_request_time', np.float64),  # its request time [s]
+    ('capture_start', np.float64),  # time the capture began [s]
+    ('reabsorb_at', np.float64),    # time of the second transfer into geometric (NaN: none)
+    ('switch_count', np.int64),     # switches applied
+    ('previous', np.int64),         # the last switch's outgoing strategy (NO_STRATEGY: none)
+    ('switch_time', np.float64),    # the last switch's request time [s] (0 if none)
+    ('jump', np.float64, (2,)),     # the last switch's incoming minus outgoing command [V]
     ('invalid', np.int64),          # steps with an unused channel
     ('stale', np.int64),            # stale steps
     ('last_voltage', np.float64, (2,)),   # last voltage output [V]
@@ -327,24 +361,356 @@ def measurement_age(cfg, state, meas, ok):
     return t_valid, age
 
 
+class Inputs(NamedTuple):
+    """What the laws act on in one step: measured values, estimated where not usable."""
+
+    #: End heights [m], (2,).
+    z: np.ndarray
+    #: Coil currents [A], (2,).
+    i: np.ndarray
+    #: Estimated end velocities [m/s], (2,).
+    rate: np.ndarray
+    #: Estimated deviation from the operating point (the estimator's array, with the load
+    #: states if any), (n,).
+    x: np.ndarray
+
+
+class Transfer(NamedTuple):
+    """How :func:`start_strategy` starts a law: at a switch or after the fail-safe."""
+
+    #: The outgoing command [V], (2,).
+    voltage: np.ndarray
+    #: The outgoing current-deviation demand [A], (2,); read when ``has_demand``.
+    demand_dev: np.ndarray
+    #: The outgoing law had a current demand (it was not feedback_decoupling).
+    has_demand: bool
+    #: Restart the current loop's integrator (out of feedback_decoupling, after the
+    #: fail-safe).
+    restart_current_loop: bool
+    #: The restart after the fail-safe: zero load, the load estimates restarted.
+    after_failsafe: bool
+
+
+@kernel(inline=True)
+def _clip(value, lo, hi):
+    """Return ``value`` within [lo, hi] (NaN stays NaN, as ``numpy.clip``)."""
+    if value < lo:
+        value = lo
+    if value > hi:
+        value = hi
+    return value
+
+
+@kernel(inline=True)
+def observed_load_current(cfg, state, x, out):
+    """
+    Write the load observer's current deviation that holds the model at its setpoints [A].
+
+    With the linear model's end accelerations a = A_z z + A_I I + d (rows 2 and 5 of Eq. 22
+    plus an unknown load d) and the low-passed estimated state x_lp (time constant
+    :data:`LOAD_OBSERVER_TIME`), d = a_lp - A_z z_lp - A_I I_lp, a_lp the rate of change of
+    the low-passed velocity; the current that balances it is I = A_I^-1 (-A_z r - d), r the
+    setpoints as deviations (:meth:`Controller.load_current`).
+    """
+    lp = state.load_lp
+    gain = cfg.load_gain
+    acc = np.empty(2)
+    lp_z = np.empty(2)
+    lp_i = np.empty(2)
+    for c in range(2):
+        acc[c] = gain / (1.0 - gain) * (x[1 + 3 * c] - lp[1 + 3 * c]) / cfg.dt
+        lp_z[c] = lp[3 * c]
+        lp_i[c] = lp[2 + 3 * c]
+    load = acc - cfg.a_z @ lp_z - cfg.a_i @ lp_i
+    out[:] = np.linalg.solve(cfg.a_i, -cfg.a_z @ cfg.r_dev - load)
+
+
+@kernel(inline=True)
+def held_load_current(cfg, state, x, out):
+    """
+    Write the current deviation that holds the Kalman filter's load at the setpoints [A].
+
+    A_z r + A_I I + a_load = 0 (Eq. 22 rows 1 and 4 with the load states a_load); without
+    load states (a 6-state ``x``), :func:`observed_load_current`.
+    """
+    if x.shape[0] <= 6:
+        observed_load_current(cfg, state, x, out)
+        return
+    a_load = np.empty(2)
+    a_load[0] = x[LOAD_STATES[0]]
+    a_load[1] = x[LOAD_STATES[1]]
+    out[:] = np.linalg.solve(cfg.a_i, -cfg.a_z @ cfg.r_dev - a_load)
+
+
+@kernel(inline=True)
+def geometric_transient_integral(cfg, geo, z, rate, out):
+    """
+    Write what the geometric integrators gather while a start transient decays [A].
+
+    Per feature the loop's fast part on the linear mode y'' = a y + b u is
+    e'' + b kd e' + (b kp - a) e = 0 (e = r - y), whose error integrates to
+    (b kd e_0 + e'_0) / (b kp - a). Starting each integrator that much (times ki) below the
+    load leaves it at the load once the transient is over. [front, rear], allocated.
+    """
+    a_z = cfg.a_z
+    a_i = cfg.a_i
+    length = geo.length
+    stiffness = (a_z[0, 0] + a_z[0, 1], a_z[0, 0] - a_z[0, 1])     # heave z_c, pitch theta
+    gain = (a_i[0, 0] + a_i[0, 1], a_i[0, 0] - a_i[0, 1])
+    scale = (1.0, 0.5 * length)                                   # [m], [rad]
+    features = features_from_ends(z[0], z[1], length)
+    reference = features_from_ends(cfg.setpoint[0], cfg.setpoint[1], length)
+    rates = np.empty(2)
+    feature_rates(rate, length, rates)
+    pid = geo.pid.cfg
+    gathered = np.zeros(2)
+    for c in range(2):
+        stiff = gain[c] * pid.kp[c] / scale[c] - stiffness[c]
+        if stiff <= 0.0:
+            continue
+        e0 = reference[c] - features[c]
+        gathered[c] = pid.ki[c] * (gain[c] * pid.kd[c] / scale[c] * e0 - rates[c]) / stiff
+    out[0] = gathered[0] + gathered[1]                            # allocation
+    out[1] = gathered[0] - gathered[1]
+
+
+@kernel(inline=True)
+def start_strategy(cfg, state, parts, strategy, transfer, inputs):
+    """
+    Start ``strategy`` from the measured state, in place (a switch, the restart).
+
+    The integrators take the load (:func:`observed_load_current`), the derivative filters
+    their steady state for the estimated rates, the proportional terms act on the measured
+    errors. Of the difference to the outgoing command (``transfer``) the part within
+    :data:`TRANSFER_INTEGRAL_LIMIT` is absorbed by the integrators, so a switch at a steady
+    state is exact, and the rest is dropped. The current loop keeps running between pid and
+    geometric; restarted, its integrator takes the coil's steady voltage R_model * I plus the
+    same bounded share of the voltage difference. After the fail-safe the model may rest on a
+    stop: the observed "load" is the stop's force, so the integrators start at zero (the
+    model's equilibrium) and the load estimates restart from there (docs/control.md).
+    """
+    dt = cfg.dt
+    z = inputs.z
+    i = inputs.i
+    rate = inputs.rate
+    x = inputs.x
+    voltage = transfer.voltage
+    after_failsafe = transfer.after_failsafe
+    load = np.zeros(2)
+    if after_failsafe:
+        state.load_lp[:] = 0.0
+        kalman_clear_load(parts.estimator)          # x is the estimator's: cleared too
+    else:
+        observed_load_current(cfg, state, x, load)
+    limit = TRANSFER_INTEGRAL_LIMIT
+    own = np.empty(2)
+    excess = np.empty(2)
+    if strategy == FEEDBACK_DECOUPLING:
+        # the steady state that holds the estimated load at the setpoints
+        law = parts.decoupling
+        held = np.zeros(2)
+        if after_failsafe:
+            held[:] = load
+        else:
+            held_load_current(cfg, state, x, held)
+        steady = np.zeros(x.shape[0])
+        for c in range(2):
+            steady[3 * c] = cfg.r_dev[c]
+            steady[2 + 3 * c] = held[c]
+        for c in range(6, x.shape[0]):
+            steady[c] = x[c]
+        decoupling_start(law, steady, cfg.r_dev)
+        if not after_failsafe:
+            decoupling_absorb_transient(law, x, cfg.r_dev)
+        v = np.empty(2)
+        errors = np.empty(2)
+        decoupling_output(law, law.integral, x, cfg.r_dev, own, v, errors)     # Eq. 27
+        for c in range(2):
+            bound = cfg.resistance[c] * limit
+            excess[c] = _clip(voltage[c] - cfg.u_op[c] - own[c], -bound, bound)
+        decoupling_absorb(law, excess)
+        return
+    pid = parts.pid
+    if strategy == PID and pid.cfg.output[0] == OUT_VOLTAGE:
+        # Eq. 38/39 with u the coil voltage, no current loop (the paper's linear-model
+        # figures): the integrator takes the whole difference, the voltage continues exactly
+        pid_start(pid, dt, np.zeros(2), z, rate)
+        pid_preview(pid, dt, cfg.setpoint - z, z, own)
+        pid_start(pid, dt, voltage - cfg.u_op - own, z, rate)
+        return
+    geo = parts.geometric
+    if strategy == PID:
+        pid_start(pid, dt, load, z, rate)
+        pid_preview(pid, dt, cfg.setpoint - z, z, own)
+    else:
+        if not after_failsafe:
+            transient = np.empty(2)
+            geometric_transient_integral(cfg, geo, z, rate, transient)
+            load = load - transient
+        geometric_start(geo, dt, load, z, rate)
+        geometric_preview(geo, dt, z, cfg.setpoint, own)
+    for c in range(2):
+        demand_dev = transfer.demand_dev[c] if transfer.has_demand else own[c]
+        excess[c] = _clip(demand_dev - own[c], -limit, limit)
+    if strategy == PID:
+        pid_start(pid, dt, load + excess, z, rate)
+    else:
+        geometric_start(geo, dt, load + excess, z, rate)
+    if transfer.restart_current_loop:
+        current_loop = parts.current_loop
+        held = np.empty(2)
+        for c in range(2):
+            demand = cfg.bias[c] + own[c] + excess[c]
+            steady = cfg.resistance[c] * i[c]
+            bound = cfg.resistance[c] * limit
+            held[c] = _clip(voltage[c] - current_loop.cfg.kp[c] * (demand - i[c]),
+                            steady - bound, steady + bound)
+        pid_start(current_loop, dt, held, np.zeros(2), np.zeros(2))
+
+
+@kernel(inline=True)
+def settled(cfg, inputs):
+    """Return whether both ends are within CAPTURE_BAND of their setpoints and CAPTURE_RATE."""
+    z = inputs.z
+    rate = inputs.rate
+    return (abs(z[0] - cfg.setpoint[0]) <= CAPTURE_BAND
+            and abs(z[1] - cfg.setpoint[1]) <= CAPTURE_BAND
+            and abs(rate[0]) <= CAPTURE_RATE and abs(rate[1]) <= CAPTURE_RATE)
+
+
+@kernel(inline=True)
+def switch_ready(state, t, length, inputs):
+    """
+    Return whether a requested switch may apply at time ``t`` (docs/control.md, "Switching").
+
+    At once from a quiet state (:data:`SWITCH_QUIET_RATE`, :data:`SWITCH_QUIET_CURRENT`),
+    else while the coil currents brake the pitch motion (:data:`SWITCH_BRAKE` within
+    :data:`SWITCH_RATE_LIMIT`), at the latest :data:`SWITCH_MAX_DELAY` after the request.
+    """
+    if t - state.request_time >= SWITCH_MAX_DELAY - 1e-12:
+        return True
+    pitch_rate = (inputs.rate[0] - inputs.rate[1]) / length
+    differential = inputs.i[0] - inputs.i[1]
+    if abs(pitch_rate) <= SWITCH_QUIET_RATE and abs(differential) <= SWITCH_QUIET_CURRENT:
+        return True
+    return pitch_rate * differential <= -SWITCH_BRAKE and abs(pitch_rate) <= SWITCH_RATE_LIMIT
+
+
+@kernel(inline=True)
+def capture_done(cfg, state, t, inputs):
+    """Return whether the capture of a staged switch may hand over at time ``t``."""
+    elapsed = t - state.capture_start
+    return elapsed >= CAPTURE_MAX_TIME - 1e-12 or (
+        elapsed >= CAPTURE_MIN_TIME - 1e-12 and settled(cfg, inputs))
+
+
+@kernel(inline=True)
+def request_switch(state, strategy, t):
+    """
+    Request a switch to ``strategy`` (a code) at time ``t`` [s], in place.
+
+    What :meth:`Controller.switch` does, and the offline loop at a scheduled step.
+
+    Returns False when ``strategy`` is already the one requested, staged or active. A
+    request for the active strategy withdraws a requested or staged switch.
+    """
+    current = state.strategy
+    if state.requested != NO_STRATEGY:
+        current = state.requested
+    elif state.staged:
+        current = state.staged_target
+    if strategy == current:
+        return False
+    state.staged = False
+    if strategy == state.strategy:
+        state.requested = NO_STRATEGY
+        return True
+    state.requested = strategy
+    state.request_time = t
+    return True
+
+
+@kernel(inline=True)
+def apply_switch(cfg, state, parts, t, inputs, out):
+    """
+    Apply the requested switch at time ``t`` [s], in place (docs/control.md, "Switching").
+
+    The outgoing law steps once on the measurement, the incoming one starts from the
+    measured state (:func:`start_strategy`) and gives the command (written to ``out``).
+
+    Into feedback_decoupling out of a state that is not settled geometric captures first
+    (staged switch); into geometric out of a state that is not settled the integrators are
+    set again :data:`REABSORB_TIME` later. The state record keeps the switch
+    (``switch_count``, ``previous``, ``switch_time``, ``jump``).
+    """
+    new = state.requested
+    t_request = state.request_time
+    old = state.strategy
+    state.requested = NO_STRATEGY
+    calm = settled(cfg, inputs)
+    if new == FEEDBACK_DECOUPLING and old != GEOMETRIC and not calm:
+        state.staged = True                          # capture with geometric first
+        state.staged_target = new
+        state.staged_request_time = t_request
+        state.capture_start = t
+        new = GEOMETRIC
+    state.reabsorb_at = t + REABSORB_TIME if new == GEOMETRIC and not calm else np.nan
+    z = inputs.z
+    i = inputs.i
+    x = inputs.x
+    if state.needs_init:
+        start_strategy(cfg, state, parts, old,
+                       Transfer(state.last_voltage.copy(), np.zeros(2), False, True, True),
+                       inputs)
+        state.needs_init = False
+    outgoing = StepOutput(np.empty(2), np.empty(2), np.empty(2, dtype=np.bool_), np.empty(2),
+                          out.used)
+    run_strategy(old, cfg, parts, z, i, x, outgoing)
+    start_strategy(cfg, state, parts, new,
+                   Transfer(outgoing.voltage, outgoing.demand - cfg.bias,
+                            old != FEEDBACK_DECOUPLING, old == FEEDBACK_DECOUPLING, False),
+                   inputs)
+    state.strategy = new
+    run_strategy(new, cfg, parts, z, i, x, out)
+    state.previous = old
+    state.switch_time = t_request
+    state.switch_count += 1
+    for c in range(2):
+        state.jump[c] = out.voltage[c] - outgoing.voltage[c]
+
+
+@kernel(inline=True)
+def failsafe_output(cfg, state, out):
+    """Write the fail-safe output u_op (within +-v_max) and enter the fail-safe."""
+    for c in range(2):
+        out.voltage[c] = min(max(cfg.u_op[c], -cfg.v_max), cfg.v_max)
+    out.demand[:] = np.nan
+    out.saturated[:] = False
+    out.errors[:] = np.nan
+    state.failsafe = True
+    state.needs_init = True
+
+
 @kernel(inline=True)
 def controller_step(cfg, state, parts, meas, out):
     """
-    One control step on fresh data, in place; return 1 (nothing changed) when it is not one.
+    One control step, in place: the whole of :meth:`Controller.update`.
 
-    The step is the whole of :meth:`Controller.update` for a measurement that is not stale
-    while the active strategy needs no bumpless restart (and no switch is pending, which the
-    caller checks): plausibility and validity of the readings, the Kalman update, the
-    strategy with measured (or, where invalid, estimated) inputs, the finite-output guard and
-    the input history. Otherwise it returns 1 before changing anything and the caller runs
-    the general path.
+    Plausibility and validity of the readings, the Kalman update and the load observer; a
+    stale measurement gives the fail-safe output; otherwise a staged switch hands over once
+    the capture is done, a requested switch applies at a braking or quiet instant
+    (:func:`apply_switch`), the strategy restarts bumplessly after the fail-safe or a pid
+    output change (``state.needs_init``), the second transfer into geometric runs when due,
+    and the active strategy steps with measured (or, where invalid, estimated) inputs. A
+    non-finite voltage is replaced by the fail-safe output. The applied voltage enters the
+    estimator's input history.
 
     Parameters
     ----------
     cfg : ControllerConfig
         Configuration.
     state : numpy.record
-        State (:data:`CONTROLLER_STATE`; ``state.strategy`` the active strategy's code).
+        State (:data:`CONTROLLER_STATE`); a switch is requested by :func:`request_switch`.
     parts : ControllerParts
         The components' arrays.
     meas : Measurement
@@ -352,47 +718,66 @@ def controller_step(cfg, state, parts, meas, out):
     out : StepOutput
         Written: as in :func:`run_strategy`, and ``used``, the channels used.
 
-    Returns
-    -------
-    int
-        0 when the step was done, 1 when the caller must run the general path.
-
     """
     ok = np.empty(4, dtype=np.bool_)
     t_valid, age = measurement_age(cfg, state, meas, ok)
-    if age > cfg.max_age or state.needs_init or state.pending:
-        return 1
-    state.t_valid = t_valid
     estimator = parts.estimator
     y = meas.y
     used = out.used
     kalman_update(estimator, y, ok, meas.gap, used)
-    if not (used[0] and used[1] and used[2] and used[3]):
-        state.invalid += 1
     x_op = estimator.x_op
     x = estimator.x
     load_observer_step(cfg, state, x)
+    if not (used[0] and used[1] and used[2] and used[3]):
+        state.invalid += 1
+    state.t_valid = t_valid
     z_use = np.empty(2)
     i_use = np.empty(2)
+    rate = np.empty(2)
     for c in range(2):
         z_use[c] = y[c] if used[c] else x_op[3 * c] + x[3 * c]
         i_use[c] = y[2 + c] if used[2 + c] else x_op[2 + 3 * c] + x[2 + 3 * c]
-    run_strategy(state.strategy, cfg, parts, z_use, i_use, x, out)
+        rate[c] = x_op[1 + 3 * c] + x[1 + 3 * c]
+    inputs = Inputs(z_use, i_use, rate, x)
+    if age > cfg.max_age:
+        state.stale += 1
+        failsafe_output(cfg, state, out)
+    else:
+        t = meas.t
+        if state.staged and capture_done(cfg, state, t, inputs):
+            state.requested = state.staged_target
+            state.request_time = state.staged_request_time
+            state.staged = False
+        if state.requested != NO_STRATEGY and switch_ready(state, t, parts.geometric.length,
+                                                           inputs):
+            apply_switch(cfg, state, parts, t, inputs, out)
+        else:
+            if state.needs_init:
+                start_strategy(cfg, state, parts, state.strategy,
+                               Transfer(state.last_voltage.copy(), np.zeros(2), False, True,
+                                        True), inputs)
+                state.needs_init = False
+                state.reabsorb_at = np.nan
+            elif not np.isnan(state.reabsorb_at) and t >= state.reabsorb_at - 1e-12:
+                state.reabsorb_at = np.nan           # the second transfer into geometric
+                if state.strategy == GEOMETRIC:
+                    load = np.empty(2)
+                    held_load_current(cfg, state, x, load)
+                    transient = np.empty(2)
+                    geometric_transient_integral(cfg, parts.geometric, z_use, rate, transient)
+                    integral = parts.geometric.pid.state.integral
+                    integral[0] = 0.5 * ((load[0] - transient[0]) + (load[1] - transient[1]))
+                    integral[1] = 0.5 * ((load[0] - transient[0]) - (load[1] - transient[1]))
+            run_strategy(state.strategy, cfg, parts, z_use, i_use, x, out)
+        voltage = out.voltage
+        if np.isfinite(voltage[0]) and np.isfinite(voltage[1]):
+            state.failsafe = False
+        else:                               # never output a non-finite voltage
+            failsafe_output(cfg, state, out)
     voltage = out.voltage
-    if np.isfinite(voltage[0]) and np.isfinite(voltage[1]):
-        state.failsafe = False
-    else:                                   # never output a non-finite voltage
-        for c in range(2):
-            voltage[c] = min(max(cfg.u_op[c], -cfg.v_max), cfg.v_max)
-        out.demand[:] = np.nan
-        out.saturated[:] = False
-        out.errors[:] = np.nan
-        state.failsafe = True
-        state.needs_init = True
     state.last_voltage[0] = voltage[0]
     state.last_voltage[1] = voltage[1]
     kalman_push_input(estimator.inputs, estimator.ring, cfg.u_op, voltage[0], voltage[1])
-    return 0
 
 
 class UnknownStrategyError(ValueError):
@@ -518,16 +903,17 @@ class Controller:
             dt=self.dt, v_max=self.v_max, load_gain=-math.expm1(-self.dt / LOAD_OBSERVER_TIME),
             max_age=self.max_measurement_age,
             plausible=np.array([travel, travel, 2.0 * self.i_max, 2.0 * self.i_max]),
-            u_op=np.zeros(2), bias=np.zeros(2), setpoint=np.zeros(2), r_dev=np.zeros(2))
+            u_op=np.zeros(2), bias=np.zeros(2), setpoint=np.zeros(2), r_dev=np.zeros(2),
+            resistance=np.array([params.coils.resistance_front, params.coils.resistance_rear],
+                                dtype=float),
+            a_z=np.zeros((2, 2)), a_i=np.zeros((2, 2)))
         self._state = np.rec.array(np.zeros(1, dtype=CONTROLLER_STATE))[0]
-        self._state.t_valid = np.nan
-        self._strategy = strategy
-        self._previous = ''
-        self._switch_time = 0.0
+        for name in ('t_valid', 'reabsorb_at'):
+            self._state[name] = np.nan
+        for name in ('requested', 'staged_target', 'previous'):
+            self._state[name] = NO_STRATEGY
+        self._state.strategy = STRATEGIES.index(strategy)
         self._switches = []
-        self._pending = None
-        self._staged = None
-        self._reabsorb = None
         self._last_step = None
         self._last_output = None
         self.current_loop = CurrentLoop(
@@ -565,6 +951,8 @@ class Controller:
         self._cfg.bias[:] = self.bias
         self._cfg.setpoint[:] = self.setpoints
         self._cfg.r_dev[:] = self.r_dev
+        self._cfg.a_z[:] = lin.A[np.ix_([1, 4], [0, 3])]
+        self._cfg.a_i[:] = lin.A[np.ix_([1, 4], [2, 5])]
         lo = -self.i_max - self.bias
         hi = self.i_max - self.bias
         if hasattr(self, 'pid'):
@@ -637,29 +1025,8 @@ class Controller:
 
     @property
     def _strategy(self) -> str:
-        return self._active
-
-    @_strategy.setter
-    def _strategy(self, name: str):
-        self._active = name
-        self._state.strategy = STRATEGIES.index(name)
-
-    @property
-    def strategy_code(self) -> int:
-        """Return the active strategy's kernel code (index in STRATEGIES)."""
-        return STRATEGIES.index(self._strategy)
-
-    def resume_at(self, step: int):
-        """
-        Declare that every step before ``step`` was run by the kernels directly.
-
-        The compiled offline loop (:mod:`msbs_core.fast_loop`) runs :func:`controller_step`
-        on this controller's arrays and hands single steps back to :meth:`update`; this keeps
-        the step bookkeeping of :meth:`update` (gap, repeated step) right for them.
-        """
-        step = int(step)
-        self._last_step = step - 1 if step > 0 else None
-        self._last_output = None
+        """Return the name of the strategy that runs now."""
+        return STRATEGIES[self._state.strategy]
 
     # ------------------------------------------------------------------ strategy
     @staticmethod
@@ -671,9 +1038,10 @@ class Controller:
     @property
     def strategy(self) -> str:
         """Return the active strategy name; a pending switch already counts."""
-        if self._pending:
-            return self._pending[0]
-        return self._staged[0] if self._staged else self._strategy
+        state = self._state
+        if state.requested != NO_STRATEGY:
+            return STRATEGIES[state.requested]
+        return STRATEGIES[state.staged_target] if state.staged else self._strategy
 
     @property
     def switches(self) -> list:
@@ -703,21 +1071,7 @@ class Controller:
 
         """
         self._check_strategy(strategy)
-        if strategy == self.strategy:
-            return False
-        self._staged = None
-        if strategy == self._strategy:
-            self._pending = None
-            self._sync_pending()
-            return True
-        self._pending = (strategy, float(t))
-        self._sync_pending()
-        return True
-
-    def _sync_pending(self):
-        """Hand every step to the general path while a switch or its transfer is under way."""
-        self._state.pending = (self._pending is not None or self._staged is not None
-                               or self._reabsorb is not None)
+        return bool(request_switch(self._state, STRATEGIES.index(strategy), float(t)))
 
     def set_gains(self, strategy: str, **gains):
         """
@@ -798,9 +1152,12 @@ class Controller:
         gap = 1 if self._last_step is None else step - self._last_step
         out = step_output()
         state = self._state
-        if self._pending is not None or controller_step(
-                *self.arrays, Measurement(t, clock, y, valid, gap), out):
-            out = self._general_step(step, t, clock, y, valid, gap)
+        switches = state.switch_count
+        controller_step(*self.arrays, Measurement(t, clock, y, valid, gap), out)
+        if state.switch_count != switches:
+            self._switches.append(SwitchRecord(
+                float(state.switch_time), STRATEGIES[state.previous], self._strategy, step,
+                state.jump.copy()))
         voltage, demand, saturated, errors, used = out
         x_hat = self.estimator.state
         names, units = _ERRORS[self._strategy]
@@ -812,122 +1169,17 @@ class Controller:
             invalid_measurements=int(state.invalid), stale_measurements=int(state.stale),
             error_names=names, errors=errors, error_units=units, state_estimate=x_hat,
             z_cm_estimate=float(features[0]), pitch_estimate=float(features[1]),
-            previous_strategy=self._previous, last_switch_time=self._switch_time,
-            switch_count=len(self._switches))
+            previous_strategy=self.previous_strategy,
+            last_switch_time=float(state.switch_time), switch_count=int(state.switch_count))
         self._last_step = step
         self._last_output = output
         return output
 
-    def _general_step(self, step, t, clock, y, valid, gap):
-        """Run a step that :func:`controller_step` declines: stale, restart or switch."""
-        state = self._state
-        ok = np.empty(4, dtype=bool)
-        t_valid, age = measurement_age(self._cfg, state, Measurement(t, clock, y, valid, gap),
-                                       ok)
-        est = self.estimator.update(y, ok, steps=gap)
-        x_dev = self.estimator.arrays.x.copy()        # with the load states
-        load_observer_step(self._cfg, state, x_dev)
-        used = est.used
-        if not np.all(used):
-            state.invalid += 1
-        state.t_valid = t_valid
-        stale = age > self.max_measurement_age
-        x_hat = est.state
-        z_use = np.where(used[:2], y[:2], x_hat[[0, 3]])
-        i_use = np.where(used[2:], y[2:], x_hat[[2, 5]])
-        rate = x_hat[[1, 4]]
-        if stale:
-            state.stale += 1
-            out = self._failsafe_output()
-        else:
-            if self._staged is not None and self._capture_done(t, z_use, rate):
-                self._pending = self._staged[:2]
-                self._staged = None
-            if self._pending is not None and self._switch_ready(t, i_use, rate):
-                out = self._apply_switch(step, t, z_use, i_use, rate, x_dev)
-            else:
-                if state.needs_init:
-                    self._start(self._strategy, self._last_voltage, None, z_use, i_use,
-                                rate, x_dev, restart_current_loop=True,
-                                after_failsafe=True)
-                    state.needs_init = False
-                    self._reabsorb = None
-                    self._sync_pending()
-                elif self._reabsorb is not None and t >= self._reabsorb - 1e-12:
-                    self._reabsorb = None
-                    self._sync_pending()
-                    if self._strategy == 'geometric':
-                        self.geometric.set_integral(
-                            self._estimated_load_current(x_dev)
-                            - self._geometric_transient_integral(z_use, rate))
-                out = self._run(self._strategy, z_use, i_use, x_dev)
-            if not np.all(np.isfinite(out[0])):
-                out = self._failsafe_output()
-            else:
-                state.failsafe = False
-        state.last_voltage[:] = out[0]
-        self.estimator.push_input(out[0])
-        return StepOutput(*out, used.copy())
-
     @property
-    def _last_voltage(self):
-        return self._state.last_voltage.copy()
-
-    def _failsafe_output(self):
-        self._state.failsafe = True
-        self._state.needs_init = True
-        voltage = np.clip(self.u_op, -self.v_max, self.v_max)
-        names, _ = _ERRORS[self._strategy]
-        return (voltage.copy(), np.full(2, np.nan), np.zeros(2, dtype=bool),
-                np.full(len(names), np.nan))
-
-    def _settled(self, z, rate) -> bool:
-        """Return whether both ends are within CAPTURE_BAND and CAPTURE_RATE."""
-        return bool(np.max(np.abs(np.asarray(z) - self.setpoints)) <= CAPTURE_BAND
-                    and np.max(np.abs(rate)) <= CAPTURE_RATE)
-
-    def _capture_done(self, t, z, rate) -> bool:
-        """Return whether the capture stage of a staged switch may hand over now."""
-        elapsed = t - self._staged[2]
-        return elapsed >= CAPTURE_MAX_TIME - 1e-12 or (
-            elapsed >= CAPTURE_MIN_TIME - 1e-12 and self._settled(z, rate))
-
-    def _apply_switch(self, step, t, z, i, rate, x_dev):
-        new, t_request = self._pending
-        old = self._strategy
-        self._pending = None
-        settled = self._settled(z, rate)
-        if new == 'feedback_decoupling' and old != 'geometric' and not settled:
-            self._staged = (new, t_request, t)          # capture with geometric first
-            new = 'geometric'
-        self._reabsorb = t + REABSORB_TIME if new == 'geometric' and not settled else None
-        self._sync_pending()
-        if self._state.needs_init:
-            self._start(old, self._last_voltage, None, z, i, rate, x_dev,
-                        restart_current_loop=True, after_failsafe=True)
-            self._state.needs_init = False
-        outgoing = self._run(old, z, i, x_dev)
-        demand_dev = None if old == 'feedback_decoupling' else outgoing[1] - self.bias
-        self._start(new, outgoing[0], demand_dev, z, i, rate, x_dev,
-                    restart_current_loop=old == 'feedback_decoupling')
-        self._strategy = new
-        incoming = self._run(new, z, i, x_dev)
-        self._previous = old
-        self._switch_time = t_request
-        self._switches.append(SwitchRecord(t_request, old, new, step,
-                                           incoming[0] - outgoing[0]))
-        return incoming
-
-    def _switch_ready(self, t, i, rate) -> bool:
-        """Return whether the pending switch may apply now (:data:`SWITCH_BRAKE`)."""
-        if t - self._pending[1] >= SWITCH_MAX_DELAY - 1e-12:
-            return True
-        pitch_rate = (rate[0] - rate[1]) / self.length
-        differential = i[0] - i[1]
-        if abs(pitch_rate) <= SWITCH_QUIET_RATE and abs(differential) <= SWITCH_QUIET_CURRENT:
-            return True
-        return pitch_rate * differential <= -SWITCH_BRAKE and \
-            abs(pitch_rate) <= SWITCH_RATE_LIMIT
+    def previous_strategy(self) -> str:
+        """Return the outgoing strategy of the last switch ('' before the first)."""
+        previous = self._state.previous
+        return '' if previous == NO_STRATEGY else STRATEGIES[previous]
 
     def load_estimate(self) -> np.ndarray:
         """
@@ -944,32 +1196,13 @@ class Controller:
         return np.array([0.5 * m.mass * (a_f + a_r),
                          m.pitch_inertia * (a_f - a_r) / m.magnet_length])
 
-    def _estimated_load_current(self, x_dev) -> np.ndarray:
-        """
-        Return the current deviation that holds the Kalman filter's load at the setpoints [A].
-
-        A_z r + A_I I + a_load = 0 (Eq. 22 rows 1 and 4 with the load states a_load), r the
-        setpoints as deviations; without load states, :meth:`load_current`.
-        """
-        x_dev = np.asarray(x_dev, dtype=float)
-        if x_dev.shape[0] <= 6:
-            return self.load_current(x_dev)
-        a = self.linear_model.A
-        a_load = x_dev[list(LOAD_STATES)]
-        return np.linalg.solve(a[np.ix_([1, 4], [2, 5])],
-                               -a[np.ix_([1, 4], [0, 3])] @ self.r_dev - a_load)
-
     def load_current(self, x_dev=None) -> np.ndarray:
         """
         Return the load observer's current deviation that holds the model at its setpoints.
 
-        With the linear model's end accelerations a = A_z z + A_I I + d (rows 2 and 5 of
-        Eq. 22 plus an unknown load d) and the low-passed estimated state x_lp (time constant
-        :data:`LOAD_OBSERVER_TIME`), the load is d = a_lp - A_z z_lp - A_I I_lp, where a_lp
-        is the low-pass of the acceleration, the rate of change of the low-passed velocity;
-        the current that balances it at the setpoints is I_load = A_I^-1 (A_z r - d), r the
-        setpoints as deviations. Exact for a constant load on the linear model once the
-        low-pass has settled; out of the pid limit cycle its ripple is a few 0.1 A.
+        :func:`observed_load_current`: exact for a constant load on the linear model once the
+        low-pass (:data:`LOAD_OBSERVER_TIME`) has settled; out of the pid limit cycle its
+        ripple is a few 0.1 A.
 
         Parameters
         ----------
@@ -983,125 +1216,6 @@ class Controller:
 
         """
         x = self.estimator.arrays.x if x_dev is None else np.asarray(x_dev, dtype=float)
-        lp = self._state.load_lp
-        gain = self._cfg.load_gain
-        a = self.linear_model.A
-        rows, pos, cur = [1, 4], [0, 3], [2, 5]
-        acc = gain / (1.0 - gain) * (x[[1, 4]] - lp[[1, 4]]) / self.dt
-        a_z = a[np.ix_(rows, pos)]
-        a_i = a[np.ix_(rows, cur)]
-        load = acc - a_z @ lp[pos] - a_i @ lp[cur]
-        return np.linalg.solve(a_i, -a_z @ self.r_dev - load)
-
-    def _start(self, strategy, voltage, demand_dev, z, i, rate, x_dev, *,
-               restart_current_loop, after_failsafe=False):
-        """
-        Start ``strategy`` from the measured state (switch, restart after the fail-safe).
-
-        The integrators take the load (:meth:`load_current`), the derivative filters their
-        steady state for the estimated rates, the proportional terms act on the measured
-        errors. Then the part of the difference to the outgoing command (``voltage``
-        [V]; ``demand_dev`` [A], the outgoing current-deviation demand, None when there is
-        none) within :data:`TRANSFER_INTEGRAL_LIMIT` is absorbed by the integrators, so a
-        switch at a steady state is exact, and the rest is dropped. The current loop keeps
-        running between pid and geometric; restarted, its integrator takes the coil's
-        steady voltage R_model * I plus the same bounded share of the voltage difference.
-        After the fail-safe the model may rest on a stop: the observed "load" is then the
-        stop's force and the linear transient prediction meaningless, so the integrators
-        start at zero (the model's equilibrium) and the load observer restarts from there.
-        """
-        z = np.asarray(z, dtype=float)
-        i = np.asarray(i, dtype=float)
-        voltage = np.asarray(voltage, dtype=float)
-        if after_failsafe:
-            self._state.load_lp[:] = 0.0
-            self.estimator.clear_load()
-            x_dev[6:] = 0.0         # the caller's copy of the estimate too
-            load = np.zeros(2)
-        else:
-            load = self.load_current(x_dev)
-        limit = TRANSFER_INTEGRAL_LIMIT
-        resistance = self.current_loop._resistance
-        if strategy == 'feedback_decoupling':
-            # the steady state that holds the estimated load at the setpoints (with load
-            # states; the load observer's otherwise)
-            steady = np.zeros(self.estimator.n_states)
-            steady[[0, 3]] = self.r_dev
-            steady[[2, 5]] = load if after_failsafe else self._estimated_load_current(x_dev)
-            steady[6:] = np.asarray(x_dev, dtype=float)[6:]
-            law = self.decoupling
-            law.start(steady_state=steady, r=self.r_dev)
-            if not after_failsafe:
-                law.absorb_transient(x=x_dev, r=self.r_dev)
-            own = law.preview(x_dev, self.r_dev)
-            excess = np.clip(voltage - self.u_op - own, -resistance * limit,
-                             resistance * limit)
-            law.absorb(voltage_deviation=excess)
-            return
-        if strategy == 'pid' and self.gains.pid.output == 'voltage':
-            # Eq. 38/39 with u the coil voltage, no current loop (the paper's linear-model
-            # figures, not a law to switch into out of a transient): the integrator takes the
-            # whole difference, so the voltage continues exactly from ``voltage``
-            self.pid.start(integral=np.zeros(2), measurement=z, rate=rate)
-            own = self.pid.preview(self.setpoints - z, z)
-            self.pid.start(integral=voltage - self.u_op - own, measurement=z, rate=rate)
-            return
-        if strategy == 'pid':
-            self.pid.start(integral=load, measurement=z, rate=rate)
-            own = self.pid.preview(self.setpoints - z, z)
-        else:
-            if not after_failsafe:
-                load = load - self._geometric_transient_integral(z, rate)
-            self.geometric.start(current_deviation=load, z=z, rate=rate)
-            own = self.geometric.preview(z, self.setpoints)
-        if demand_dev is None:
-            demand_dev = own
-        excess = np.clip(np.asarray(demand_dev, dtype=float) - own, -limit, limit)
-        if strategy == 'pid':
-            self.pid.start(integral=load + excess, measurement=z, rate=rate)
-        else:
-            self.geometric.start(current_deviation=load + excess, z=z, rate=rate)
-        if restart_current_loop:
-            demand = self.bias + own + excess
-            kp = self.current_loop.pi_gains[0]
-            held = voltage - kp * (demand - i)
-            steady = resistance * i
-            self.current_loop.set_integral(np.clip(held, steady - resistance * limit,
-                                                   steady + resistance * limit))
-
-    def _geometric_transient_integral(self, z, rate):
-        """
-        Return what the geometric integrators will gather while the start transient decays.
-
-        Per feature, the loop's fast part on the linear mode y'' = a y + b u is
-        e'' + b kd e' + (b kp - a) e = 0 (e = r - y), whose error integrates to
-        (b kd e_0 + e'_0) / (b kp - a). Starting each integrator that much (times ki) below
-        the load leaves it at the load once the transient is over, so the slow integral
-        pole is not excited by the state the switch starts from. [front, rear] [A].
-        """
-        a = self.linear_model.A
-        half = 0.5 * self.length
-        modes = ((a[1, 0] + a[1, 3], a[1, 2] + a[1, 5], 1.0),       # heave, z_c [m]
-                 (a[1, 0] - a[1, 3], a[1, 2] - a[1, 5], half))      # pitch, theta [rad]
-        features = geometric_features(z[0], z[1], self.length)
-        reference = geometric_features(self.setpoints[0], self.setpoints[1], self.length)
-        rates = np.array([0.5 * (rate[0] + rate[1]), (rate[0] - rate[1]) / self.length])
-        gains = self.geometric.gains
-        channels = ((gains.kp_z, gains.ki_z, gains.kd_z), (gains.kp_theta, gains.ki_theta,
-                                                           gains.kd_theta))
-        gathered = np.zeros(2)
-        for c, ((stiffness, gain, scale), (kp, ki, kd)) in enumerate(zip(modes, channels)):
-            stiff = gain * kp / scale - stiffness
-            if stiff <= 0.0:
-                continue
-            e0 = reference[c] - features[c]
-            gathered[c] = ki * (gain * kd / scale * e0 - rates[c]) / stiff
-        return self.geometric.allocate(gathered)
-
-    def _run(self, strategy, z, i, x_dev):
-        """Advance ``strategy`` one step (:func:`run_strategy`): (voltage, demand, sat, err)."""
-        out = step_output()
-        cfg, _, parts = self.arrays
-        run_strategy(STRATEGIES.index(strategy), cfg, parts, np.asarray(z, dtype=float),
-                     np.asarray(i, dtype=float), np.asarray(x_dev, dtype=float), out)
-        return out.voltage, out.demand, out.saturated, out.errors
+        out = np.empty(2)
+        observed_load_current(self._cfg, self._state, np.ascontiguousarray(x), out)
+        return out
