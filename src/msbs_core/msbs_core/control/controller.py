@@ -86,8 +86,10 @@ __all__ = [
     'observed_load_current',
     'request_switch',
     'run_strategy',
+    'solve2',
     'start_strategy',
     'step_output',
+    'step_strategy',
 ]
 
 #: Transfer at a strategy switch (docs/control.md, "Switching"): the incoming law starts
@@ -330,6 +332,12 @@ def run_strategy(strategy, cfg, parts, z, i, x_dev, out):
     pid_step(current_loop, dt, demand - i, np.zeros(2), voltage, unclipped, saturated)
 
 
+@kernel
+def step_strategy(strategy, cfg, parts, z, i, x_dev, out):
+    """:func:`run_strategy` as a call, not inlined (the two extra law steps of a switch)."""
+    run_strategy(strategy, cfg, parts, z, i, x_dev, out)
+
+
 @kernel(inline=True)
 def measurement_age(cfg, state, meas, ok):
     """
@@ -391,7 +399,7 @@ class Transfer(NamedTuple):
     after_failsafe: bool
 
 
-@kernel(inline=True)
+@kernel
 def _clip(value, lo, hi):
     """Return ``value`` within [lo, hi] (NaN stays NaN, as ``numpy.clip``)."""
     if value < lo:
@@ -401,7 +409,24 @@ def _clip(value, lo, hi):
     return value
 
 
-@kernel(inline=True)
+@kernel
+def solve2(a, b, out):
+    """
+    Write the solution of a @ x = b for a (2, 2) matrix ``a`` into ``out``.
+
+    LU with partial pivoting, the multiplier by the pivot's reciprocal, as LAPACK's
+    ``dgesv`` does for two unknowns (the results of ``numpy.linalg.solve`` to the bit).
+    """
+    r0, r1 = (1, 0) if abs(a[1, 0]) > abs(a[0, 0]) else (0, 1)
+    pivot = a[r0, 0]
+    multiplier = a[r1, 0] * (1.0 / pivot)
+    u11 = a[r1, 1] - multiplier * a[r0, 1]
+    y1 = b[r1] - multiplier * b[r0]
+    out[1] = y1 / u11
+    out[0] = (b[r0] - a[r0, 1] * out[1]) / pivot
+
+
+@kernel
 def observed_load_current(cfg, state, x, out):
     """
     Write the load observer's current deviation that holds the model at its setpoints [A].
@@ -422,10 +447,10 @@ def observed_load_current(cfg, state, x, out):
         lp_z[c] = lp[3 * c]
         lp_i[c] = lp[2 + 3 * c]
     load = acc - cfg.a_z @ lp_z - cfg.a_i @ lp_i
-    out[:] = np.linalg.solve(cfg.a_i, -cfg.a_z @ cfg.r_dev - load)
+    solve2(cfg.a_i, -cfg.a_z @ cfg.r_dev - load, out)
 
 
-@kernel(inline=True)
+@kernel
 def held_load_current(cfg, state, x, out):
     """
     Write the current deviation that holds the Kalman filter's load at the setpoints [A].
@@ -439,10 +464,10 @@ def held_load_current(cfg, state, x, out):
     a_load = np.empty(2)
     a_load[0] = x[LOAD_STATES[0]]
     a_load[1] = x[LOAD_STATES[1]]
-    out[:] = np.linalg.solve(cfg.a_i, -cfg.a_z @ cfg.r_dev - a_load)
+    solve2(cfg.a_i, -cfg.a_z @ cfg.r_dev - a_load, out)
 
 
-@kernel(inline=True)
+@kernel
 def geometric_transient_integral(cfg, geo, z, rate, out):
     """
     Write what the geometric integrators gather while a start transient decays [A].
@@ -474,7 +499,7 @@ def geometric_transient_integral(cfg, geo, z, rate, out):
     out[1] = gathered[0] - gathered[1]
 
 
-@kernel(inline=True)
+@kernel
 def start_strategy(cfg, state, parts, strategy, transfer, inputs):
     """
     Start ``strategy`` from the measured state, in place (a switch, the restart).
@@ -568,7 +593,7 @@ def start_strategy(cfg, state, parts, strategy, transfer, inputs):
         pid_start(current_loop, dt, held, np.zeros(2), np.zeros(2))
 
 
-@kernel(inline=True)
+@kernel
 def settled(cfg, inputs):
     """Return whether both ends are within CAPTURE_BAND of their setpoints and CAPTURE_RATE."""
     z = inputs.z
@@ -578,7 +603,7 @@ def settled(cfg, inputs):
             and abs(rate[0]) <= CAPTURE_RATE and abs(rate[1]) <= CAPTURE_RATE)
 
 
-@kernel(inline=True)
+@kernel
 def switch_ready(state, t, length, inputs):
     """
     Return whether a requested switch may apply at time ``t`` (docs/control.md, "Switching").
@@ -596,7 +621,7 @@ def switch_ready(state, t, length, inputs):
     return pitch_rate * differential <= -SWITCH_BRAKE and abs(pitch_rate) <= SWITCH_RATE_LIMIT
 
 
-@kernel(inline=True)
+@kernel
 def capture_done(cfg, state, t, inputs):
     """Return whether the capture of a staged switch may hand over at time ``t``."""
     elapsed = t - state.capture_start
@@ -604,7 +629,7 @@ def capture_done(cfg, state, t, inputs):
         elapsed >= CAPTURE_MIN_TIME - 1e-12 and settled(cfg, inputs))
 
 
-@kernel(inline=True)
+@kernel
 def request_switch(state, strategy, t):
     """
     Request a switch to ``strategy`` (a code) at time ``t`` [s], in place.
@@ -630,7 +655,7 @@ def request_switch(state, strategy, t):
     return True
 
 
-@kernel(inline=True)
+@kernel
 def apply_switch(cfg, state, parts, t, inputs, out):
     """
     Apply the requested switch at time ``t`` [s], in place (docs/control.md, "Switching").
@@ -665,13 +690,13 @@ def apply_switch(cfg, state, parts, t, inputs, out):
         state.needs_init = False
     outgoing = StepOutput(np.empty(2), np.empty(2), np.empty(2, dtype=np.bool_), np.empty(2),
                           out.used)
-    run_strategy(old, cfg, parts, z, i, x, outgoing)
+    step_strategy(old, cfg, parts, z, i, x, outgoing)
     start_strategy(cfg, state, parts, new,
                    Transfer(outgoing.voltage, outgoing.demand - cfg.bias,
                             old != FEEDBACK_DECOUPLING, old == FEEDBACK_DECOUPLING, False),
                    inputs)
     state.strategy = new
-    run_strategy(new, cfg, parts, z, i, x, out)
+    step_strategy(new, cfg, parts, z, i, x, out)
     state.previous = old
     state.switch_time = t_request
     state.switch_count += 1
@@ -679,7 +704,7 @@ def apply_switch(cfg, state, parts, t, inputs, out):
         state.jump[c] = out.voltage[c] - outgoing.voltage[c]
 
 
-@kernel(inline=True)
+@kernel
 def failsafe_output(cfg, state, out):
     """Write the fail-safe output u_op (within +-v_max) and enter the fail-safe."""
     for c in range(2):
@@ -907,12 +932,15 @@ class Controller:
             resistance=np.array([params.coils.resistance_front, params.coils.resistance_rear],
                                 dtype=float),
             a_z=np.zeros((2, 2)), a_i=np.zeros((2, 2)))
-        self._state = np.rec.array(np.zeros(1, dtype=CONTROLLER_STATE))[0]
+        # the state record the kernels take is a view of a one-row structured array, whose
+        # fields Python reads several times faster than the record's attributes
+        self._fields = np.zeros(1, dtype=CONTROLLER_STATE)
+        self._state = self._fields.view(np.recarray)[0]
         for name in ('t_valid', 'reabsorb_at'):
-            self._state[name] = np.nan
+            self._fields[name] = np.nan
         for name in ('requested', 'staged_target', 'previous'):
-            self._state[name] = NO_STRATEGY
-        self._state.strategy = STRATEGIES.index(strategy)
+            self._fields[name] = NO_STRATEGY
+        self._fields['strategy'] = STRATEGIES.index(strategy)
         self._switches = []
         self._last_step = None
         self._last_output = None
@@ -1023,10 +1051,14 @@ class Controller:
             self.estimator.arrays, self.pid.arrays, self.geometric.arrays,
             self.current_loop.arrays, self.decoupling.arrays))
 
+    def _field(self, name: str):
+        """Return the field ``name`` of the state record (:data:`CONTROLLER_STATE`)."""
+        return self._fields[name][0]
+
     @property
     def _strategy(self) -> str:
         """Return the name of the strategy that runs now."""
-        return STRATEGIES[self._state.strategy]
+        return STRATEGIES[self._field('strategy')]
 
     # ------------------------------------------------------------------ strategy
     @staticmethod
@@ -1038,10 +1070,11 @@ class Controller:
     @property
     def strategy(self) -> str:
         """Return the active strategy name; a pending switch already counts."""
-        state = self._state
-        if state.requested != NO_STRATEGY:
-            return STRATEGIES[state.requested]
-        return STRATEGIES[state.staged_target] if state.staged else self._strategy
+        requested = self._field('requested')
+        if requested != NO_STRATEGY:
+            return STRATEGIES[requested]
+        return STRATEGIES[self._field('staged_target')] if self._field('staged') \
+            else self._strategy
 
     @property
     def switches(self) -> list:
@@ -1151,26 +1184,28 @@ class Controller:
         clock = math.nan if now is None else float(now)
         gap = 1 if self._last_step is None else step - self._last_step
         out = step_output()
-        state = self._state
-        switches = state.switch_count
+        field = self._field
+        switches = field('switch_count')
         controller_step(*self.arrays, Measurement(t, clock, y, valid, gap), out)
-        if state.switch_count != switches:
+        strategy = self._strategy
+        if field('switch_count') != switches:
             self._switches.append(SwitchRecord(
-                float(state.switch_time), STRATEGIES[state.previous], self._strategy, step,
-                state.jump.copy()))
+                float(field('switch_time')), STRATEGIES[field('previous')], strategy, step,
+                self._fields['jump'][0].copy()))
         voltage, demand, saturated, errors, used = out
         x_hat = self.estimator.state
-        names, units = _ERRORS[self._strategy]
+        names, units = _ERRORS[strategy]
         features = geometric_features(x_hat[0], x_hat[3], self.length)
         output = ControlOutput(
-            step=step, t=t, strategy=self._strategy, voltage=voltage, current_demand=demand,
-            voltage_saturated=saturated, failsafe_active=bool(state.failsafe),
+            step=step, t=t, strategy=strategy, voltage=voltage, current_demand=demand,
+            voltage_saturated=saturated, failsafe_active=bool(field('failsafe')),
             measurement_valid=bool(np.all(used)), channels_used=used,
-            invalid_measurements=int(state.invalid), stale_measurements=int(state.stale),
+            invalid_measurements=int(field('invalid')), stale_measurements=int(field('stale')),
             error_names=names, errors=errors, error_units=units, state_estimate=x_hat,
             z_cm_estimate=float(features[0]), pitch_estimate=float(features[1]),
             previous_strategy=self.previous_strategy,
-            last_switch_time=float(state.switch_time), switch_count=int(state.switch_count))
+            last_switch_time=float(field('switch_time')),
+            switch_count=int(field('switch_count')))
         self._last_step = step
         self._last_output = output
         return output
@@ -1178,7 +1213,7 @@ class Controller:
     @property
     def previous_strategy(self) -> str:
         """Return the outgoing strategy of the last switch ('' before the first)."""
-        previous = self._state.previous
+        previous = self._field('previous')
         return '' if previous == NO_STRATEGY else STRATEGIES[previous]
 
     def load_estimate(self) -> np.ndarray:

@@ -198,7 +198,7 @@ def kalman_push_input(inputs, ring, u_op, voltage_front, voltage_rear):
     ring[0] = (head + 1) % m
 
 
-@kernel(inline=True)
+@kernel
 def kalman_clear_load(est):
     """Set the load states (if any) of the delayed and the current estimate to zero."""
     for r in range(6, est.x.shape[0]):

@@ -281,7 +281,7 @@ def decoupling_step(law, cfg, x, r, out):
             integral[i] = integral[i] + cfg.dt * error[i]
 
 
-@kernel(inline=True)
+@kernel
 def decoupling_start(law, steady_state, r):
     """
     Set the integrators so that the law holds ``steady_state`` at rest, in place.
@@ -304,7 +304,7 @@ def decoupling_start(law, steady_state, r):
         integral[i] = v[i] / ki
 
 
-@kernel(inline=True)
+@kernel
 def decoupling_absorb_transient(law, x, r):
     """
     Lower the integrators by what they gather while the start transient from ``x`` decays.
@@ -321,7 +321,7 @@ def decoupling_absorb_transient(law, x, r):
         integral[i] = integral[i] - (k[2] * e0 + k[3] * d[1] + d[2]) / k[1]
 
 
-@kernel(inline=True)
+@kernel
 def decoupling_absorb(law, voltage_deviation):
     """Change the integrators so that the output moves by ``voltage_deviation`` [V]."""
     ki = law.gains[0]

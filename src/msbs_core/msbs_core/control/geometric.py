@@ -115,14 +115,14 @@ def geometric_step(geo, dt, z, reference, demand, feature_demand, error, feature
     demand[1] = min(max(u_r, alloc_limits[0, 1]), alloc_limits[1, 1])
 
 
-@kernel(inline=True)
+@kernel
 def feature_rates(rate, length, out):
     """Write [dz_c/dt [m/s], dtheta/dt [rad/s]] of the end velocities ``rate`` [m/s]."""
     out[0] = 0.5 * (rate[0] + rate[1])
     out[1] = (rate[0] - rate[1]) / length
 
 
-@kernel(inline=True)
+@kernel
 def geometric_start(geo, dt, current_deviation, z, rate):
     """
     Start the feature PIDs from a measured state, in place (:func:`~.pid.pid_start`).
@@ -141,7 +141,7 @@ def geometric_start(geo, dt, current_deviation, z, rate):
     pid_start(geo.pid, dt, integral, features, rates)
 
 
-@kernel(inline=True)
+@kernel
 def geometric_preview(geo, dt, z, reference, demand):
     """Write the allocated demand :func:`geometric_step` would give [A]; no state change."""
     length = geo.length

@@ -166,7 +166,7 @@ def pid_step(pid, dt, error, y, output, unclipped, saturated):
     state.has_prev[0] = True
 
 
-@kernel(inline=True)
+@kernel
 def pid_start(pid, dt, integral, measurement, rate):
     """
     Start a multi-channel PID from a measured state, in place (:meth:`Pid.start`).
@@ -185,7 +185,7 @@ def pid_start(pid, dt, integral, measurement, rate):
     state.has_prev[0] = True
 
 
-@kernel(inline=True)
+@kernel
 def pid_preview(pid, dt, error, y, output):
     """Write the unclipped output :func:`pid_step` would give into ``output``; no state change."""
     cfg = pid.cfg
