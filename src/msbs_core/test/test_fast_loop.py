@@ -9,7 +9,7 @@ import pytest
 
 from msbs_core import jit
 from msbs_core.control.controller import (Controller, controller_step, Measurement,
-                                          request_switch, step_output)
+                                          request_switch, solve2, step_output)
 from msbs_core.params import load_params, override_params
 from msbs_core.sensor import SensorParams, StuckFault
 from msbs_core.control import STRATEGIES
@@ -157,6 +157,18 @@ def test_a_switch_requested_in_the_state_record_is_applied_by_the_kernel():
     assert np.max(np.abs(command.voltage - before.voltage)) < 1e-3
 
 
+def _interpreted_and_compiled(tmp_path, script, *args):
+    """Run ``script`` (saving an array to argv[-1]) with MSBS_JIT=0 and 1; return both."""
+    results = {}
+    for flag in ('0', '1'):
+        env = dict(os.environ, MSBS_JIT=flag)
+        path = tmp_path / f'run{flag}.npy'
+        subprocess.run([sys.executable, '-c', script, *args, str(path)], env=env, check=True,
+                       timeout=300)
+        results[flag] = np.load(path)
+    return results['0'], results['1']
+
+
 def test_interpreted_kernels_give_the_compiled_run(tmp_path):
     """The same source run by Python (MSBS_JIT=0) and compiled gives the same closed loop."""
     script = (
@@ -166,14 +178,8 @@ def test_interpreted_kernels_give_the_compiled_run(tmp_path):
         'r = simulate(load_params(), strategy=sys.argv[1], duration=0.1, pitch0_deg=0.57,'
         ' seed=5, engine="python")\n'
         'np.save(sys.argv[2], np.hstack([r.truth, r.voltage, r.state_estimate]))\n')
-    results = {}
-    for flag in ('0', '1'):
-        env = dict(os.environ, MSBS_JIT=flag)
-        path = tmp_path / f'run{flag}.npy'
-        subprocess.run([sys.executable, '-c', script, 'geometric', str(path)], env=env,
-                       check=True, timeout=300)
-        results[flag] = np.load(path)
-    assert np.array_equal(results['0'], results['1'])
+    interpreted, compiled = _interpreted_and_compiled(tmp_path, script, 'geometric')
+    assert np.array_equal(interpreted, compiled)
 
 
 def test_interpreted_kernels_give_the_compiled_loop_through_a_staged_switch(tmp_path):
@@ -186,11 +192,15 @@ def test_interpreted_kernels_give_the_compiled_loop_through_a_staged_switch(tmp_
         ' switch_at=[(0.01, "feedback_decoupling")], engine="compiled")\n'
         'assert [s.to_strategy for s in r.switches] == ["geometric", "feedback_decoupling"]\n'
         'np.save(sys.argv[1], np.hstack([r.truth, r.voltage, r.state_estimate]))\n')
-    results = {}
-    for flag in ('0', '1'):
-        env = dict(os.environ, MSBS_JIT=flag)
-        path = tmp_path / f'run{flag}.npy'
-        subprocess.run([sys.executable, '-c', script, str(path)], env=env, check=True,
-                       timeout=300)
-        results[flag] = np.load(path)
-    assert np.array_equal(results['0'], results['1'])
+    interpreted, compiled = _interpreted_and_compiled(tmp_path, script)
+    assert np.array_equal(interpreted, compiled)
+
+
+def test_solve2_gives_numpy_linalg_solve_to_the_bit():
+    rng = np.random.default_rng(7)
+    out = np.empty(2)
+    for _ in range(2000):
+        a = rng.normal(size=(2, 2)) * 10.0 ** rng.uniform(-3, 3, size=(2, 2))
+        b = rng.normal(size=2)
+        solve2(a, b, out)
+        assert np.array_equal(out, np.linalg.solve(a, b))
