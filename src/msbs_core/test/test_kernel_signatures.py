@@ -15,14 +15,11 @@ from msbs_core.simulation import simulate
 
 MAX_ARGUMENTS = 8
 PACKAGE = pathlib.Path(msbs_core.__file__).parent
-# not part of the ROS-free core's kernels (reporting and figure scripts)
-SKIP = {'msbs_core.sweep', 'msbs_core.sensor_figures'}
 
 
 def _all_kernels():
     for info in pkgutil.walk_packages([str(PACKAGE)], prefix='msbs_core.'):
-        if info.name not in SKIP:
-            importlib.import_module(info.name)
+        importlib.import_module(info.name)
     return list(jit.KERNELS)
 
 
