@@ -1230,27 +1230,3 @@ class Controller:
         m = self.params.model
         return np.array([0.5 * m.mass * (a_f + a_r),
                          m.pitch_inertia * (a_f - a_r) / m.magnet_length])
-
-    def load_current(self, x_dev=None) -> np.ndarray:
-        """
-        Return the load observer's current deviation that holds the model at its setpoints.
-
-        :func:`observed_load_current`: exact for a constant load on the linear model once the
-        low-pass (:data:`LOAD_OBSERVER_TIME`) has settled; out of the pid limit cycle its
-        ripple is a few 0.1 A.
-
-        Parameters
-        ----------
-        x_dev : array_like, shape (6,), optional
-            Estimated state deviation now (default: the estimator's).
-
-        Returns
-        -------
-        numpy.ndarray, shape (2,)
-            [front, rear] current deviation from the bias [A].
-
-        """
-        x = self.estimator.arrays.x if x_dev is None else np.asarray(x_dev, dtype=float)
-        out = np.empty(2)
-        observed_load_current(self._cfg, self._state, np.ascontiguousarray(x), out)
-        return out

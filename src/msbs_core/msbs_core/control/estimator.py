@@ -429,10 +429,6 @@ class SteadyStateKalman:
             return np.zeros(2)
         return self._x[list(LOAD_STATES)].copy()
 
-    def clear_load(self):
-        """Set the load states to zero (delayed and current estimate; restart from a stop)."""
-        kalman_clear_load(self.arrays)
-
     def push_input(self, voltage):
         """
         Record the voltage applied over the coming control period (after clipping) [V].

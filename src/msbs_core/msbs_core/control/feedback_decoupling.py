@@ -394,11 +394,6 @@ class FeedbackDecouplingController:
         """Return the integral of e per channel [m s]."""
         return self._integral.copy()
 
-    def output_derivatives(self, x) -> np.ndarray:
-        """Return [y_i, dy_i/dt, d2y_i/dt2] per channel from a state, shape (p, 3)."""
-        x = np.asarray(x, dtype=float)
-        return np.array([m @ x for m in self.law.derivative_maps])
-
     def _evaluate(self, x, r, integral=None):
         """Return (du, v, error) of :func:`decoupling_output` (``integral``: default the own)."""
         p = self._maps.shape[0]
@@ -409,10 +404,6 @@ class FeedbackDecouplingController:
         decoupling_output(self.arrays, integral, np.asarray(x, dtype=float).reshape(-1),
                           np.asarray(r, dtype=float).reshape(p), du, v, error)
         return du, v, error
-
-    def preview(self, x, r) -> np.ndarray:
-        """Return the voltage deviation update() would give, without changing the state."""
-        return self._evaluate(x, r)[0]
 
     def initialise(self, *, voltage_deviation, x, r):
         """
@@ -431,44 +422,6 @@ class FeedbackDecouplingController:
             return
         v_zero = self._evaluate(x, r, integral=np.zeros_like(self._integral))[1]
         self._integral[:] = (v_zero - v_needed) / k.ki
-
-    def start(self, *, steady_state, r):
-        """
-        Set the integrators to the values that hold the state ``steady_state`` at rest.
-
-        At a steady state the new input v of Eq. 27 is zero (the outputs do not move), so
-        the integral is the one for which the nominal law gives v = 0 there:
-        I = v_0 / ki, v_0 the law's v at ``steady_state`` with I = 0. The controller passes
-        the setpoints with the load current (``Controller.load_current``). With ki = 0 the
-        integrators stay at zero.
-
-        Parameters
-        ----------
-        steady_state : array_like, shape (n,)
-            State deviation X_v - x_op at rest.
-        r : array_like, shape (p,)
-            Output references as deviations [m].
-
-        """
-        decoupling_start(self.arrays, np.asarray(steady_state, dtype=float).reshape(-1),
-                         np.asarray(r, dtype=float).reshape(self._integral.shape))
-
-    def absorb_transient(self, *, x, r):
-        """
-        Lower the integrators by what they will gather while the start transient decays.
-
-        Without the integral, each decoupled channel is e''' + kdd e'' + kd e' + kp e = 0
-        (e = y - r), whose error integrates to (kd e_0 + kdd e'_0 + e''_0) / kp; started
-        that much below their steady value, the integrators end at it, and the slow integral
-        pole is not excited by the state a switch starts from.
-        """
-        decoupling_absorb_transient(self.arrays, np.asarray(x, dtype=float).reshape(-1),
-                                    np.asarray(r, dtype=float).reshape(self._integral.shape))
-
-    def absorb(self, *, voltage_deviation):
-        """Change the integrators so that the output moves by ``voltage_deviation`` [V]."""
-        decoupling_absorb(self.arrays,
-                          np.asarray(voltage_deviation, dtype=float).reshape(self._e.shape[1]))
 
     def update(self, x, r, *, u_op, v_max: float) -> FeedbackDecouplingOutput:
         """

@@ -267,34 +267,9 @@ class GeometricController:
                              measurement=features, rate=feature_rate,
                              integral_limit=integral_limit)
 
-    def start(self, *, current_deviation, z, rate):
-        """
-        Start from a measured state (:meth:`Pid.start` per feature).
-
-        Parameters
-        ----------
-        current_deviation : array_like, shape (2,)
-            [front, rear] current deviation the integrators hold [A] (deallocated).
-        z : array_like, shape (2,)
-            Measured end heights [m].
-        rate : array_like, shape (2,)
-            Estimated end velocities [m/s].
-
-        """
-        geometric_start(self.arrays, self._pid.dt,
-                        *(np.asarray(v, dtype=float).reshape(2)
-                          for v in (current_deviation, z, rate)))
-
     def set_integral(self, current_deviation):
         """Set the integrators to hold ``current_deviation`` [front, rear] [A] (deallocated)."""
         self._pid.set_integral(self.deallocate(current_deviation))
-
-    def preview(self, z, reference) -> np.ndarray:
-        """Return the allocated demand update() would give, without changing the state."""
-        demand = np.empty(2)
-        geometric_preview(self.arrays, self._pid.dt, np.asarray(z, dtype=float).reshape(2),
-                          np.asarray(reference, dtype=float).reshape(2), demand)
-        return demand
 
     @property
     def arrays(self) -> GeometricArrays:
