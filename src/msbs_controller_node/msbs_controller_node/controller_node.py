@@ -189,14 +189,16 @@ class ControllerNode(Node):
         if self.get_parameter('use_sim_time').value:
             now = self._sim_now if self._sim_now is not None \
                 else self.get_clock().now().nanoseconds * 1e-9
-        z, i, valid = fields[6:8], fields[8:10], fields[10:14]
+        # Controller.answer: update's step, the output in the controller's buffers (read here,
+        # before the next measurement)
+        y, valid = fields[6:10], fields[10:14]
         try:
-            out = self._controller.update(step, t, z, i, valid, now=now)
+            out = self._controller.answer(step, t, y, valid, now=now)
         except ControllerStepError as error:
             self.get_logger().warn(f'{error}: the plant restarted, restarting the controller')
             self._controller = self._build_controller()
             self._switches_logged = 0
-            out = self._controller.update(step, t, z, i, valid, now=now)
+            out = self._controller.answer(step, t, y, valid, now=now)
         switches = self._controller.switches
         for record in switches[self._switches_logged:]:
             self.get_logger().info(

@@ -20,7 +20,7 @@ try:
 except ImportError:    # pragma: no cover - numba is a declared dependency
     numba = None
 
-__all__ = ['ENABLED', 'KERNELS', 'kernel', 'python_source']
+__all__ = ['ENABLED', 'KERNELS', 'kernel', 'python_source', 'record_type']
 
 #: The kernels are compiled (numba importable and ``MSBS_JIT`` not ``0``).
 ENABLED = numba is not None and os.environ.get('MSBS_JIT', '1') != '0'
@@ -65,3 +65,49 @@ def kernel(function=None, *, inline: bool = False):
 def python_source(compiled):
     """Return the interpreted Python function behind a kernel (itself when not compiled)."""
     return getattr(compiled, 'py_func', compiled)
+
+
+def record_type(fields, name: str):
+    """
+    Return the class of a record of arrays that a kernel takes as one argument.
+
+    A kernel called from Python checks the type of each argument and converts it on every
+    call: a tuple of many arrays costs that per array (for the controller, about 60 arrays,
+    most of a step). Compiled, the record is a numba ``StructRef``
+    (``numba.experimental.structref``) with the fields of ``fields``: built once, its fields
+    are the same arrays (the kernels update them in place, Python reads them through its own
+    references), and a call passes one pointer. Interpreted (``MSBS_JIT=0``) it is ``fields``
+    itself. Either way ``cls(*values)`` builds it (compiled: call it from a kernel, which
+    numba caches) and a kernel reads its fields by name.
+
+    Parameters
+    ----------
+    fields : type
+        A ``NamedTuple`` class: the field names (and the record when not compiled).
+    name : str
+        The module-level name the caller binds the returned class to (numba's cache finds
+        the record's type through it).
+
+    Returns
+    -------
+    type
+        The record class.
+
+    """
+    if not ENABLED:
+        return fields
+    from numba.core import types
+    from numba.experimental import structref
+
+    class RecordType(types.StructRef):
+        def preprocess_fields(self, members):
+            return tuple((member, types.unliteral(t)) for member, t in members)
+
+    proxy = type(name, (structref.StructRefProxy,),
+                 {'__module__': fields.__module__, '__doc__': fields.__doc__,
+                  'numba_type': RecordType})
+    RecordType.__module__ = fields.__module__
+    RecordType.__qualname__ = name + '.numba_type'
+    structref.register(RecordType)
+    structref.define_proxy(proxy, RecordType, list(fields._fields))
+    return proxy

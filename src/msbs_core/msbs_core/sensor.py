@@ -46,7 +46,7 @@ from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
 
-from msbs_core.jit import kernel
+from msbs_core.jit import kernel, record_type
 from msbs_core.sensor_params import (
     CHANNELS, LATENCY_SAMPLES_MAX, SensorParameterError, SensorParams, StuckFault,
     params_from_flat, params_to_flat, STUCK_MODES)
@@ -55,8 +55,10 @@ __all__ = [
     'CHANNELS',
     'STUCK_MODES',
     'SensorArrays',
+    'SensorBuffers',
     'SensorConfig',
     'SensorDraws',
+    'SensorHandle',
     'SensorModel',
     'SensorParameterError',
     'SensorParams',
@@ -65,11 +67,13 @@ __all__ = [
     'SensorStepError',
     'SensorTrace',
     'StuckFault',
+    'make_sensor_handle',
     'params_from_flat',
     'params_to_flat',
     'process_sample',
     'quantize',
     'sample_ratio',
+    'sensor_answer',
     'sensor_arrays',
     'sensor_config',
     'sensor_due',
@@ -456,6 +460,37 @@ def sensor_step_drawn(cfg, state, draws, step, t, clean):
     sensor_step(cfg, state, step, t, clean, draws.normals[row], draws.uniforms[index])
 
 
+class SensorBuffers(NamedTuple):
+    """What :func:`sensor_answer` works on (the fields of :class:`SensorHandle`)."""
+
+    cfg: SensorConfig
+    state: SensorState
+    #: The step's clean values [m, m, A, A], (4,); written by the caller.
+    clean: np.ndarray
+    #: The 4 standard normal draws of a new sample, (4,); written by the caller when the
+    #: step samples (:func:`sensor_due`).
+    draws: np.ndarray
+
+
+#: The record of :class:`SensorBuffers` that :func:`sensor_answer` takes
+#: (:func:`msbs_core.jit.record_type`); made by :func:`make_sensor_handle`.
+SensorHandle = record_type(SensorBuffers, 'SensorHandle')
+
+
+@kernel
+def make_sensor_handle(cfg, state, clean, draws):
+    """Return the :data:`SensorHandle` of these arrays (the arrays themselves, shared)."""
+    return SensorHandle(cfg, state, clean, draws)
+
+
+@kernel
+def sensor_answer(handle, step, t, uniform):
+    """:func:`sensor_step` on a :data:`SensorHandle` (``SensorModel.sample``), in place."""
+    clean = handle.clean
+    sensor_step(handle.cfg, handle.state, step, t, (clean[0], clean[1], clean[2], clean[3]),
+                handle.draws, uniform)
+
+
 @kernel
 def sensor_run(cfg, state, draws, steps, times, truth, out_values, out_valid):
     """Run :func:`sensor_step_drawn` for every row of ``truth`` (N, 4); writes (N, 4) rows."""
@@ -534,7 +569,10 @@ class SensorModel:
         self._params = params
         self._cfg = sensor_config(params, ratio)
         self._control_period = float(control_period)
-        self._no_draws = np.zeros(N_CHANNELS)
+        # the buffers of a step (SensorBuffers), and their handle, made when first used
+        self._clean = np.empty(N_CHANNELS)
+        self._draws = np.zeros(N_CHANNELS)
+        self._handle = None
         self.reset()
 
     @property
@@ -556,6 +594,7 @@ class SensorModel:
         """Restart the sensor: re-seed the streams, empty the history, clear held faults."""
         self._noise_rng, self._dropout_rng = _streams(self._params.seed)
         self._state = sensor_state()
+        self._handle = None
         self._last_step = None
         self._last_reading = None
 
@@ -578,6 +617,7 @@ class SensorModel:
         old = self._params
         self._params = params
         self._cfg = sensor_config(params, ratio)
+        self._handle = None
         if params.seed != old.seed:
             self._noise_rng, self._dropout_rng = _streams(params.seed)
         if params.sample_period != old.sample_period:
@@ -621,11 +661,14 @@ class SensorModel:
                                       % (step, self._last_step))
         t = float(t)
         state = self._state
-        new_sample = sensor_due(self._cfg, state, step)
-        draws = self._noise_rng.standard_normal(N_CHANNELS) if new_sample else self._no_draws
-        sensor_step(self._cfg, state, step, t,
-                    (float(z_front), float(z_rear), float(i_front), float(i_rear)), draws,
-                    self._dropout_rng.random())
+        handle = self._handle
+        if handle is None:
+            handle = self._handle = make_sensor_handle(self._cfg, state, self._clean,
+                                                       self._draws)
+        if step // self._cfg.sample_ratio != state.counters.period:     # sensor_due
+            self._noise_rng.standard_normal(out=self._draws)
+        self._clean[:] = (float(z_front), float(z_rear), float(i_front), float(i_rear))
+        sensor_answer(handle, step, t, self._dropout_rng.random())
         reading = SensorReading(*state.values.tolist(), *state.valid.tolist(), step, t)
         self._last_step = step
         self._last_reading = reading

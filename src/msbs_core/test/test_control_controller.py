@@ -6,11 +6,15 @@ import numpy as np
 import pytest
 
 from msbs_core.control import STRATEGIES
-from msbs_core.control.controller import Controller, EstimatorSettings, UnknownStrategyError
+from msbs_core.control.controller import (
+    ControlOutput, Controller, controller_step, EstimatorSettings, Measurement, step_output,
+    StepOutput, UnknownStrategyError)
 from msbs_core.control.estimator import SteadyStateKalman
 from msbs_core.control.gains import GainError
 from msbs_core.linearization import analytic_linear_model
 from msbs_core.params import load_params
+from msbs_core.plant import Plant
+from msbs_core.sensor import SensorModel, SensorParams
 from msbs_core.simulation import simulate
 
 PARAMS = load_params()
@@ -230,3 +234,74 @@ def test_a_switch_from_a_slow_transient_lets_the_incoming_law_act_on_the_measure
     assert np.all(jump < 0.01 * PARAMS.coils.v_max + 1.2 * expected), (jump, expected)
     assert not switched.contact.any()
     assert np.max(np.abs(switched.z_true[k:])) < 2e-3
+
+
+#: The ControlOutput field of each StepOutput array.
+_OUTPUT_FIELDS = dict(voltage='voltage', demand='current_demand', saturated='voltage_saturated',
+                      errors='errors', used='channels_used')
+
+
+def _kernel_step(ctrl, t, y, valid, out):
+    """One step of controller_step on the controller's arrays, as a tuple, taken afresh."""
+    controller_step(*ctrl.arrays, Measurement(t, math.nan, np.array(y, dtype=float),
+                                              np.array(valid, dtype=bool), 1), out)
+    return ctrl.estimator.state
+
+
+def test_answer_and_update_give_the_kernel_step_on_the_arrays_of_the_moment_bit_for_bit():
+    # three controllers see the same readings of one closed loop and the same live changes
+    # (switches, new setpoints, gains, fail-safe age, lost positions): answer() and update()
+    # must give what controller_step gives on the arrays the controller holds at that step
+    # (new arrays after a re-linearisation or a new age), every bit of every output
+    plant = Plant(PARAMS, pitch0=math.radians(0.3))
+    sensor = SensorModel(SensorParams(seed=5, dropout_probability=0.02),
+                         control_period=PARAMS.timing.control_period)
+    lean, public, reference = (_controller(strategy='pid') for _ in range(3))
+    out = step_output()
+    sample = plant.sample()
+    switched = []                       # (step, incoming strategy) of the reference's switches
+    changes = {150: lambda c: c.switch('geometric', 150 * c.dt),
+               300: lambda c: c.set_setpoints(2e-4, -1e-4),
+               420: lambda c: c.set_gains('geometric', kp_z=c.gains.geometric.kp_z * 1.1),
+               500: lambda c: c.set_max_measurement_age(0.0008),
+               560: lambda c: c.switch('feedback_decoupling', 560 * c.dt)}
+    for k in range(700):
+        t = k * lean.dt
+        if k in changes:
+            for ctrl in (lean, public, reference):
+                changes[k](ctrl)
+        r = sensor.sample(k, t, sample.z_front, sample.z_rear, sample.current_front,
+                          sample.current_rear)
+        y = (r.z_front, r.z_rear, r.current_front, r.current_rear)
+        valid = (r.z_front_valid, r.z_rear_valid, r.current_front_valid, r.current_rear_valid)
+        if 600 <= k < 606:              # positions lost for longer than the age: fail-safe
+            valid = (False, False, True, True)
+        a = lean.answer(k, t, y, valid)
+        b = public.update(k, t, y[:2], y[2:], valid)
+        x_hat = _kernel_step(reference, t, y, valid, out)
+        for o in (a, b):
+            for name, expected in zip(StepOutput._fields, out):
+                assert np.array_equal(getattr(o, _OUTPUT_FIELDS[name]), expected,
+                                      equal_nan=True), (k, name)
+            assert np.array_equal(o.state_estimate, x_hat), k
+            assert o.strategy == reference._strategy, k
+        for name, u, v in zip(ControlOutput._fields, a, b):
+            assert (np.array_equal(u, v, equal_nan=u.dtype.kind == 'f')
+                    if isinstance(u, np.ndarray) else u == v), (k, name)
+        sample = plant.step(a.voltage)
+        if reference._field('switch_count') > len(switched):
+            switched.append((k, reference._strategy))
+    for ctrl in (lean, public):
+        assert [(s.step, s.to_strategy) for s in ctrl.switches] == switched
+    assert [s.to_strategy for s in lean.switches] == ['geometric', 'feedback_decoupling']
+    assert a.stale_measurements > 0 and a.invalid_measurements > 0    # fail-safe, dropouts
+
+
+def test_answer_reuses_its_arrays_and_update_gives_new_ones():
+    lean, public = _controller(strategy='geometric'), _controller(strategy='geometric')
+    y, valid = (1e-4, -1e-4, *lean.bias), ALL_VALID
+    first, second = lean.answer(0, 0.0, y, valid), lean.answer(1, lean.dt, y, valid)
+    assert first.voltage is second.voltage and first.state_estimate is second.state_estimate
+    first, second = (public.update(k, k * public.dt, y[:2], y[2:], valid) for k in (0, 1))
+    assert first.voltage is not second.voltage
+    assert first.state_estimate is not second.state_estimate

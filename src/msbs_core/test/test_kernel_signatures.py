@@ -32,6 +32,7 @@ def test_the_core_defines_its_kernels_through_jit_kernel():
             'msbs_core.control.feedback_decoupling.decoupling_step',
             'msbs_core.control.estimator.kalman_update',
             'msbs_core.control.controller.controller_step',
+            'msbs_core.control.controller.controller_answer', 'msbs_core.sensor.sensor_answer',
             'msbs_core.fast_loop.closed_loop'} <= names
 
 
@@ -54,8 +55,8 @@ def test_the_compiled_signatures_take_at_most_eight_arguments():
     compiled = [k for k in kernels if k.signatures]
     # the entry points called from Python are among the compiled ones (the kernels they call
     # are compiled into them)
-    assert {'closed_loop', 'nonlinear_integrate', 'sensor_step',
-            'controller_step'} <= {k.py_func.__name__ for k in compiled}
+    assert {'closed_loop', 'nonlinear_integrate', 'sensor_answer',
+            'controller_answer'} <= {k.py_func.__name__ for k in compiled}
     for k in compiled:
         for signature in k.signatures:
             assert len(signature) <= MAX_ARGUMENTS, (k.py_func.__name__, signature)

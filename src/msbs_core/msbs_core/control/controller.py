@@ -30,7 +30,7 @@ from typing import NamedTuple, Optional, Tuple
 import numpy as np
 
 from ..equilibrium import NoEquilibriumError
-from ..jit import kernel
+from ..jit import kernel, record_type
 from ..linearization import analytic_linear_model
 from ..params import MsbsParams
 from ..physics import pitch_from_ends
@@ -42,15 +42,16 @@ from .feedback_decoupling import (decoupling_absorb, decoupling_absorb_transient
                                   decoupling_output, decoupling_start, decoupling_step,
                                   FeedbackDecouplingController)
 from .gains import ControllerGains, default_gains, DecouplingGains, GainError
-from .geometric import (feature_rates, features_from_ends, geometric_features,
-                        geometric_preview, geometric_start, geometric_step,
-                        GeometricController)
+from .geometric import (feature_rates, features_from_ends, geometric_preview, geometric_start,
+                        geometric_step, GeometricController)
 from .pid import OUT_VOLTAGE, Pid, pid_preview, pid_start, pid_step
 
 __all__ = [
     'ControlOutput',
     'Controller',
     'ControllerArrays',
+    'ControllerBuffers',
+    'ControllerHandle',
     'ControllerConfig',
     'ControllerParts',
     'ControllerStepError',
@@ -78,10 +79,12 @@ __all__ = [
     'TRANSFER_INTEGRAL_LIMIT',
     'UnknownStrategyError',
     'apply_switch',
+    'controller_answer',
     'controller_step',
     'geometric_transient_integral',
     'held_load_current',
     'load_observer_step',
+    'make_controller_handle',
     'measurement_age',
     'observed_load_current',
     'request_switch',
@@ -805,6 +808,61 @@ def controller_step(cfg, state, parts, meas, out):
     kalman_push_input(estimator.inputs, estimator.ring, cfg.u_op, voltage[0], voltage[1])
 
 
+class ControllerBuffers(NamedTuple):
+    """
+    What :func:`controller_answer` works on: the kernels' arrays and the step's buffers.
+
+    The fields of :class:`ControllerHandle` (the record :meth:`Controller.update` passes as
+    one argument).
+    """
+
+    cfg: ControllerConfig
+    #: State record (:data:`CONTROLLER_STATE`).
+    state: np.record
+    parts: ControllerParts
+    #: The step's readings [z_front, z_rear, I_front, I_rear] [m, m, A, A], (4,); written by
+    #: the caller.
+    y: np.ndarray
+    #: Their validity flags, bool (4,); written by the caller.
+    valid: np.ndarray
+    #: Written: the step's outputs.
+    out: StepOutput
+    #: Written: the estimated X_v after the step (Eq. 17) and its z_c [m] and theta [rad]
+    #: (Eq. 32/33), (8,).
+    estimate: np.ndarray
+
+
+#: The record of :class:`ControllerBuffers` that :func:`controller_answer` takes
+#: (:func:`msbs_core.jit.record_type`); made by :func:`make_controller_handle`.
+ControllerHandle = record_type(ControllerBuffers, 'ControllerHandle')
+
+
+@kernel
+def make_controller_handle(cfg, state, parts, y, valid, out, estimate):
+    """Return the :data:`ControllerHandle` of these arrays (the arrays themselves, shared)."""
+    return ControllerHandle(cfg, state, parts, y, valid, out, estimate)
+
+
+@kernel
+def controller_answer(handle, t, now, gap):
+    """
+    One step of :func:`controller_step` on a :data:`ControllerHandle`, in place.
+
+    The measurement is ``handle.y`` / ``handle.valid``, stamped ``t`` [s], with the caller's
+    clock ``now`` [s] (NaN for none), ``gap`` control periods after the previous step. Written:
+    ``handle.out`` and ``handle.estimate`` (what :meth:`Controller.update` reports).
+    """
+    parts = handle.parts
+    controller_step(handle.cfg, handle.state, parts,
+                    Measurement(t, now, handle.y, handle.valid, gap), handle.out)
+    estimator = parts.estimator
+    estimate = handle.estimate
+    for c in range(6):
+        estimate[c] = estimator.x_op[c] + estimator.x[c]
+    estimate[6], estimate[7] = features_from_ends(estimate[0], estimate[3],
+                                                  parts.geometric.length)
+
+
 class UnknownStrategyError(ValueError):
     """The strategy name is not one of :data:`msbs_core.control.STRATEGIES`."""
 
@@ -944,6 +1002,13 @@ class Controller:
         self._switches = []
         self._last_step = None
         self._last_output = None
+        # the buffers of the step (ControllerBuffers), and their handle, made when first used
+        self._y = np.empty(4)
+        self._valid = np.empty(4, dtype=bool)
+        self._out = step_output()
+        self._estimate = np.empty(8)
+        self._state_estimate = self._estimate[:6]
+        self._handle = None
         self.current_loop = CurrentLoop(
             self.gains.current_loop, dt=self.dt,
             inductance=[params.coils.inductance_front, params.coils.inductance_rear],
@@ -1010,6 +1075,7 @@ class Controller:
         if old_estimator is not None:
             self.estimator.reset(x0=old_estimator.delayed_state, inputs=old_estimator.inputs,
                                  initialised=old_estimator.initialised)
+        self._handle = None                 # new arrays: a new handle at the next step
 
     def _pid_limits(self):
         """Return the pid output limits: current or voltage deviation (``PidGains.output``)."""
@@ -1037,6 +1103,7 @@ class Controller:
         self.max_measurement_age = age
         if hasattr(self, '_cfg'):
             self._cfg = self._cfg._replace(max_age=age)
+            self._handle = None
 
     @property
     def arrays(self) -> ControllerArrays:
@@ -1137,6 +1204,7 @@ class Controller:
         self.geometric.set_gains(updated.geometric)
         self.decoupling.set_gains(updated.feedback_decoupling)
         self.current_loop.set_gains(updated.current_loop)
+        self._handle = None
 
     # ------------------------------------------------------------------ step
     def update(self, step: int, t: float, z, i, valid, *, now: Optional[float] = None
@@ -1171,41 +1239,92 @@ class Controller:
             If ``step`` is smaller than the previous one.
 
         """
+        step = self._check_step(step)
+        if step == self._last_step:
+            return self._last_output
+        self._y[:2] = np.asarray(z, dtype=float).reshape(2)
+        self._y[2:] = np.asarray(i, dtype=float).reshape(2)
+        self._valid[:] = np.asarray(valid, dtype=bool).reshape(4)
+        return self._step(step, float(t), now, copy=True)
+
+    def answer(self, step: int, t: float, y, valid, *, now: Optional[float] = None
+               ) -> ControlOutput:
+        """
+        :meth:`update` for a caller that reads the output before the next step (the node).
+
+        The same step, state and output as :meth:`update`, with less done around the
+        kernels: the readings come as one sequence, and the output's arrays
+        (``voltage``, ``current_demand``, ``voltage_saturated``, ``errors``,
+        ``channels_used``, ``state_estimate``) are the controller's own buffers, which the
+        next step overwrites (copy what must outlive it).
+
+        Parameters
+        ----------
+        step : int
+            Control step k of the measurement (as in :meth:`update`).
+        t : float
+            Stamp of the measurement [s].
+        y : sequence of 4 float
+            Measured [z_front, z_rear, I_front, I_rear] [m, m, A, A].
+        valid : sequence of 4 bool
+            Their validity.
+        now : float, optional
+            The caller's clock [s] (as in :meth:`update`).
+
+        Returns
+        -------
+        ControlOutput
+
+        Raises
+        ------
+        ControllerStepError
+            If ``step`` is smaller than the previous one.
+
+        """
+        step = self._check_step(step)
+        if step == self._last_step:
+            return self._last_output
+        self._y[:] = y
+        self._valid[:] = valid
+        return self._step(step, float(t), now, copy=False)
+
+    def _check_step(self, step) -> int:
+        """Return ``step`` as an int; raise ControllerStepError when it went backwards."""
         step = int(step)
-        if self._last_step is not None:
-            if step == self._last_step:
-                return self._last_output
-            if step < self._last_step:
-                raise ControllerStepError(f'step {step} after step {self._last_step}')
-        t = float(t)
-        y = np.concatenate([np.asarray(z, dtype=float).reshape(2),
-                            np.asarray(i, dtype=float).reshape(2)])
-        valid = np.asarray(valid, dtype=bool).reshape(4)
-        clock = math.nan if now is None else float(now)
+        if self._last_step is not None and step < self._last_step:
+            raise ControllerStepError(f'step {step} after step {self._last_step}')
+        return step
+
+    def _step(self, step: int, t: float, now, *, copy: bool) -> ControlOutput:
+        """Run the step on the buffers (readings written); return its output."""
+        handle = self._handle
+        if handle is None:
+            handle = self._handle = make_controller_handle(
+                self._cfg, self._state, self.arrays.parts, self._y, self._valid, self._out,
+                self._estimate)
         gap = 1 if self._last_step is None else step - self._last_step
-        out = step_output()
         field = self._field
         switches = field('switch_count')
-        controller_step(*self.arrays, Measurement(t, clock, y, valid, gap), out)
-        strategy = self._strategy
-        if field('switch_count') != switches:
+        controller_answer(handle, t, math.nan if now is None else float(now), gap)
+        strategy = STRATEGIES[field('strategy')]
+        switch_count = int(field('switch_count'))
+        if switch_count != switches:
             self._switches.append(SwitchRecord(
                 float(field('switch_time')), STRATEGIES[field('previous')], strategy, step,
                 self._fields['jump'][0].copy()))
-        voltage, demand, saturated, errors, used = out
-        x_hat = self.estimator.state
+        voltage, demand, saturated, errors, used = self._out
+        x_hat = self._state_estimate
+        if copy:
+            voltage, demand, saturated, errors, used, x_hat = (
+                voltage.copy(), demand.copy(), saturated.copy(), errors.copy(), used.copy(),
+                x_hat.copy())
         names, units = _ERRORS[strategy]
-        features = geometric_features(x_hat[0], x_hat[3], self.length)
+        estimate = self._estimate
         output = ControlOutput(
-            step=step, t=t, strategy=strategy, voltage=voltage, current_demand=demand,
-            voltage_saturated=saturated, failsafe_active=bool(field('failsafe')),
-            measurement_valid=bool(np.all(used)), channels_used=used,
-            invalid_measurements=int(field('invalid')), stale_measurements=int(field('stale')),
-            error_names=names, errors=errors, error_units=units, state_estimate=x_hat,
-            z_cm_estimate=float(features[0]), pitch_estimate=float(features[1]),
-            previous_strategy=self.previous_strategy,
-            last_switch_time=float(field('switch_time')),
-            switch_count=int(field('switch_count')))
+            step, t, strategy, voltage, demand, saturated, bool(field('failsafe')),
+            bool(used.all()), used, int(field('invalid')), int(field('stale')), names, errors,
+            units, x_hat, float(estimate[6]), float(estimate[7]), self.previous_strategy,
+            float(field('switch_time')), switch_count)
         self._last_step = step
         self._last_output = output
         return output
