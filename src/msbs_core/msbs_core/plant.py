@@ -31,7 +31,7 @@ from .physics import (aero_force, fast_model, PlantConfig, nonlinear_integrate, 
                       plant_input, rk4, stop_force)
 
 __all__ = ['LinearConfig', 'Plant', 'PlantDivergedError', 'PlantSample', 'VARIANTS',
-           'linear_deriv', 'linear_integrate']
+           'linear_deriv', 'linear_integrate', 'nonlinear_step']
 
 VARIANTS = ('nonlinear', 'linear')
 
@@ -221,6 +221,44 @@ def linear_integrate(cfg, d, u_f, u_b, q, dt, substeps):
     bounds = ((-inf, -inf, -i_max - i_f0, -inf, -inf, -i_max - i_b0),
               (inf, inf, i_max - i_f0, inf, inf, i_max - i_b0))
     return rk4(linear_deriv, cfg, d, (u_f, u_b), q, dt, substeps, bounds)
+
+
+@kernel
+def nonlinear_step(cfg, x, u, q, dt, substeps):
+    """
+    One control period of the nonlinear variant as :meth:`Plant.step` runs it, in one call.
+
+    Parameters
+    ----------
+    cfg : PlantConfig
+        The plant's configuration.
+    x : tuple of 6 float
+        State at step k.
+    u : tuple of 4 float
+        Commanded voltages, then the voltages held over the last step [V]
+        (:func:`~msbs_core.physics.plant_input`).
+    q : tuple of 2 float
+        Dynamic pressure over the period and at step k+1 [Pa].
+    dt : float
+        RK4 sub-step [s].
+    substeps : int
+        Sub-steps per period.
+
+    Returns
+    -------
+    tuple
+        ``(plant_input(...), x_next, nonlinear_loads(x_next, q[1]))``; the loads are zeros
+        when ``x_next`` is not finite.
+
+    """
+    applied = plant_input(cfg, u[0], u[1], u[2], u[3])
+    u_f, u_b = (applied[0], applied[1]) if applied[4] else (u[2], u[3])
+    x_next = nonlinear_integrate(cfg, x, u_f, u_b, q[0], dt, substeps)
+    for value in x_next:
+        if not math.isfinite(value):
+            return applied, x_next, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, False,
+                                     0.0, 0.0)
+    return applied, x_next, nonlinear_loads(cfg, x_next, q[1])
 
 
 class _LinearFast:
@@ -474,16 +512,24 @@ class Plant:
             u_b = float(u_b)
         except (TypeError, ValueError):
             u_f = u_b = math.nan
-        u_f, u_b, sat_f, sat_b, accepted = plant_input(self._p, u_f, u_b, *self._u)
+        if self.variant == 'nonlinear':
+            # input, integration and the new sample's loads in one kernel call; the dynamic
+            # pressure of step k+1 is the schedule's (_apply_schedule below)
+            q_next = self._q
+            if not self._q_stepped and self._schedule_due(self._k + 1):
+                q_next = float(self.params.aero.dynamic_pressure_after)
+            applied, x, loads = nonlinear_step(self._p, tuple(self._x), (u_f, u_b, *self._u),
+                                               (self._q, q_next), self.dt / self.substeps,
+                                               self.substeps)
+            u_f, u_b, sat_f, sat_b, accepted = applied
+        else:
+            u_f, u_b, sat_f, sat_b, accepted = plant_input(self._p, u_f, u_b, *self._u)
         if accepted:
             self._u = (u_f, u_b)
             self._sat = (sat_f, sat_b)
         else:
             self._rejected += 1
-        if self.variant == 'nonlinear':
-            x = nonlinear_integrate(self._p, tuple(self._x), self._u[0], self._u[1], self._q,
-                                    self.dt / self.substeps, self.substeps)
-        else:
+        if self.variant != 'nonlinear':
             x = self._lin_fast.integrate(self._x, self._u[0], self._u[1], self._q, self.dt,
                                          self.substeps)
         if not all(map(math.isfinite, x)):
@@ -491,6 +537,8 @@ class Plant:
         self._x = list(x)
         self._k += 1
         self._apply_schedule()
+        if self.variant == 'nonlinear':
+            return self._nonlinear_sample(loads)
         return self.sample()
 
     def _apply_schedule(self):
@@ -506,24 +554,33 @@ class Plant:
 
     def sample(self) -> PlantSample:
         """Return the sample of the current step (state, loads, flags)."""
-        q = self._q
         if self.variant == 'nonlinear':
-            z, th, zd, thd, i_f, i_b = self._x
-            (ze1, ze5, zd1, zd5, f_f, f_b, c_f, c_b, in_f, in_b, lift,
-             moment) = nonlinear_loads(self._p, tuple(self._x), q)
-        else:
-            z, th, zd, thd, i_f, i_b = self._state_tuple()
-            lf = self._lin_fast
-            lin = self._lin
-            d = self._x
-            ze1, zd1 = lf.x_op[0] + d[0], lf.x_op[1] + d[1]
-            ze5, zd5 = lf.x_op[3] + d[3], lf.x_op[4] + d[4]
-            f_op = lin.equilibrium.forces
-            f_f = float(f_op[0]) + lin.k_fi * d[2] + lin.k_fz * d[0]   # Eq. 9
-            f_b = float(f_op[1]) + lin.k_bi * d[5] + lin.k_bz * d[3]   # Eq. 10
-            c_f, in_f = lf.contact(ze1, zd1)
-            c_b, in_b = lf.contact(ze5, zd5)
-            lift, moment = lf.aero(th, q)
+            return self._nonlinear_sample(nonlinear_loads(self._p, tuple(self._x), self._q))
+        return self._sample(*self._state_tuple(), *self._linear_loads())
+
+    def _nonlinear_sample(self, loads) -> PlantSample:
+        """Return the sample of the current step from its ``nonlinear_loads``."""
+        return self._sample(*self._x, *loads)
+
+    def _linear_loads(self):
+        """Return the linear variant's end kinematics and loads (nonlinear_loads' order)."""
+        th = self._lin_fast.theta(self._x)
+        lf = self._lin_fast
+        lin = self._lin
+        d = self._x
+        ze1, zd1 = lf.x_op[0] + d[0], lf.x_op[1] + d[1]
+        ze5, zd5 = lf.x_op[3] + d[3], lf.x_op[4] + d[4]
+        f_op = lin.equilibrium.forces
+        f_f = float(f_op[0]) + lin.k_fi * d[2] + lin.k_fz * d[0]   # Eq. 9
+        f_b = float(f_op[1]) + lin.k_bi * d[5] + lin.k_bz * d[3]   # Eq. 10
+        c_f, in_f = lf.contact(ze1, zd1)
+        c_b, in_b = lf.contact(ze5, zd5)
+        lift, moment = lf.aero(th, self._q)
+        return ze1, ze5, zd1, zd5, f_f, f_b, c_f, c_b, in_f, in_b, lift, moment
+
+    def _sample(self, z, th, zd, thd, i_f, i_b, ze1, ze5, zd1, zd5, f_f, f_b, c_f, c_b, in_f,
+                in_b, lift, moment) -> PlantSample:
+        """Return the PlantSample of the current step from its state and loads."""
         lim = self._p.i_max * (1.0 - 1e-12)
         sat_f, sat_b = self._sat
         # positional, in the field order of PlantSample (cheaper than keywords)
@@ -535,7 +592,7 @@ class Plant:
             self._u[0], self._u[1],
             f_f, f_b,
             c_f, c_b,
-            lift, moment, q,
+            lift, moment, self._q,
             bool(in_f), bool(in_b),
             sat_f, sat_b,
             abs(i_f) >= lim, abs(i_b) >= lim,

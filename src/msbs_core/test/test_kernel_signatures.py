@@ -27,7 +27,8 @@ def test_the_core_defines_its_kernels_through_jit_kernel():
     names = {jit.python_source(k).__module__ + '.' + jit.python_source(k).__name__
              for k in _all_kernels()}
     # the step functions of every component are among them
-    assert {'msbs_core.physics.nonlinear_integrate', 'msbs_core.sensor.sensor_step',
+    assert {'msbs_core.physics.nonlinear_integrate', 'msbs_core.plant.nonlinear_step',
+            'msbs_core.sensor.sensor_step',
             'msbs_core.control.pid.pid_step', 'msbs_core.control.geometric.geometric_step',
             'msbs_core.control.feedback_decoupling.decoupling_step',
             'msbs_core.control.estimator.kalman_update',
@@ -55,7 +56,7 @@ def test_the_compiled_signatures_take_at_most_eight_arguments():
     compiled = [k for k in kernels if k.signatures]
     # the entry points called from Python are among the compiled ones (the kernels they call
     # are compiled into them)
-    assert {'closed_loop', 'nonlinear_integrate', 'sensor_answer',
+    assert {'closed_loop', 'nonlinear_step', 'sensor_answer',
             'controller_answer'} <= {k.py_func.__name__ for k in compiled}
     for k in compiled:
         for signature in k.signatures:
