@@ -665,7 +665,7 @@ class SensorModel:
         if handle is None:
             handle = self._handle = make_sensor_handle(self._cfg, state, self._clean,
                                                        self._draws)
-        if step // self._cfg.sample_ratio != state.counters.period:     # sensor_due
+        if step // self._cfg.sample_ratio != state.counters['period']:     # sensor_due
             self._noise_rng.standard_normal(out=self._draws)
         self._clean[:] = (float(z_front), float(z_rear), float(i_front), float(i_rear))
         sensor_answer(handle, step, t, self._dropout_rng.random())

@@ -25,6 +25,7 @@ strategy restarts bumplessly from that voltage. A non-finite voltage is never ou
 """
 
 import math
+import operator
 from typing import NamedTuple, Optional, Tuple
 
 import numpy as np
@@ -934,6 +935,11 @@ class ControlOutput(NamedTuple):
     switch_count: int
 
 
+#: The state fields a step reports, from the state's ``item()`` (Python values): strategy,
+#: previous, switch_count, switch_time, failsafe, invalid, stale.
+_REPORTED_STATE = operator.itemgetter(*(CONTROLLER_STATE.names.index(name) for name in (
+    'strategy', 'previous', 'switch_count', 'switch_time', 'failsafe', 'invalid', 'stale')))
+
 _ERRORS = {
     'pid': (('e_front', 'e_rear'), ('m', 'm')),
     'geometric': (('e_zc', 'e_theta'), ('m', 'rad')),
@@ -1303,15 +1309,15 @@ class Controller:
                 self._cfg, self._state, self.arrays.parts, self._y, self._valid, self._out,
                 self._estimate)
         gap = 1 if self._last_step is None else step - self._last_step
-        field = self._field
-        switches = field('switch_count')
+        switches = self._field('switch_count')
         controller_answer(handle, t, math.nan if now is None else float(now), gap)
-        strategy = STRATEGIES[field('strategy')]
-        switch_count = int(field('switch_count'))
+        (code, previous, switch_count, switch_time, failsafe, invalid,
+         stale) = _REPORTED_STATE(self._fields.item())
+        strategy = STRATEGIES[code]
+        previous = '' if previous == NO_STRATEGY else STRATEGIES[previous]
         if switch_count != switches:
-            self._switches.append(SwitchRecord(
-                float(field('switch_time')), STRATEGIES[field('previous')], strategy, step,
-                self._fields['jump'][0].copy()))
+            self._switches.append(SwitchRecord(switch_time, previous, strategy, step,
+                                               self._fields['jump'][0].copy()))
         voltage, demand, saturated, errors, used = self._out
         x_hat = self._state_estimate
         if copy:
@@ -1321,10 +1327,9 @@ class Controller:
         names, units = _ERRORS[strategy]
         estimate = self._estimate
         output = ControlOutput(
-            step, t, strategy, voltage, demand, saturated, bool(field('failsafe')),
-            bool(used.all()), used, int(field('invalid')), int(field('stale')), names, errors,
-            units, x_hat, float(estimate[6]), float(estimate[7]), self.previous_strategy,
-            float(field('switch_time')), switch_count)
+            step, t, strategy, voltage, demand, saturated, failsafe, False not in used.tolist(),
+            used, invalid, stale, names, errors, units, x_hat, float(estimate[6]),
+            float(estimate[7]), previous, switch_time, switch_count)
         self._last_step = step
         self._last_output = output
         return output
