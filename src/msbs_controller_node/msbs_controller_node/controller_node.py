@@ -199,13 +199,14 @@ class ControllerNode(Node):
             self._controller = self._build_controller()
             self._switches_logged = 0
             out = self._controller.answer(step, t, y, valid, now=now)
-        switches = self._controller.switches
-        for record in switches[self._switches_logged:]:
-            self.get_logger().info(
-                f'strategy switch {record.from_strategy} -> {record.to_strategy} applied at '
-                f'step {record.step} (requested t = {record.t:.6f} s), voltage jump '
-                f'[{record.voltage_jump[0]:+.2e}, {record.voltage_jump[1]:+.2e}] V')
-        self._switches_logged = len(switches)
+        if out.switch_count != self._switches_logged:        # one SwitchRecord per switch
+            switches = self._controller.switches
+            for record in switches[self._switches_logged:]:
+                self.get_logger().info(
+                    f'strategy switch {record.from_strategy} -> {record.to_strategy} applied '
+                    f'at step {record.step} (requested t = {record.t:.6f} s), voltage jump '
+                    f'[{record.voltage_jump[0]:+.2e}, {record.voltage_jump[1]:+.2e}] V')
+            self._switches_logged = len(switches)
         voltage_front, voltage_rear = float(out.voltage[0]), float(out.voltage[1])
         layout = COMMAND if frame_length == 1 else command_layout(
             frame_id.rstrip(b'\0').decode())

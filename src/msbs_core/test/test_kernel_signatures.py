@@ -28,12 +28,12 @@ def test_the_core_defines_its_kernels_through_jit_kernel():
              for k in _all_kernels()}
     # the step functions of every component are among them
     assert {'msbs_core.physics.nonlinear_integrate', 'msbs_core.plant.nonlinear_step',
-            'msbs_core.sensor.sensor_step',
+            'msbs_core.sensor.sensor_step', 'msbs_core.sensor.sensor_answer',
             'msbs_core.control.pid.pid_step', 'msbs_core.control.geometric.geometric_step',
             'msbs_core.control.feedback_decoupling.decoupling_step',
             'msbs_core.control.estimator.kalman_update',
             'msbs_core.control.controller.controller_step',
-            'msbs_core.control.controller.controller_answer', 'msbs_core.sensor.sensor_answer',
+            'msbs_core.control.controller.controller_answer',
             'msbs_core.fast_loop.closed_loop'} <= names
 
 

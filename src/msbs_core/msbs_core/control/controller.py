@@ -1280,11 +1280,12 @@ class Controller:
         Returns
         -------
         ControlOutput
+            What :meth:`update` returns, its arrays the controller's buffers.
 
         Raises
         ------
         ControllerStepError
-            If ``step`` is smaller than the previous one.
+            As :meth:`update`.
 
         """
         step = self._check_step(step)
