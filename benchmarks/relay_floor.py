@@ -17,11 +17,16 @@ the six topics of a step with the recorder's QoS and takes every message as the 
 (its events executor), writing nothing: what the extra reader of every topic costs the relays.
 The plant end publishes the measurement of a step first, as the plant node does. With
 ``--composed --batch-steps N`` truth and status travel N steps per message (PlantTruthBatch,
-ControllerStatusBatch), as from the nodes with ``batch_steps`` N.
+ControllerStatusBatch), as from the nodes with ``batch_steps`` N. With ``--composed --with-tap
+--record-batch-steps N`` each relay also appends what it publishes to a record tap
+(``msbs_ros_common.record_tap``, N steps per RecordBatch on ``msbs/record/<relay>``) and the tap
+process takes the three taps instead of the six topics, as the recorder with ``record_taps``.
 
     python benchmarks/relay_floor.py --steps 5000          # prints the figures
     python benchmarks/relay_floor.py --steps 5000 --composed --with-tap
     python benchmarks/relay_floor.py --steps 5000 --composed --with-tap --batch-steps 20
+    python benchmarks/relay_floor.py --steps 5000 --composed --with-tap --batch-steps 20 \
+        --record-batch-steps 20
     python benchmarks/relay_floor.py --role sensor          # one relay process (internal)
 """
 
@@ -42,6 +47,9 @@ TAP_TOPICS = (('/clock', 'rosgraph_msgs.msg', 'Clock'),
               ('msbs/controller/status', 'msbs_interfaces.msg', 'ControllerStatus'),
               ('msbs/plant/truth_batch', 'msbs_interfaces.msg', 'PlantTruthBatch'),
               ('msbs/controller/status_batch', 'msbs_interfaces.msg', 'ControllerStatusBatch'))
+#: The relays' record taps (msbs/record/<node name>), what the tap takes with record taps.
+RECORD_TAPS = ('msbs/record/relay_plant', 'msbs/record/relay_sensor',
+               'msbs/record/relay_controller')
 
 
 def _qos(kind='pub'):
@@ -61,12 +69,22 @@ def _status_values():
     return string_values('pid'), string_values(''), names, units
 
 
-def _relay(role, node, batch=1):
+def _tap(node, topics, record_batch):
+    """Return the relay's record tap of ``topics`` (``record_batch`` steps), or None (0)."""
+    if not record_batch:
+        return None
+    from msbs_ros_common.record_tap import RecordTap
+    return RecordTap(node, topics, steps=record_batch)
+
+
+def _relay(role, node, batch=1, record_batch=0):
     """
     Give ``node`` the publishers and the subscription of the sensor or controller relay.
 
     ``batch`` > 1: the controller relay publishes ``batch`` statuses per ControllerStatusBatch
     instead of one ControllerStatus per step (the controller node's ``batch_steps``).
+    ``record_batch`` > 0: what it publishes also goes to its record tap (the nodes'
+    ``record_batch_steps``).
     """
     from msbs_interfaces.msg import (
         ControllerStatus, ControllerStatusBatch, Measurement, VoltageCommand)
@@ -74,22 +92,35 @@ def _relay(role, node, batch=1):
     from msbs_ros_common.cdr import COMMAND, ENCAPSULATION, read_measurement, status_layout
     if role == 'sensor':
         pub = node.create_publisher(Measurement, 'msbs/sensor/measurement', _qos())
-        node.create_subscription(Measurement, 'msbs/plant/measurement', pub.publish,
-                                 _qos('sub'), raw=True)
+        tap = _tap(node, ('msbs/sensor/measurement',), record_batch)
+
+        def relay(data):
+            pub.publish(data)
+            if tap is not None:
+                tap.add(0, data)
+                tap.end_step()
+        node.create_subscription(Measurement, 'msbs/plant/measurement',
+                                 pub.publish if tap is None else relay, _qos('sub'), raw=True)
         return
     cmd_pub = node.create_publisher(VoltageCommand, 'msbs/controller/command', _qos())
+    tap = _tap(node, ('msbs/controller/command', 'msbs/controller/status'), record_batch)
     status = BatchPublisher(node, sample_type=ControllerStatus,
                             batch_type=ControllerStatusBatch, topic='msbs/controller/status',
                             batch_topic='msbs/controller/status_batch', batch_steps=batch,
-                            layout=status_layout)
+                            layout=status_layout, tap=tap, tap_index=1)
     strategy, previous, names, units = _status_values()
 
     def answer(data):
         _, sec, nanosec, _, _, step = read_measurement(data)[:6]
-        cmd_pub.publish(COMMAND.pack(ENCAPSULATION, sec, nanosec, 1, b'', step, 0.0, 0.0))
+        command = COMMAND.pack(ENCAPSULATION, sec, nanosec, 1, b'', step, 0.0, 0.0)
+        cmd_pub.publish(command)
+        if tap is not None:
+            tap.add(0, command)
         status.publish(_STATUS_LABELS, sec, nanosec, 1, b'', step, *strategy, *previous, 0, 0,
                        0, *names, 2, 0.0, 0.0, *units, *[0.0] * 4, *[False] * 4, 0, 0,
                        *[0.0] * 8)
+        if tap is not None:
+            tap.end_step()
     node.create_subscription(Measurement, 'msbs/sensor/measurement', answer, _qos('sub'),
                              raw=True)
 
@@ -120,16 +151,28 @@ def run_relay(role, lean=False):
     _serve(node, lean)
 
 
-def run_tap():
-    """Take every message of the six topics, raw, with the recorder's QoS and executor."""
+def run_tap(record_taps=False):
+    """
+    Take every message of the six topics, raw, with the recorder's QoS and executor.
+
+    ``record_taps``: take the relays' record taps instead, and read each RecordBatch's
+    messages as the recorder does (``msbs_ros_common.cdr.read_record_batch``).
+    """
     import importlib
     import rclpy
+    from msbs_ros_common.cdr import read_record_batch
     from msbs_ros_common.qos import RECORDER_QOS
     rclpy.init()
     node = rclpy.create_node('relay_tap')
-    for topic, module, name in TAP_TOPICS:
-        node.create_subscription(getattr(importlib.import_module(module), name), topic,
-                                 lambda _data: None, RECORDER_QOS, raw=True)
+    if record_taps:
+        from msbs_interfaces.msg import RecordBatch
+        for topic in RECORD_TAPS:
+            node.create_subscription(RecordBatch, topic, read_record_batch, RECORDER_QOS,
+                                     raw=True)
+    else:
+        for topic, module, name in TAP_TOPICS:
+            node.create_subscription(getattr(importlib.import_module(module), name), topic,
+                                     lambda _data: None, RECORDER_QOS, raw=True)
     _serve(node, lean=True)
 
 
@@ -155,7 +198,7 @@ def _spin_lean(nodes, state, total, deadline, publish):
 
 def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 0.5e-3,
                   with_tap: bool = False, lean: bool = False, composed: bool = False,
-                  batch: int = 1):
+                  batch: int = 1, record_batch: int = 0):
     """
     Run the relay loop for ``steps`` steps; return wall seconds per step and percentiles.
 
@@ -164,10 +207,15 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
     with ``with_tap``, a bare recording tap (:func:`run_tap`) in a process of its own; with
     ``lean`` (implied by ``composed``) the relays and this plant end are served by
     ``msbs_ros_common.loop.spin_loop``. ``batch`` > 1 (with ``composed``): truth and status
-    travel ``batch`` steps per message, as with the nodes' ``batch_steps``.
+    travel ``batch`` steps per message, as with the nodes' ``batch_steps``. ``record_batch`` > 0
+    (with ``composed`` and ``with_tap``): the relays' record taps, ``record_batch`` steps per
+    RecordBatch, are what the tap takes, as with the nodes' ``record_batch_steps`` and the
+    recorder's ``record_taps``.
     """
     if batch > 1 and not composed:
         raise ValueError('batch > 1 is measured for the composed floor only')
+    if record_batch and not (composed and with_tap):
+        raise ValueError('record taps are measured for the composed floor with a tap only')
     lean = lean or composed
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -182,17 +230,19 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
                                                             'LOCALHOST'))
     roles = (() if composed else ROLES) + (('tap',) if with_tap else ())
     procs = [subprocess.Popen([sys.executable, __file__, '--role', role]
-                              + (['--lean'] if lean and role != 'tap' else []), env=env,
-                              start_new_session=True) for role in roles]
+                              + (['--lean'] if lean and role != 'tap' else [])
+                              + (['--record-taps'] if record_batch and role == 'tap' else []),
+                              env=env, start_new_session=True) for role in roles]
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain_id)
     node = rclpy.create_node('relay_plant', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     clock_pub = node.create_publisher(Clock, '/clock', _qos())
+    tap = _tap(node, ('/clock', 'msbs/plant/measurement', 'msbs/plant/truth'), record_batch)
     truth = BatchPublisher(node, sample_type=PlantTruth, batch_type=PlantTruthBatch,
                            topic='msbs/plant/truth', batch_topic='msbs/plant/truth_batch',
-                           batch_steps=batch, layout=truth_layout)
+                           batch_steps=batch, layout=truth_layout, tap=tap, tap_index=2)
     variant = string_values('nonlinear')
     meas_pub = node.create_publisher(Measurement, 'msbs/plant/measurement', _qos())
     state = {'k': 0, 'times': []}
@@ -200,11 +250,18 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
 
     def publish(k):
         sec, nanosec = divmod(int(round(k * dt * 1e9)), NS_PER_S)
-        meas_pub.publish(MEASUREMENT.pack(ENCAPSULATION, sec, nanosec, 1, b'', k, 0.0, 0.0,
-                                          0.0, 0.0, True, True, True, True))
-        clock_pub.publish(CLOCK.pack(ENCAPSULATION, sec, nanosec))
+        measurement = MEASUREMENT.pack(ENCAPSULATION, sec, nanosec, 1, b'', k, 0.0, 0.0, 0.0,
+                                       0.0, True, True, True, True)
+        meas_pub.publish(measurement)
+        clock = CLOCK.pack(ENCAPSULATION, sec, nanosec)
+        clock_pub.publish(clock)
+        if tap is not None:
+            tap.add(1, measurement)
+            tap.add(0, clock)
         truth.publish(('nonlinear',), sec, nanosec, 1, b'', k, *variant, *[0.0] * 19,
                       *[False] * 6, 0, 0, False, 0, 0.0, 0)
+        if tap is not None:
+            tap.end_step()
 
     def on_command(data):
         if read_command(data)[5] != state['k']:
@@ -219,10 +276,14 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
     if composed:
         for role in ROLES:
             relays.append(rclpy.create_node(f'relay_{role}', context=context))
-            _relay(role, relays[-1], batch)
+            _relay(role, relays[-1], batch, record_batch)
+    # the tap process reads every topic (or every record tap) before the first step
+    waited = [(meas_pub, 2 if with_tap and not record_batch else 1)]
+    if record_batch:
+        waited.append((tap.publisher, 1))
     try:
         deadline = time.monotonic() + 30.0
-        while (meas_pub.get_subscription_count() < (2 if with_tap else 1) or
+        while (any(pub.get_subscription_count() < count for pub, count in waited) or
                command_sub.get_publisher_count() < 1):
             executor.spin_once(timeout_sec=0.05)
             if time.monotonic() > deadline:
@@ -279,11 +340,16 @@ def main(argv=None):
     parser.add_argument('--steps', type=int, default=4000)
     parser.add_argument('--batch-steps', type=int, default=1,
                         help='with --composed: truth and status this many steps per message')
+    parser.add_argument('--record-batch-steps', type=int, default=0,
+                        help='with --composed --with-tap: record taps of this many steps per '
+                             'message, what the tap takes')
+    parser.add_argument('--record-taps', action='store_true',
+                        help='with --role tap: take the record taps (internal)')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS domain (default: MSBS_ROS_DOMAIN_ID, else a free private one)')
     args = parser.parse_args(argv)
     if args.role == 'tap':
-        run_tap()
+        run_tap(record_taps=args.record_taps)
         return 0
     if args.role:
         run_relay(args.role, lean=args.lean)
@@ -293,7 +359,8 @@ def main(argv=None):
     print(f'ROS domain {args.domain_id}', file=sys.stderr, flush=True)
     print(json.dumps(measure_floor(args.steps, domain_id=args.domain_id,
                                    with_tap=args.with_tap, lean=args.lean,
-                                   composed=args.composed, batch=args.batch_steps),
+                                   composed=args.composed, batch=args.batch_steps,
+                                   record_batch=args.record_batch_steps),
                      indent=2))
     return 0
 

@@ -22,8 +22,10 @@ Sections (``--only``):
     factor from the progress of ``/clock`` between two instants after start-up, CPU per process
     from ``/proc/<pid>/stat`` (utime + stime), and in the same run the floors of
     ``benchmarks/relay_floor.py`` (three processes; composed, with a recording tap) and the
-    ratios to them. The recorded run is repeated with the loop
-    nodes under SCHED_FIFO (``--realtime-priority``, recorder 10 below).
+    ratios to them. The recorder reads the loop nodes' record taps (``record_taps``, 20 steps
+    per RecordBatch, ``--record-batch-steps``; ``--per-topic-recording``: every topic per
+    step), and the composed floor's tap does the same. The recorded run is repeated with the
+    loop nodes under SCHED_FIFO (``--realtime-priority``, recorder 10 below).
 ``realtime``
     The graph with the plant in ``mode: realtime`` (a 2 kHz wall-clock timer): the plant's
     ``commands_missed`` (``command_timeout`` set to one period), its late ticks, and the command
@@ -81,6 +83,9 @@ SECTIONS = ('lockstep', 'realtime', 'offline', 'analysis', 'memory')
 #: batch_steps of plant and controller in the lockstep and the recorded real-time runs: truth
 #: and status are recorder-only data, 20 steps (10 ms at 2 kHz) per message.
 DEFAULT_BATCH_STEPS = 20
+#: record_batch_steps of the loop nodes: steps per RecordBatch of their record taps, which the
+#: recorder reads (record_taps) instead of every topic per step.
+DEFAULT_RECORD_BATCH_STEPS = 20
 #: Consecutive ROS domains the sections use (domain base + 0 ... + 4).
 DOMAINS_USED = 5
 CLK_TCK = os.sysconf('SC_CLK_TCK')
@@ -133,6 +138,9 @@ class Graph:
     #: Plant, sensor and controller in the one process of the composed ``graph`` executable
     #: (``--separate``: False, three processes).
     composed = True
+    #: Steps per RecordBatch of the loop nodes' record taps, read by the recorder
+    #: (``--per-topic-recording``: 0, the recorder takes every topic per step).
+    record_batch_steps = DEFAULT_RECORD_BATCH_STEPS
 
     def __init__(self, *, domain_id: int, out_dir: Path, name: str,
                  control_period: float | None = None):
@@ -172,6 +180,7 @@ class Graph:
                     recorder_extra=None):
         """Start recorder (optional), sensor, controller, then the plant (+ loop_extra each)."""
         loop_extra = dict(loop_extra or {})
+        loop_extra['record_batch_steps'] = self.record_batch_steps
         if record:            # nothing published before the recorder reads every topic
             loop_extra['wait_for_reader'] = '/recorder_node'
         if record:
@@ -180,6 +189,7 @@ class Graph:
             self.start('recorder', {'scenario': self.name, 'seed': 1,
                                     'params_file': self.params_file,
                                     'output_dir': str(self.bag), 'segments': json.dumps(plan),
+                                    'record_taps': bool(self.record_batch_steps),
                                     **(recorder_extra or {})})
             self.runner.wait_for_service('recorder_node', 60.0)
         sensor = {'seed': 1, 'control_period': self.dt, 'sample_period': self.dt, **loop_extra}
@@ -353,7 +363,8 @@ def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
     lean_tap = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, lean=True,
                              with_tap=True)
     composed_tap = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, composed=True,
-                                 with_tap=True, batch=batch_steps)
+                                 with_tap=True, batch=batch_steps,
+                                 record_batch=Graph.record_batch_steps)
     return dict(graph=run, graph_without_recorder=bare, graph_fifo=fifo, floor=floor,
                 lean_floor=lean, lean_floor_with_tap=lean_tap,
                 composed_floor_with_tap=composed_tap,
@@ -728,11 +739,17 @@ def main(argv=None) -> int:
                         help='batch_steps of plant and controller (truth and status per '
                              'message) in the lockstep and the recorded real-time runs; 1: one '
                              'per step (default %(default)s)')
+    parser.add_argument('--record-batch-steps', type=int, default=DEFAULT_RECORD_BATCH_STEPS,
+                        help='record_batch_steps of the loop nodes: steps per RecordBatch of '
+                             'the record taps the recorder reads (default %(default)s)')
+    parser.add_argument('--per-topic-recording', action='store_true',
+                        help='the recorder takes every topic per step, not the record taps')
     parser.add_argument('--memory-seconds', type=float, default=None,
                         help='simulated length of the memory run (default: 10 quick, 600 full)')
     args = parser.parse_args(argv)
     mode = 'quick' if args.quick else 'full'
     Graph.composed = not args.separate
+    Graph.record_batch_steps = 0 if args.per_topic_recording else int(args.record_batch_steps)
     cfg = dict(MODES[mode])
     if args.memory_seconds:
         cfg['memory'] = float(args.memory_seconds)
@@ -741,7 +758,8 @@ def main(argv=None) -> int:
     results = dict(mode=mode, command=' '.join(['python', 'benchmarks/run_all.py']
                                                + (argv if argv is not None else sys.argv[1:])),
                    started=time.strftime('%Y-%m-%d %H:%M:%S'), load_average_start=load_average(),
-                   cpus=os.cpu_count(), composed=Graph.composed)
+                   cpus=os.cpu_count(), composed=Graph.composed,
+                   record_batch_steps=Graph.record_batch_steps)
     t_all = time.perf_counter()
     sections = [s for s in SECTIONS if s in args.only]
     from msbs_bringup.domain import choose_domain_block, requested_domain

@@ -35,6 +35,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ControllerStatus.msg"
   "msg/PlantTruthBatch.msg"
   "msg/ControllerStatusBatch.msg"
+  "msg/RecordBatch.msg"
   DEPENDENCIES builtin_interfaces std_msgs
 )
 

@@ -45,6 +45,7 @@ __all__ = [
     'stamp_ns_from_cdr',
     'status_labels_from_cdr',
     'StatusLabels',
+    'TAP_TOPICS',
     'timeline_json',
 ]
 
@@ -53,7 +54,7 @@ BAG_VERSION = 9
 
 #: Names of the project's messages (``msbs_interfaces/msg/<name>``).
 PROJECT_MESSAGES = ('Measurement', 'VoltageCommand', 'PlantTruth', 'ControllerStatus',
-                    'PlantTruthBatch', 'ControllerStatusBatch')
+                    'PlantTruthBatch', 'ControllerStatusBatch', 'RecordBatch')
 
 
 class BagIoError(ValueError):
@@ -130,6 +131,12 @@ BATCH_TOPICS: Tuple[BatchSpec, ...] = (
     BatchSpec('msbs/controller/status_batch', 'msbs_interfaces/msg/ControllerStatusBatch',
               'msbs/controller/status'),
 )
+
+
+#: Record taps of the loop nodes (``msbs_ros_common.record_tap``: ``msbs/record/<node name>``)
+#: that a recorder with ``record_taps`` reads instead of the graph topics of :data:`TOPICS`.
+TAP_TOPICS: Tuple[str, ...] = ('msbs/record/plant_node', 'msbs/record/sensor_node',
+                               'msbs/record/controller_node')
 
 
 def find_msg_dir(msg_dir: Optional[str] = None) -> Path:

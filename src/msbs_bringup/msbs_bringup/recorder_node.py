@@ -9,6 +9,12 @@ stop, what is still queued is taken before the bag closes (``settle``). The batc
 sample is written as one message of its per-step topic, so the bag of a batched run has the
 same topics and message counts as that of a per-step run.
 
+With ``record_taps`` the recorder reads the loop nodes' record taps (``tap_topics``,
+``msbs_interfaces/RecordBatch``: the CDR bytes of the messages a node published on its
+recorded topics, several steps per message; :mod:`msbs_ros_common.record_tap`) instead of the
+per-step graph topics, and writes each message under its own topic exactly as if it had taken
+it from there: the same bytes, stamps, repeat filter and counts.
+
 Bag timestamps are simulated time: ``header.stamp`` for the project's messages, the ``clock``
 field for ``/clock``, and for ``/parameter_events`` the last ``/clock`` value taken before the
 event (see docs/recording.md).
@@ -29,6 +35,7 @@ from msbs_bringup.bag_io import (
     stamp_ns_from_cdr,
     status_labels_from_cdr,
     StatusLabels,
+    TAP_TOPICS,
     timeline_json,
     TOPICS,
 )
@@ -40,6 +47,8 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from msbs_interfaces.msg import RecordBatch
+from msbs_ros_common.cdr import read_record_batch
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import RECORDER_QOS
@@ -93,17 +102,27 @@ class RecorderNode(Node):
 
         self._last_raw = {}
         self.repeats_dropped = 0
+        self.unknown_tapped = 0
+        taps = self.get_parameter('record_taps').value
         for name, spec in topics.items():
+            if taps and spec.qos == 'graph':
+                continue                # in the taps
             qos = qos_profile_parameter_events if spec.qos == 'parameter_events' else GRAPH_QOS
             self.create_subscription(_msg_class(spec.msgtype), name,
                                      self._make_callback(name, spec), qos, raw=True)
-        for batch in BATCH_TOPICS:
-            name = self.resolve_topic_name(batch.name)
-            self.create_subscription(_msg_class(batch.msgtype), name,
-                                     self._make_batch_callback(batch, topics), GRAPH_QOS,
-                                     raw=True)
+        if taps:
+            take = self._make_tap_callback(topics)
+            for name in self.get_parameter('tap_topics').value:
+                self.create_subscription(RecordBatch, name, take, GRAPH_QOS, raw=True)
+        else:
+            for batch in BATCH_TOPICS:
+                name = self.resolve_topic_name(batch.name)
+                self.create_subscription(_msg_class(batch.msgtype), name,
+                                         self._make_batch_callback(batch, topics), GRAPH_QOS,
+                                         raw=True)
+        how = 'from the record taps' if taps else 'per topic'
         self.get_logger().info(
-            f'recording {len(topics)} topics to {self._output} (MCAP, metadata v9)')
+            f'recording {len(topics)} topics ({how}) to {self._output} (MCAP, metadata v9)')
 
     def _declare_parameters(self):
         def text(description):
@@ -139,6 +158,15 @@ class RecorderNode(Node):
                 description='messages are written once older than the newest stamp minus '
                             'this window, so the bag is in time order [s]', read_only=True,
                 floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0)]))
+        self.declare_parameter(
+            'record_taps', False, ParameterDescriptor(
+                description='true: take the graph topics from the loop nodes\' record taps '
+                            '(tap_topics, RecordBatch) instead of subscribing to each topic; '
+                            'the bag is the same', read_only=True))
+        self.declare_parameter(
+            'tap_topics', list(TAP_TOPICS), ParameterDescriptor(
+                description='with record_taps: the RecordBatch topics to read (the loop '
+                            'nodes\' msbs/record/<node name>)', read_only=True))
         declare_realtime_priority(self)
 
     def _validate_parameters(self, parameters):
@@ -167,23 +195,43 @@ class RecorderNode(Node):
             self._bag.set_custom_data('segments', segments)
         self._bag.set_custom_data('recorder_started', datetime.now().isoformat())
 
-    def _make_callback(self, topic, spec):
-        is_status = spec.msgtype == _STATUS_TYPE
+    def _take(self, topic, spec, data):
+        """Write one message taken from ``topic`` (or from a tap, for that topic)."""
+        if self._is_repeat(topic, data):
+            return
+        if spec.stamp == 'receive':
+            stamp = self._sim_now_ns
+        else:
+            stamp = stamp_ns_from_cdr(data)
+        if spec.stamp == 'clock':
+            self._sim_now_ns = max(self._sim_now_ns, stamp)
+        self._bag.add(topic, stamp, data)
+        if spec.msgtype == _STATUS_TYPE:
+            self._take_status(data)
 
+    def _make_callback(self, topic, spec):
         def callback(data):
-            if self._is_repeat(topic, data):
-                return
-            if spec.stamp == 'receive':
-                stamp = self._sim_now_ns
-            else:
-                stamp = stamp_ns_from_cdr(data)
-            if spec.stamp == 'clock':
-                self._sim_now_ns = max(self._sim_now_ns, stamp)
-            self._bag.add(topic, stamp, data)
-            if is_status:
-                self._take_status(data)
+            self._take(topic, spec, data)
             self._check_complete()
         return callback
+
+    def _make_tap_callback(self, topics):
+        def callback(data):
+            names, messages = read_record_batch(data)
+            for index, raw in messages:
+                topic = names[index]
+                spec = topics.get(topic)
+                if spec is None:
+                    self._unknown(topic)
+                    continue
+                self._take(topic, spec, bytes(raw))
+            self._check_complete()
+        return callback
+
+    def _unknown(self, topic):
+        if not self.unknown_tapped:
+            self.get_logger().warning(f'a record tap holds {topic}, not a recorded topic')
+        self.unknown_tapped += 1
 
     def _is_repeat(self, topic, raw) -> bool:
         # A lockstep plant re-publishes the step it waits on (start-up, restart of the loop

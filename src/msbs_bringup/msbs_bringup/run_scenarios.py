@@ -237,7 +237,8 @@ def _control_period(params_file: Optional[str]) -> float:
 def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
                  params_file: Optional[str] = None, log_dir: Optional[Path] = None,
                  progress=None, timeout_factor: float = 30.0,
-                 composed: bool = True, check_domain: bool = True) -> RunResult:
+                 composed: bool = True, check_domain: bool = True,
+                 record_taps: bool = True) -> RunResult:
     """
     Run one scenario through the graph and return where its bag is.
 
@@ -267,6 +268,10 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
         Listen for msbs nodes in ``domain_id`` first and refuse to run beside them (default);
         False when the caller has just checked the domain (:func:`resolve_domain`) and nothing
         of its own runs there.
+    record_taps : bool
+        The recorder reads the loop nodes' record taps (default; their ``record_batch_steps``
+        steps per message, docs/recording.md), else every graph topic per step; the bag is the
+        same.
 
     Raises
     ------
@@ -359,7 +364,7 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
         start('recorder', {
             'scenario': scenario.name, 'seed': scenario.seed, 'params_file': params_file,
             'output_dir': str(bag), 'segments': json.dumps(plan),
-            'git_commit': git_commit_of(install_base().parent),
+            'git_commit': git_commit_of(install_base().parent), 'record_taps': record_taps,
         })
         restarts = 0
         for index, (step, kind, item) in enumerate(points):

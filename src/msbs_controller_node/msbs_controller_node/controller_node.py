@@ -13,8 +13,11 @@ Parameters (all validated in the on-set callback, applied in the post-set callba
 ``feedback_decoupling.*``, ``current_loop.*``, ``setpoint.front`` / ``setpoint.rear`` [m],
 ``max_measurement_age`` [s]; read-only: ``params_file``, ``model_mismatch.*`` (factors on the
 controller's model), ``estimator.*``, ``batch_steps`` (above 1: the status goes out that many
-steps per ControllerStatusBatch on ``msbs/controller/status_batch``; docs/qos.md). Names,
-types, ranges and descriptions are :data:`msbs_core.node_parameters.CONTROLLER_NODE_PARAMETERS`.
+steps per ControllerStatusBatch on ``msbs/controller/status_batch``; docs/qos.md),
+``record_batch_steps`` (default 20, 0: none; every command and status also goes to the
+controller's record tap on ``msbs/record/controller_node``, :mod:`msbs_ros_common.record_tap`).
+Names, types, ranges and descriptions are
+:data:`msbs_core.node_parameters.CONTROLLER_NODE_PARAMETERS`.
 See ``docs/control.md``.
 """
 
@@ -38,6 +41,7 @@ from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, rejection
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate
+from msbs_ros_common.record_tap import declare_record_tap, RecordTap
 from msbs_ros_common.stamps import NS_PER_S, ns_from_seconds, time_to_seconds
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -48,6 +52,8 @@ __all__ = ['BATCH_IDLE', 'ControllerNode', 'DEFAULT_STRATEGY', 'main']
 #: With batch_steps > 1, a batch not yet full is published once no measurement came for this
 #: long [s] (wall; the plant paused or stopped).
 BATCH_IDLE = 0.05
+#: The controller's recorded topics, in the order of their index in its record tap.
+TAPPED_TOPICS = ('msbs/controller/command', 'msbs/controller/status')
 
 
 def _finite(value) -> float:
@@ -65,22 +71,26 @@ class ControllerNode(Node):
         self._specs = declare_parameters(self, CONTROLLER_NODE_PARAMETERS)
         declare_realtime_priority(self)
         declare_wait_for_reader(self)
+        tap_steps = declare_record_tap(self)
         self._controller = self._build_controller()
         self._switches_logged = 0
         self._last_stamp = 0.0
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
+        self.tap = RecordTap(self, TAPPED_TOPICS, steps=tap_steps) if tap_steps else None
         self.command_pub = self.create_publisher(VoltageCommand, 'msbs/controller/command',
                                                  PUBLISHER_QOS)
         self._batch = BatchPublisher(
             self, sample_type=ControllerStatus, batch_type=ControllerStatusBatch,
             topic='msbs/controller/status', batch_topic='msbs/controller/status_batch',
-            batch_steps=int(self._value('batch_steps')), layout=status_layout)
+            batch_steps=int(self._value('batch_steps')), layout=status_layout, tap=self.tap,
+            tap_index=1)
         self.status_pub = self._batch.publisher
         if self._batch.steps > 1:
             # a batch not yet full goes out once no measurement came for BATCH_IDLE (a pause)
             self.create_timer(BATCH_IDLE, self._flush_idle_batch)
-        self._reader = ReaderGate(self, (self.command_pub, self.status_pub))
+        self._reader = ReaderGate(self, (self.command_pub, self.status_pub),
+                                  tap=self.tap.publisher if self.tap is not None else None)
         self._labels = None                 # (strategy, previous, names, units) of the last
         self._label_values = ()             # status, and their pack values
         self._sim_now = None
@@ -207,13 +217,21 @@ class ControllerNode(Node):
         voltage_front, voltage_rear = float(out.voltage[0]), float(out.voltage[1])
         layout = COMMAND if frame_length == 1 else command_layout(
             frame_id.rstrip(b'\0').decode())
-        self.command_pub.publish(layout.pack(ENCAPSULATION, sec, nanosec, frame_length,
-                                             frame_id, step, voltage_front, voltage_rear))
+        command = layout.pack(ENCAPSULATION, sec, nanosec, frame_length, frame_id, step,
+                              voltage_front, voltage_rear)
+        self.command_pub.publish(command)
+        tap = self.tap
+        if tap is not None:
+            tap.add(0, command)
         self._status(sec, nanosec, step, out, voltage_front, voltage_rear)
+        if tap is not None:
+            tap.end_step()
 
     def flush_batches(self):
-        """Publish the statuses of a batch not yet full (nothing with batch_steps 1)."""
+        """Publish the statuses of a batch and the record tap not yet full (before a stop)."""
         self._batch.flush()
+        if self.tap is not None:
+            self.tap.flush()
 
     def _flush_idle_batch(self):
         if self._batch.pending and time.monotonic() - self._batch.last_fill >= BATCH_IDLE:

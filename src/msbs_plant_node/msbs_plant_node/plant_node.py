@@ -38,6 +38,11 @@ PlantTruthBatch on ``msbs/plant/truth_batch`` instead of one PlantTruth per step
 ``msbs/plant/truth`` (``msbs_ros_common.batch.BatchPublisher``; docs/qos.md); the
 measurement and ``/clock`` stay per step.
 
+``record_batch_steps`` (read-only, default 20; 0: none): every ``/clock``, measurement and truth
+also goes, as the same bytes, to the plant's record tap on ``msbs/record/plant_node``, that
+many steps per ``RecordBatch`` (:mod:`msbs_ros_common.record_tap`), for a recorder that reads
+the taps; the tap is published at a pause before the pause's ``/clock``.
+
 Names, types, ranges and descriptions of the parameters:
 :data:`msbs_core.node_parameters.PLANT_NODE_PARAMETERS`.
 """
@@ -58,6 +63,7 @@ from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, rejection
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate
+from msbs_ros_common.record_tap import declare_record_tap, RecordTap
 from msbs_ros_common.stamps import NS_PER_S
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -78,6 +84,9 @@ TRUTH_FLAGS = ('contact_front', 'contact_rear', 'voltage_saturated_front',
                'voltage_saturated_rear', 'current_limited_front', 'current_limited_rear')
 _truth_floats = operator.attrgetter(*TRUTH_FLOATS)
 _truth_flags = operator.attrgetter(*TRUTH_FLAGS)
+#: The plant's recorded topics, in the order of their index in its record tap.
+TAPPED_TOPICS = ('/clock', 'msbs/plant/measurement', 'msbs/plant/truth')
+_CLOCK, _MEASUREMENT, _TRUTH = range(3)
 
 
 class PlantNode(Node):
@@ -89,6 +98,7 @@ class PlantNode(Node):
         self._specs = declare_parameters(self, PLANT_NODE_PARAMETERS)
         declare_realtime_priority(self)
         declare_wait_for_reader(self)
+        tap_steps = declare_record_tap(self)
 
         path = self.get_parameter('params_file').value or str(default_params_path())
         self.params = load_params(path)
@@ -113,15 +123,18 @@ class PlantNode(Node):
         self._build_plant()
 
         self._variant_values = {}
+        self.tap = RecordTap(self, TAPPED_TOPICS, steps=tap_steps) if tap_steps else None
         self.clock_pub = self.create_publisher(Clock, '/clock', PUBLISHER_QOS)
         self._batch = BatchPublisher(
             self, sample_type=PlantTruth, batch_type=PlantTruthBatch, topic='msbs/plant/truth',
             batch_topic='msbs/plant/truth_batch',
-            batch_steps=int(self.get_parameter('batch_steps').value), layout=truth_layout)
+            batch_steps=int(self.get_parameter('batch_steps').value), layout=truth_layout,
+            tap=self.tap, tap_index=_TRUTH)
         self.truth_pub = self._batch.publisher
         self.meas_pub = self.create_publisher(Measurement, 'msbs/plant/measurement',
                                               PUBLISHER_QOS)
-        self._reader = ReaderGate(self, (self.clock_pub, self.truth_pub, self.meas_pub))
+        self._reader = ReaderGate(self, (self.clock_pub, self.truth_pub, self.meas_pub),
+                                  tap=self.tap.publisher if self.tap is not None else None)
         self.create_subscription(VoltageCommand, 'msbs/controller/command', self._on_command,
                                  LOOP_QOS, raw=True)
         self.loop_tick = None
@@ -204,14 +217,25 @@ class PlantNode(Node):
         """Return the serialized /clock of ``step``."""
         return CLOCK.pack(ENCAPSULATION, *divmod(step * self.period_ns, NS_PER_S))
 
+    def _tapped(self, index, data):
+        """Append a message published on recorded topic ``index`` to the record tap."""
+        if self.tap is not None:
+            self.tap.add(index, data)
+
     def _publish(self, s, clock_only_if_paused=False):
         step = s.step + self._step0
         if not clock_only_if_paused:
             self._withheld = None
         if clock_only_if_paused and self._paused_at(step):
-            self.clock_pub.publish(self._clock_bytes(step))
-            self._withheld = s
+            clock = self._clock_bytes(step)
             self._batch.flush()                 # the truth up to the pause, at the pause
+            if self.tap is not None:
+                # the recorder holds every step up to the pause before a watcher of /clock
+                # sees it (and sets parameters)
+                self.tap.add(_CLOCK, clock)
+                self.tap.flush()
+            self.clock_pub.publish(clock)
+            self._withheld = s
             self._log_pause(step)
             return
         self._publish_state(s, with_clock=True)
@@ -225,8 +249,14 @@ class PlantNode(Node):
         measurement = self._measurement(s, step, sec, nanosec)
         self._sent[step % LATENCY_SLOTS] = (step, time.monotonic())
         self.meas_pub.publish(measurement)
+        tap = self.tap
+        if tap is not None:
+            tap.add(_MEASUREMENT, measurement)
         if with_clock:
-            self.clock_pub.publish(CLOCK.pack(ENCAPSULATION, sec, nanosec))
+            clock = CLOCK.pack(ENCAPSULATION, sec, nanosec)
+            self.clock_pub.publish(clock)
+            if tap is not None:
+                tap.add(_CLOCK, clock)
         variant = s.variant
         variant_values = self._variant_values.get(variant)
         if variant_values is None:
@@ -237,6 +267,8 @@ class PlantNode(Node):
             self.commands_rejected + s.commands_rejected, self.failsafe_active,
             self._command_step, self._command_latency,
             self.loop_tick.late_ticks if self.loop_tick is not None else 0)
+        if tap is not None:
+            tap.end_step()
 
     @staticmethod
     def _measurement(s, step, sec, nanosec) -> bytes:
@@ -331,15 +363,18 @@ class PlantNode(Node):
         if self._withheld is not None:
             # paused at max_steps: the /clock of the pause again, for a reader that matched
             # after it (no history is kept for late readers; the recorder drops the repeat)
-            self.clock_pub.publish(self._clock_bytes(self._withheld.step + self._step0))
+            clock = self._clock_bytes(self._withheld.step + self._step0)
+            self.clock_pub.publish(clock)
+            self._tapped(_CLOCK, clock)
             return
         overdue = self._wall() - self._last_advance >= self._cfg['republish_period']
         if overdue and self._withheld is None and not self._limit_reached():
             # a loop node restarted mid-run waits for a step it never saw: offer it again
             s = self._plant.sample()
             step = s.step + self._step0
-            self.meas_pub.publish(self._measurement(
-                s, step, *divmod(step * self.period_ns, NS_PER_S)))
+            measurement = self._measurement(s, step, *divmod(step * self.period_ns, NS_PER_S))
+            self.meas_pub.publish(measurement)
+            self._tapped(_MEASUREMENT, measurement)
 
     def _tick(self):
         if self._limit_reached():
@@ -367,12 +402,14 @@ class PlantNode(Node):
         self._publish(self._plant.step(u), clock_only_if_paused=True)
 
     def flush_batches(self):
-        """Publish the truth samples of a batch not yet full (before the node stops)."""
+        """Publish the truth samples of a batch and the tap not yet full (before a stop)."""
         self._batch.flush()
+        if self.tap is not None:
+            self.tap.flush()
 
     def _on_reset(self, request, response):
         del request
-        self._batch.flush()
+        self.flush_batches()
         try:
             self._build_plant()
         except ValueError as exc:

@@ -36,6 +36,9 @@ class BatchPublisher:
     layout : callable
         ``layout(offset, *strings)`` -> ``struct.Struct`` of one sample starting at
         ``offset`` (:func:`msbs_ros_common.cdr.truth_layout`, ``status_layout``).
+    tap : msbs_ros_common.record_tap.RecordTap, optional
+        With ``tap_index``: every sample also goes to the node's record tap as the per-step
+        message (``topic``'s), whatever ``batch_steps``.
 
     Notes
     -----
@@ -46,9 +49,13 @@ class BatchPublisher:
     """
 
     def __init__(self, node, *, sample_type, batch_type, topic: str, batch_topic: str,
-                 batch_steps: int, layout):
+                 batch_steps: int, layout, tap=None, tap_index: int = 0):
         self.steps = int(batch_steps)
         self._packed = SampleBatch(layout, single=self.steps == 1)
+        self._tap, self._tap_index = tap, int(tap_index)
+        # the per-step message of each sample for the tap (the published one with steps 1)
+        self._single = SampleBatch(layout, single=True) \
+            if tap is not None and self.steps > 1 else None
         self.last_fill = 0.0
         if self.steps == 1:
             self.publisher = node.create_publisher(sample_type, topic, PUBLISHER_QOS)
@@ -69,9 +76,16 @@ class BatchPublisher:
         packed = self._packed
         packed.add(strings, *values)
         self.last_fill = time.monotonic()
+        if self._single is not None:
+            self._single.add(strings, *values)
+            self._tap.add(self._tap_index, self._single.payload())
+            self._single.clear()
         if packed.count == self.steps:
-            self.publisher.publish(packed.payload())
+            payload = packed.payload()
+            self.publisher.publish(payload)
             packed.clear()
+            if self._tap is not None and self._single is None:
+                self._tap.add(self._tap_index, payload)
 
     def flush(self):
         """Publish the samples of a batch not yet full (nothing with batch_steps 1)."""

@@ -25,9 +25,10 @@ order; a string field takes two values when packing, its length with the NUL
 import struct
 from typing import Dict, Sequence, Tuple
 
-__all__ = ['CLOCK', 'COMMAND', 'ENCAPSULATION', 'Layout', 'MEASUREMENT', 'SampleBatch',
-           'command_layout', 'measurement_layout', 'read_clock', 'read_command',
-           'read_measurement', 'status_layout', 'string_values', 'truth_layout']
+__all__ = ['CLOCK', 'COMMAND', 'ENCAPSULATION', 'Layout', 'MEASUREMENT', 'RecordBatchError',
+           'SampleBatch', 'command_layout', 'measurement_layout', 'pack_record_batch',
+           'read_clock', 'read_command', 'read_measurement', 'read_record_batch',
+           'record_batch_names', 'status_layout', 'string_values', 'truth_layout']
 
 #: Encapsulation header of little-endian plain CDR (what rclpy on Fast DDS publishes).
 ENCAPSULATION = b'\x00\x01\x00\x00'
@@ -245,3 +246,107 @@ class SampleBatch:
         if self.single:
             return ENCAPSULATION + b''.join(self._parts)
         return ENCAPSULATION + struct.pack('<I', self.count) + b''.join(self._parts)
+
+
+class RecordBatchError(ValueError):
+    """Raised for a ``msbs_interfaces/RecordBatch`` buffer that is not one."""
+
+
+def _pad(offset: int, size: int) -> bytes:
+    return b'\0' * (-offset % size)
+
+
+def record_batch_names(topic_names: Sequence[str]) -> bytes:
+    """
+    Return the leading ``string[] topic_names`` of a ``RecordBatch`` (after the encapsulation).
+
+    A node's topics do not change: :func:`pack_record_batch` takes this block made once.
+    """
+    parts = [struct.pack('<I', len(topic_names))]
+    offset = 4
+    for name in topic_names:
+        raw = name.encode()
+        part = _pad(offset, 4) + struct.pack('<I', len(raw) + 1) + raw + b'\0'
+        parts.append(part)
+        offset += len(part)
+    return b''.join(parts)
+
+
+def pack_record_batch(names: bytes, topic_index: bytes, ends: Sequence[int],
+                      data: bytes) -> bytes:
+    """
+    Return a whole serialized ``msbs_interfaces/RecordBatch``.
+
+    Parameters
+    ----------
+    names : bytes
+        :func:`record_batch_names` of the node's topics.
+    topic_index : bytes
+        One byte per message: the index of its topic in the names.
+    ends : sequence of int
+        Per message, the offset one past its last byte in ``data``.
+    data : bytes
+        The messages' serialized bytes, one after the other.
+
+    """
+    count = len(topic_index)
+    offset = len(names)
+    head = _pad(offset, 4) + struct.pack('<I', count) + bytes(topic_index)
+    offset += len(head)
+    middle = _pad(offset, 4) + struct.pack(f'<I{count}I', count, *ends) \
+        + struct.pack('<I', len(data))
+    return b''.join((ENCAPSULATION, names, head, middle, data))
+
+
+def read_record_batch(data) -> Tuple[Tuple[str, ...], list]:
+    """
+    Return the topic names of a serialized ``RecordBatch`` and its messages.
+
+    Returns
+    -------
+    names : tuple of str
+        ``topic_names``.
+    messages : list of (int, memoryview)
+        Per message in order, the index of its topic in ``names`` and its bytes.
+
+    Raises
+    ------
+    RecordBatchError
+        A buffer too short, of an unknown encapsulation, or whose offsets do not fit.
+
+    """
+    buf = memoryview(data)
+    if len(buf) < 8 or buf[1] not in (0, 1):
+        raise RecordBatchError(f'not a RecordBatch ({len(buf)} bytes)')
+    order = '<' if buf[1] == 1 else '>'
+    body = buf[4:]
+    try:
+        (count,) = struct.unpack_from(order + 'I', body, 0)
+        pos, names = 4, []
+        for _ in range(count):
+            pos += -pos % 4
+            (size,) = struct.unpack_from(order + 'I', body, pos)
+            names.append(bytes(body[pos + 4:pos + 3 + size]).decode())
+            pos += 4 + size
+        pos += -pos % 4
+        (count,) = struct.unpack_from(order + 'I', body, pos)
+        index = bytes(body[pos + 4:pos + 4 + count])
+        pos += 4 + count
+        pos += -pos % 4
+        (ends_count,) = struct.unpack_from(order + 'I', body, pos)
+        ends = struct.unpack_from(f'{order}{ends_count}I', body, pos + 4)
+        pos += 4 + 4 * ends_count
+        (size,) = struct.unpack_from(order + 'I', body, pos)
+    except struct.error as error:
+        raise RecordBatchError(f'RecordBatch of {len(buf)} bytes too short') from error
+    payload = body[pos + 4:pos + 4 + size]
+    if ends_count != count or len(payload) != size or (ends and ends[-1] > size) \
+            or any(i >= len(names) for i in index):
+        raise RecordBatchError('RecordBatch offsets or topic indices do not fit its data')
+    messages, start = [], 0
+    for topic, end in zip(index, ends):
+        if end < start:
+            raise RecordBatchError('RecordBatch ends are not increasing')
+        messages.append((topic, payload[start:end]))
+        start = end
+    return tuple(names), messages

@@ -10,9 +10,9 @@ subscriptions are reliable and volatile with ``LOOP_DEPTH``.
 
 Since no history is replayed, a recording must not begin before the recorder reads every
 topic: a node whose ``wait_for_reader`` parameter names a node (the recorder, ``/recorder_node``)
-publishes nothing until that node's subscriptions to every topic it publishes are discovered
-and matched (:class:`ReaderGate`); the lockstep plant offers its first step again every
-``republish_period`` meanwhile.
+publishes nothing until that node's subscriptions to every topic it publishes (or to its record
+tap, :mod:`msbs_ros_common.record_tap`) are discovered and matched (:class:`ReaderGate`); the
+lockstep plant offers its first step again every ``republish_period`` meanwhile.
 """
 
 from msbs_ros_common.environment import LOOP_DEPTH, PUBLISHER_DEPTH
@@ -50,10 +50,13 @@ def _full_name(namespace: str, name: str) -> str:
 
 class ReaderGate:
     """
-    True once the node named by ``wait_for_reader`` reads every topic of ``publishers``.
+    True once the node named by ``wait_for_reader`` reads every message of ``publishers``.
 
-    "Reads" means: a subscription of that node on the topic is in the graph, and the publisher
-    is matched with every subscription in the graph on its topic. Once true it stays true.
+    "Reads" means: a subscription of that node is on each topic of ``publishers``, or on the
+    topic of ``tap`` (the node's :class:`msbs_ros_common.record_tap.RecordTap` publisher, which
+    carries the same messages: a recorder reading the taps), and every publisher (the tap's
+    too) is matched with every subscription in the graph on its topic. Once true it stays
+    true.
 
     Parameters
     ----------
@@ -61,30 +64,45 @@ class ReaderGate:
         The publishing node (it has declared ``wait_for_reader``).
     publishers : sequence of rclpy.publisher.Publisher
         The node's publishers whose messages the reader must not miss.
+    tap : rclpy.publisher.Publisher, optional
+        The publisher of the node's record tap.
 
     """
 
-    def __init__(self, node, publishers):
+    def __init__(self, node, publishers, tap=None):
         self._node = node
         self._publishers = list(publishers)
+        self._tap = tap
         reader = node.get_parameter(READER_PARAMETER).value
         self.reader = _full_name(*reader.rsplit('/', 1)) if reader else ''
         self._open = not self.reader
         self._logged = False
 
+    def _subscriptions(self, publisher):
+        """Return (the reader subscribes, every subscription is matched) for one topic."""
+        infos = self._node.get_subscriptions_info_by_topic(publisher.topic_name)
+        reads = any(_full_name(info.node_namespace, info.node_name) == self.reader
+                    for info in infos)
+        return reads, publisher.get_subscription_count() >= len(infos)
+
     def __bool__(self) -> bool:
         """Return True once the reader reads every topic (always, without a reader)."""
         if self._open:
             return True
-        for publisher in self._publishers:
-            infos = self._node.get_subscriptions_info_by_topic(publisher.topic_name)
-            if not any(_full_name(info.node_namespace, info.node_name) == self.reader
-                       for info in infos) or publisher.get_subscription_count() < len(infos):
-                if not self._logged:
-                    self._node.get_logger().info(
-                        f'waiting for {self.reader} to read {publisher.topic_name}')
-                    self._logged = True
-                return False
+        publishers = self._publishers + ([self._tap] if self._tap is not None else [])
+        seen = {publisher.topic_name: self._subscriptions(publisher)
+                for publisher in publishers}
+        matched = all(every for _, every in seen.values())
+        per_step = all(seen[publisher.topic_name][0] for publisher in self._publishers)
+        tapped = self._tap is not None and seen[self._tap.topic_name][0]
+        if not (matched and (per_step or tapped)):
+            if not self._logged:
+                waited = ', '.join(publisher.topic_name for publisher in self._publishers)
+                if self._tap is not None:
+                    waited = f'{self._tap.topic_name} (or {waited})'
+                self._node.get_logger().info(f'waiting for {self.reader} to read {waited}')
+                self._logged = True
+            return False
         self._open = True
         if self._logged:
             self._node.get_logger().info(f'{self.reader} reads every topic: publishing')

@@ -190,3 +190,53 @@ def test_a_status_batch_across_strategy_switches_is_the_batch_rclpy_serializes()
     single = cdr.SampleBatch(cdr.status_layout, single=True)
     single.add(*_status_values(samples[1]))
     _same_as_rclpy(single.payload(), samples[1])
+
+
+def _record_batch(topics, messages):
+    names = cdr.record_batch_names(topics)
+    index = bytes(i for i, _ in messages)
+    data = b''.join(raw for _, raw in messages)
+    ends, end = [], 0
+    for _, raw in messages:
+        end += len(raw)
+        ends.append(end)
+    return cdr.pack_record_batch(names, index, ends, data)
+
+
+@pytest.mark.parametrize('topics', [('/clock', '/msbs/plant/measurement', '/msbs/plant/truth'),
+                                    ('/a',), ('/msbs/controller/command', '/xy')])
+def test_a_packed_record_batch_is_the_message_rclpy_decodes(topics):
+    from msbs_interfaces.msg import RecordBatch
+    clock = serialize_message(Clock())
+    measurement = serialize_message(Measurement(step=7, z_front=1e-3))
+    messages = [(0, clock), (len(topics) - 1, measurement), (0, b'\x00\x01\x00\x00\x05')]
+    data = _record_batch(topics, messages)
+    expected = RecordBatch(topic_names=list(topics), topic_index=[i for i, _ in messages],
+                           data=b''.join(raw for _, raw in messages))
+    expected.ends = [len(clock), len(clock) + len(measurement),
+                     len(clock) + len(measurement) + 5]
+    _same_as_rclpy(data, expected)
+
+
+def test_a_record_batch_reads_back_its_topics_and_messages_byte_for_byte():
+    from msbs_interfaces.msg import RecordBatch
+    raw = [serialize_message(VoltageCommand(step=k, voltage_front=0.5 * k)) for k in range(5)]
+    msg = RecordBatch(topic_names=['/msbs/controller/command', '/other'],
+                      topic_index=[0, 1, 0, 0, 1], data=b''.join(raw))
+    msg.ends = [sum(len(r) for r in raw[:k + 1]) for k in range(5)]
+    names, messages = cdr.read_record_batch(serialize_message(msg))     # rclpy's bytes
+    assert names == ('/msbs/controller/command', '/other')
+    assert [(i, bytes(m)) for i, m in messages] == list(zip([0, 1, 0, 0, 1], raw))
+
+
+def test_an_empty_record_batch_reads_as_no_messages():
+    names, messages = cdr.read_record_batch(_record_batch(('/clock',), []))
+    assert names == ('/clock',) and messages == []
+
+
+def test_a_truncated_record_batch_is_refused():
+    data = _record_batch(('/clock',), [(0, serialize_message(Clock()))])
+    with pytest.raises(cdr.RecordBatchError):
+        cdr.read_record_batch(data[:-3])
+    with pytest.raises(cdr.RecordBatchError):
+        cdr.read_record_batch(data[:10])

@@ -7,6 +7,8 @@ the input's header stamp and ``step``: in lockstep the sensor adds no step of it
 is :class:`msbs_core.sensor.SensorModel`; every model parameter is a ROS parameter (names of
 :func:`msbs_core.sensor.params_to_flat`), settable while running; names, ranges and
 descriptions are :data:`msbs_core.sensor_params.SENSOR_NODE_PARAMETERS`. See ``docs/sensor.md``.
+``record_batch_steps`` (read-only, default 20; 0: none): every measurement also goes to the
+sensor's record tap on ``msbs/record/sensor_node`` (:mod:`msbs_ros_common.record_tap`).
 """
 
 import math
@@ -21,6 +23,7 @@ from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, ParameterValueError, rejection
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate
+from msbs_ros_common.record_tap import declare_record_tap, RecordTap
 from msbs_ros_common.stamps import time_to_seconds
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
@@ -40,6 +43,7 @@ class SensorNode(Node):
         self._specs = declare_parameters(self, SENSOR_NODE_PARAMETERS)
         declare_realtime_priority(self)
         declare_wait_for_reader(self)
+        tap_steps = declare_record_tap(self)
         control_period = self.get_parameter('control_period').value
         self._names = tuple(name for name in self._specs if name != 'control_period')
         params = self._params_from_node()
@@ -47,7 +51,9 @@ class SensorNode(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._publisher = self.create_publisher(Measurement, OUTPUT_TOPIC, PUBLISHER_QOS)
-        self._reader = ReaderGate(self, (self._publisher,))
+        self.tap = RecordTap(self, (OUTPUT_TOPIC,), steps=tap_steps) if tap_steps else None
+        self._reader = ReaderGate(self, (self._publisher,),
+                                  tap=self.tap.publisher if self.tap is not None else None)
         self.create_subscription(Measurement, INPUT_TOPIC, self._on_measurement, LOOP_QOS,
                                  raw=True)
         self.get_logger().info(
@@ -106,10 +112,20 @@ class SensorNode(Node):
             current_front if current_front_valid else math.nan,
             current_rear if current_rear_valid else math.nan)
         layout = MEASUREMENT if frame_length == 1 else self._layout(frame_id)
-        self._publisher.publish(layout.pack(
+        measurement = layout.pack(
             ENCAPSULATION, sec, nanosec, frame_length, frame_id, step, reading.z_front,
             reading.z_rear, reading.current_front, reading.current_rear, reading.z_front_valid,
-            reading.z_rear_valid, reading.current_front_valid, reading.current_rear_valid))
+            reading.z_rear_valid, reading.current_front_valid, reading.current_rear_valid)
+        self._publisher.publish(measurement)
+        tap = self.tap
+        if tap is not None:
+            tap.add(0, measurement)
+            tap.end_step()
+
+    def flush_batches(self):
+        """Publish the record tap not yet full (before the node stops)."""
+        if self.tap is not None:
+            self.tap.flush()
 
     @staticmethod
     def _layout(frame_id: bytes):

@@ -1,0 +1,134 @@
+"""
+A node's recorded messages for the recorder in batches: the record tap (docs/recording.md).
+
+Every message a loop node publishes on a recorded topic goes out on that topic as it does
+without a tap (the loop and any live reader take it there) and is also appended, as the same
+CDR bytes, to the node's :class:`RecordTap`. The tap publishes what it holds as one
+``msbs_interfaces/RecordBatch`` on ``msbs/record/<node name>`` every ``record_batch_steps``
+steps. A recorder reading the taps (its ``record_taps`` parameter) subscribes to them instead
+of the per-step topics, so the node's process writes to the recorder's process once per
+``record_batch_steps`` steps instead of several times per step, and the recorder writes every
+message to the bag under its own topic: the bag is the one a recording of the per-step topics
+makes.
+
+A tap not yet full is published at a pause, a reset and a stop (:meth:`RecordTap.flush`, where
+the nodes publish their batches), once no step came for :data:`TAP_IDLE`, and before a
+parameter of a node of the process changes (rclpy's pre-set callback): the recorder then holds
+every message published before the parameter event that the change publishes. With
+``record_batch_steps`` 0 the node has no tap.
+"""
+
+from array import array
+import time
+import weakref
+
+from msbs_ros_common.cdr import pack_record_batch, record_batch_names
+from msbs_ros_common.qos import PUBLISHER_QOS
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
+
+__all__ = ['MAX_RECORD_BATCH_STEPS', 'RECORD_BATCH_PARAMETER', 'RecordTap', 'TAP_IDLE',
+           'declare_record_tap', 'tap_topic']
+
+#: Name of the read-only parameter: steps per RecordBatch; 0 = no tap.
+RECORD_BATCH_PARAMETER = 'record_batch_steps'
+#: Steps per RecordBatch of a loop node started without ``record_batch_steps``.
+DEFAULT_RECORD_BATCH_STEPS = 20
+#: Largest ``record_batch_steps``.
+MAX_RECORD_BATCH_STEPS = 1000
+#: A tap not yet full is published once no step came for this long [s] (wall; a pause).
+TAP_IDLE = 0.05
+
+_TAPS = weakref.WeakSet()
+
+
+def declare_record_tap(node) -> int:
+    """Declare ``record_batch_steps`` (read-only) on ``node`` and return its value."""
+    node.declare_parameter(
+        RECORD_BATCH_PARAMETER, DEFAULT_RECORD_BATCH_STEPS, ParameterDescriptor(
+            type=ParameterType.PARAMETER_INTEGER, read_only=True,
+            description=f'steps of recorded messages per RecordBatch on {tap_topic(node)} '
+                        '(what a recorder with record_taps reads instead of the per-step '
+                        'topics); 0: no tap',
+            integer_range=[IntegerRange(from_value=0, to_value=MAX_RECORD_BATCH_STEPS,
+                                        step=1)]))
+    return int(node.get_parameter(RECORD_BATCH_PARAMETER).value)
+
+
+def tap_topic(node) -> str:
+    """Return the (relative) tap topic of ``node``: ``msbs/record/<node name>``."""
+    return f'msbs/record/{node.get_name()}'
+
+
+class RecordTap:
+    """
+    The recorded messages of one node, published ``steps`` steps per RecordBatch.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The publishing node.
+    topics : sequence of str
+        Its recorded topics (resolved in the node's namespace); :meth:`add` names a message's
+        topic by its index here.
+    steps : int
+        Steps per RecordBatch (>= 1); a step ends with :meth:`end_step`.
+
+    """
+
+    def __init__(self, node, topics, *, steps: int):
+        from msbs_interfaces.msg import RecordBatch
+        if steps < 1:
+            raise ValueError(f'steps must be >= 1, not {steps}')
+        self.steps = int(steps)
+        self.topic_names = tuple(node.resolve_topic_name(topic) for topic in topics)
+        self._names = record_batch_names(self.topic_names)
+        self.publisher = node.create_publisher(RecordBatch, tap_topic(node), PUBLISHER_QOS)
+        self._context = node.context
+        self._clear()
+        self.last_fill = 0.0
+        node.create_timer(TAP_IDLE, self._flush_idle)
+        node.add_pre_set_parameters_callback(self._before_parameters)
+        _TAPS.add(self)
+
+    def _clear(self):
+        self._index = bytearray()
+        self._ends = array('I')
+        self._data = bytearray()
+        self._held_steps = 0
+
+    @property
+    def pending(self) -> int:
+        """Count the messages held but not yet published."""
+        return len(self._index)
+
+    def add(self, index: int, data: bytes) -> None:
+        """Append one message published on topic ``index`` of the publishers (its bytes)."""
+        self._index.append(index)
+        self._data += data
+        self._ends.append(len(self._data))
+
+    def end_step(self) -> None:
+        """Count one step; publish once ``steps`` steps are held."""
+        self.last_fill = time.monotonic()
+        self._held_steps += 1
+        if self._held_steps >= self.steps:
+            self.flush()
+
+    def flush(self) -> None:
+        """Publish the messages held (nothing when there are none)."""
+        if not self._index:
+            return
+        payload = pack_record_batch(self._names, self._index, self._ends, bytes(self._data))
+        self._clear()
+        self.publisher.publish(payload)
+
+    def _flush_idle(self):
+        if self._index and time.monotonic() - self.last_fill >= TAP_IDLE:
+            self.flush()
+
+    def _before_parameters(self, parameters):
+        # the parameter event follows: first what the process's nodes published before it
+        for tap in list(_TAPS):
+            if tap._context is self._context:
+                tap.flush()
+        return parameters

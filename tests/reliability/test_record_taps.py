@@ -1,0 +1,150 @@
+"""
+The recorder reading the loop nodes' record taps records the bag a per-topic recording makes.
+
+The expectation is the per-topic recording of the same seeded scenario: every message of every
+topic, byte for byte, with the same bag timestamps, and every step once.
+"""
+
+import time
+
+from fault_tools import next_domain_id, wait_until
+from msbs_bringup.bag_io import project_typestore
+from msbs_bringup.processes import start_graph
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
+
+PERIOD_NS = 500_000
+#: PlantTruth ends with command_latency (float64, the plant's wall-clock round trip) and
+#: late_ticks (uint32): the bytes of the latency differ from run to run.
+_LATENCY = slice(-12, -4)
+
+
+def _messages(bag):
+    """Return topic -> [(bag timestamp, bytes)] of a bag, in file order."""
+    from rosbags.rosbag2 import Reader
+    out = {}
+    with Reader(bag) as reader:
+        for connection, stamp, raw in reader.messages():
+            out.setdefault(connection.topic, []).append((stamp, bytes(raw)))
+    return out
+
+
+def _changes(events):
+    """Return (bag timestamp, node, changed names) of the events that change a parameter."""
+    from rosbags.typesys import get_typestore, Stores
+    store = get_typestore(Stores.ROS2_JAZZY)
+    out = []
+    for stamp, raw in events:
+        event = store.deserialize_cdr(raw, 'rcl_interfaces/msg/ParameterEvent')
+        if event.changed_parameters:
+            out.append((stamp, event.node, [p.name for p in event.changed_parameters]))
+    return out
+
+
+def _without_latency(raw):
+    data = bytearray(raw)
+    data[_LATENCY] = bytes(8)
+    return bytes(data)
+
+
+def test_a_tapped_recording_equals_a_per_topic_recording_of_the_same_run(tmp_path):
+    from msbs_bringup.run_scenarios import run_scenario
+    from msbs_bringup.scenario import load_scenarios
+    path = tmp_path / 'scenarios.yaml'
+    # 9 steps per tap and per truth/status batch divide none of the segments: the pauses, the
+    # reset and the end of the run publish taps not yet full
+    path.write_text(
+        'defaults: {seed: 5, plant: {mode: lockstep, variant: nonlinear, batch_steps: 9,\n'
+        '                            record_batch_steps: 9},\n'
+        '           sensor: {record_batch_steps: 9},\n'
+        '           controller: {batch_steps: 9, record_batch_steps: 9}}\n'
+        'scenarios:\n'
+        '  tapped:\n'
+        '    title: taps vs per topic\n'
+        '    paper: none\n'
+        '    plant: {initial_pitch_deg: 0.57}\n'
+        '    segments:\n'
+        '      - {strategy: pid, duration: 0.1}\n'
+        '      - {strategy: geometric, duration: 0.15}\n'
+        '      - {strategy: geometric, duration: 0.05, reset: true}\n')
+    scenario = load_scenarios(path)['tapped']
+    bags = {}
+    for taps in (False, True):
+        result = run_scenario(scenario, out_dir=tmp_path / f'taps_{taps}',
+                              domain_id=next_domain_id(), record_taps=taps)
+        bags[taps] = _messages(result.bag)
+    per_topic, tapped = bags[False], bags[True]
+    steps = int(round(0.3 / 0.0005))
+    assert sorted(per_topic) == sorted(tapped)
+    for topic in ('/msbs/plant/truth', '/msbs/plant/measurement', '/msbs/sensor/measurement',
+                  '/msbs/controller/command', '/msbs/controller/status'):
+        assert len(per_topic[topic]) == len(tapped[topic]) == steps, topic
+    # every step's /clock and that of the pause at each segment boundary and at the end
+    assert len(per_topic['/clock']) == len(tapped['/clock']) > steps
+    for topic, messages in per_topic.items():
+        if topic == '/parameter_events':
+            continue                    # their bytes hold the wall time of the change
+        if topic == '/msbs/plant/truth':
+            messages = [(t, _without_latency(raw)) for t, raw in messages]
+            tapped[topic] = [(t, _without_latency(raw)) for t, raw in tapped[topic]]
+        assert sorted(messages) == sorted(tapped[topic]), topic
+        assert [t for t, _ in messages] == [t for t, _ in tapped[topic]], topic
+    # the parameter events of the changes (the switch and the pauses of the first graph, the
+    # pause of the graph started at the reset) at the same simulated times: a tap is in the
+    # recorder before the parameter event of a change (whether the declarations of nodes just
+    # started reach the recorder depends on how soon it matches them: those are left out)
+    events = {taps: _changes(bag['/parameter_events']) for taps, bag in bags.items()}
+    assert len(events[True]) == 2 and events[True] == events[False], events
+    # the data compared moved
+    assert len({raw for _, raw in tapped['/msbs/plant/measurement']}) == steps
+
+
+def test_a_late_reader_sees_the_current_step_while_the_recorder_reads_the_taps(graph, probe):
+    from msbs_analysis.run import load_run
+    from msbs_interfaces.msg import Measurement
+    bag = graph.log_dir / 'tapped_bag'
+    graph.start('recorder_node', {'output_dir': str(bag), 'scenario': 'tapped_late_reader',
+                                  'record_taps': True})
+    reader = {'wait_for_reader': '/recorder_node'}
+    process = start_graph({'plant_node': reader, 'sensor_node': reader,
+                           'controller_node': dict(reader, use_sim_time=True)},
+                          log_dir=graph.log_dir / 'graph', domain_id=graph.domain_id)
+    graph.processes['graph'] = process
+    clocks = probe.collect(Clock, '/clock', QoSProfile(depth=1),
+                           keep=lambda m: (m.clock.sec * 10 ** 9 + m.clock.nanosec))
+    wait_until(lambda: clocks, 60.0, graph, 'the plant stepping')
+    time.sleep(3.0)
+    seen = []
+
+    def first(msg):
+        if not seen:
+            seen.append((msg.step, clocks[-1] // PERIOD_NS))
+    # ros2 topic echo's default: depth 10, the publishers' reliable and volatile policies
+    probe.node.create_subscription(Measurement, '/msbs/sensor/measurement', first,
+                                   QoSProfile(depth=10))
+    wait_until(lambda: seen, 30.0, graph, 'a measurement for the late reader')
+    step, clock_step = seen[0]
+    assert clock_step - 20 <= step <= clock_step + 1, seen
+    # a live change: its parameter event is stamped with the /clock of the step before the
+    # first truth sample that has the new value, as a per-topic recording stamps it (the
+    # process's taps are published before the event)
+    assert probe.set_parameters('plant_node', {'dynamic_pressure': 123.0})[0].successful
+    end = clocks[-1] // PERIOD_NS + 2000            # ahead of the plant, however fast
+    assert probe.set_parameters('plant_node', {'max_steps': int(end)})[0].successful
+    wait_until(lambda: clocks[-1] // PERIOD_NS >= end, 60.0, graph, f'step {end}')
+    graph.processes.pop('graph').stop()
+    assert graph.processes.pop('recorder_node').stop(timeout=60.0) == 0
+    counts = load_run(bag).counts
+    for topic in ('/msbs/plant/truth', '/msbs/plant/measurement', '/msbs/sensor/measurement',
+                  '/msbs/controller/command', '/msbs/controller/status'):
+        assert counts[topic] == end, (topic, counts)
+    assert counts['/clock'] == end + 1                  # the paused step's /clock as well
+    assert '/msbs/record/plant_node' not in counts      # the taps are unpacked
+    messages = _messages(bag)
+    store = project_typestore()
+    first_new = next(
+        stamp for stamp, raw in messages['/msbs/plant/truth']
+        if store.deserialize_cdr(raw, 'msbs_interfaces/msg/PlantTruth').dynamic_pressure == 123.0)
+    changes = [stamp for stamp, _, names in _changes(messages['/parameter_events'])
+               if names == ['dynamic_pressure']]
+    assert changes == [first_new - PERIOD_NS], (changes, first_new)
