@@ -50,7 +50,7 @@ from msbs_bringup.processes import (
 from msbs_bringup.provenance import git_commit_of
 from msbs_bringup.scenario import load_scenarios, resolve_params_file, Scenario
 from msbs_ros_common.service_call import call_with_resend
-from msbs_ros_common.stamps import stamp_to_ns
+from msbs_ros_common.stamps import stamp_to_ns, time_to_ns
 
 __all__ = ['PHASES', 'REFERENCE_PERIOD', 'RunResult', 'ScenarioRunError', 'ScenarioRunner',
            'add_graph_arguments', 'format_phases', 'main', 'resolve_domain', 'run_scenario']
@@ -59,6 +59,8 @@ __all__ = ['PHASES', 'REFERENCE_PERIOD', 'RunResult', 'ScenarioRunError', 'Scena
 REFERENCE_PERIOD = 0.5e-3
 #: How often a wait for ``/clock`` looks whether the graph's processes still run [s].
 WAIT_POLL = 0.05
+#: The plant's record tap (msbs_ros_common.record_tap), where the runner reads ``/clock``.
+PLANT_TAP = '/msbs/record/plant_node'
 #: Node names: the executables' own defaults, so ``ros2 param set /controller_node strategy ...``
 #: addresses a node of a scenario run exactly as one started with ``ros2 run``.
 NODE_NAMES = {'plant': 'plant_node', 'sensor': 'sensor_node', 'controller': 'controller_node',
@@ -112,9 +114,17 @@ def _to_parameter(name, value):
 
 
 class ScenarioRunner:
-    """A small rclpy client that watches ``/clock`` and sets parameters through services."""
+    """
+    A small rclpy client that watches the plant's ``/clock`` and sets parameters (services).
 
-    def __init__(self, domain_id: int):
+    With ``from_tap`` (default) it takes the ``/clock`` values from the plant's record tap
+    (``msbs/record/plant_node``, :mod:`msbs_ros_common.record_tap`): one message per
+    ``record_batch_steps`` steps instead of one per step from the graph's process to this one,
+    and at a pause the tap goes out before the pause's ``/clock``. Without (a plant with
+    ``record_batch_steps`` 0) it subscribes to ``/clock``.
+    """
+
+    def __init__(self, domain_id: int, *, from_tap: bool = True):
         import rclpy
         from rclpy.experimental import EventsExecutor
         from msbs_ros_common.qos import LOOP_QOS
@@ -134,9 +144,14 @@ class ScenarioRunner:
         self._reached = threading.Event()
         self._lock = threading.Lock()
         # Reliable, the latest message only: the runner waits for a /clock value. The plant
-        # publishes nothing before every reader of /clock in the graph, this one too, matched
-        # (wait_for_reader), so the /clock of a pause is not missed.
-        self.node.create_subscription(Clock, '/clock', self._on_clock, LOOP_QOS)
+        # publishes nothing before every reader of its topics and tap in the graph, this one
+        # too, matched (wait_for_reader), so the /clock of a pause is not missed.
+        if from_tap:
+            from msbs_interfaces.msg import RecordBatch
+            self.node.create_subscription(RecordBatch, PLANT_TAP, self._on_tap, LOOP_QOS,
+                                          raw=True)
+        else:
+            self.node.create_subscription(Clock, '/clock', self._on_clock, LOOP_QOS)
         self._clients = {}
         self._spin_error = None
         self._spinning = True
@@ -151,8 +166,23 @@ class ScenarioRunner:
             self._spin_error = error
 
     def _on_clock(self, msg):
+        self._take_clock(stamp_to_ns(msg.clock))
+
+    def _on_tap(self, data):
+        # the last /clock of the batch (a tap holds the plant's messages in publication order)
+        from msbs_ros_common.cdr import read_clock, read_record_batch
+        names, messages = read_record_batch(data)
+        if '/clock' not in names:
+            return
+        index = names.index('/clock')
+        for topic, raw in reversed(messages):
+            if topic == index:
+                self._take_clock(time_to_ns(*read_clock(raw)))
+                return
+
+    def _take_clock(self, clock_ns):
         with self._lock:
-            self._clock_ns = stamp_to_ns(msg.clock)
+            self._clock_ns = clock_ns
             if self._clock_ns >= self._target_ns:
                 self._reached.set()
 
@@ -310,7 +340,10 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
         phases[phase] += now - mark[0]
         mark[0] = now
 
-    runner = ScenarioRunner(domain_id)
+    from msbs_ros_common.record_tap import DEFAULT_RECORD_BATCH_STEPS
+    # /clock from the plant's record tap, unless the plant has none
+    runner = ScenarioRunner(domain_id, from_tap=bool(scenario.plant.get(
+        'record_batch_steps', DEFAULT_RECORD_BATCH_STEPS)))
     try:
         if check_domain:
             refuse_msbs_nodes(domain_id, graph_nodes(runner.node))

@@ -26,7 +26,7 @@ from msbs_ros_common.cdr import pack_record_batch, record_batch_names
 from msbs_ros_common.qos import PUBLISHER_QOS
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
 
-__all__ = ['MAX_RECORD_BATCH_STEPS', 'RECORD_BATCH_PARAMETER', 'RecordTap', 'TAP_IDLE',
+__all__ = ['DEFAULT_RECORD_BATCH_STEPS', 'MAX_RECORD_BATCH_STEPS', 'RECORD_BATCH_PARAMETER', 'RecordTap', 'TAP_IDLE',
            'declare_record_tap', 'tap_topic']
 
 #: Name of the read-only parameter: steps per RecordBatch; 0 = no tap.
