@@ -14,6 +14,9 @@ from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
 PERIOD_NS = 500_000
+#: The topics with one message per step.
+STEP_TOPICS = ('/msbs/plant/truth', '/msbs/plant/measurement', '/msbs/sensor/measurement',
+               '/msbs/controller/command', '/msbs/controller/status')
 #: PlantTruth ends with command_latency (float64, the plant's wall-clock round trip) and
 #: late_ticks (uint32): the bytes of the latency differ from run to run.
 _LATENCY = slice(-12, -4)
@@ -50,23 +53,24 @@ def _without_latency(raw):
 def test_a_tapped_recording_equals_a_per_topic_recording_of_the_same_run(tmp_path):
     from msbs_bringup.run_scenarios import run_scenario
     from msbs_bringup.scenario import load_scenarios
-    path = tmp_path / 'scenarios.yaml'
+    import yaml
+    tap = {'record_batch_steps': 9}
     # 9 steps per tap and per truth/status batch divide none of the segments: the pauses, the
-    # reset and the end of the run publish taps not yet full
-    path.write_text(
-        'defaults: {seed: 5, plant: {mode: lockstep, variant: nonlinear, batch_steps: 9,\n'
-        '                            record_batch_steps: 9},\n'
-        '           sensor: {record_batch_steps: 9},\n'
-        '           controller: {batch_steps: 9, record_batch_steps: 9}}\n'
-        'scenarios:\n'
-        '  tapped:\n'
-        '    title: taps vs per topic\n'
-        '    paper: none\n'
-        '    plant: {initial_pitch_deg: 0.57}\n'
-        '    segments:\n'
-        '      - {strategy: pid, duration: 0.1}\n'
-        '      - {strategy: geometric, duration: 0.15}\n'
-        '      - {strategy: geometric, duration: 0.05, reset: true}\n')
+    # reset and the end of the run publish taps not yet full; the wind step is a change at a
+    # pause in the middle of a segment
+    plan = {'defaults': {'seed': 5, 'plant': dict(tap, mode='lockstep', variant='nonlinear',
+                                                  batch_steps=9),
+                         'sensor': dict(tap), 'controller': dict(tap, batch_steps=9)},
+            'scenarios': {'tapped': {
+                'title': 'taps vs per topic', 'paper': 'none',
+                'plant': {'initial_pitch_deg': 0.57},
+                'segments': [
+                    {'strategy': 'pid', 'duration': 0.1},
+                    {'strategy': 'geometric', 'duration': 0.15,
+                     'events': [{'at': 0.05, 'plant': {'dynamic_pressure': 500.0}}]},
+                    {'strategy': 'geometric', 'duration': 0.05, 'reset': True}]}}}
+    path = tmp_path / 'scenarios.yaml'
+    path.write_text(yaml.safe_dump(plan))
     scenario = load_scenarios(path)['tapped']
     bags = {}
     for taps in (False, True):
@@ -76,8 +80,7 @@ def test_a_tapped_recording_equals_a_per_topic_recording_of_the_same_run(tmp_pat
     per_topic, tapped = bags[False], bags[True]
     steps = int(round(0.3 / 0.0005))
     assert sorted(per_topic) == sorted(tapped)
-    for topic in ('/msbs/plant/truth', '/msbs/plant/measurement', '/msbs/sensor/measurement',
-                  '/msbs/controller/command', '/msbs/controller/status'):
+    for topic in STEP_TOPICS:
         assert len(per_topic[topic]) == len(tapped[topic]) == steps, topic
     # every step's /clock and that of the pause at each segment boundary and at the end
     assert len(per_topic['/clock']) == len(tapped['/clock']) > steps
@@ -94,13 +97,12 @@ def test_a_tapped_recording_equals_a_per_topic_recording_of_the_same_run(tmp_pat
     # recorder before the parameter event of a change (whether the declarations of nodes just
     # started reach the recorder depends on how soon it matches them: those are left out)
     events = {taps: _changes(bag['/parameter_events']) for taps, bag in bags.items()}
-    assert len(events[True]) == 2 and events[True] == events[False], events
+    assert len(events[True]) >= 3 and events[True] == events[False], events
     # the data compared moved
     assert len({raw for _, raw in tapped['/msbs/plant/measurement']}) == steps
 
 
 def test_a_late_reader_sees_the_current_step_while_the_recorder_reads_the_taps(graph, probe):
-    from msbs_analysis.run import load_run
     from msbs_interfaces.msg import Measurement
     bag = graph.log_dir / 'tapped_bag'
     graph.start('recorder_node', {'output_dir': str(bag), 'scenario': 'tapped_late_reader',
@@ -134,13 +136,11 @@ def test_a_late_reader_sees_the_current_step_while_the_recorder_reads_the_taps(g
     wait_until(lambda: clocks[-1] // PERIOD_NS >= end, 60.0, graph, f'step {end}')
     graph.processes.pop('graph').stop()
     assert graph.processes.pop('recorder_node').stop(timeout=60.0) == 0
-    counts = load_run(bag).counts
-    for topic in ('/msbs/plant/truth', '/msbs/plant/measurement', '/msbs/sensor/measurement',
-                  '/msbs/controller/command', '/msbs/controller/status'):
-        assert counts[topic] == end, (topic, counts)
-    assert counts['/clock'] == end + 1                  # the paused step's /clock as well
-    assert '/msbs/record/plant_node' not in counts      # the taps are unpacked
     messages = _messages(bag)
+    counts = {topic: len(of_topic) for topic, of_topic in messages.items()}
+    assert {topic: counts[topic] for topic in STEP_TOPICS} == dict.fromkeys(STEP_TOPICS, end)
+    assert counts['/clock'] == end + 1                  # the paused step's /clock as well
+    assert not any(topic.startswith('/msbs/record/') for topic in counts)   # unpacked
     store = project_typestore()
     first_new = next(
         stamp for stamp, raw in messages['/msbs/plant/truth']

@@ -12,7 +12,7 @@ Every node also declares ``realtime_priority`` (``msbs_ros_common.priority``).
 from .control import STRATEGIES
 from .control.controller import EstimatorSettings
 from .control.gains import ANTI_WINDUP_STRATEGIES, default_gains, GAIN_BOUNDS, PID_OUTPUTS
-from .parameter_spec import ParameterSpec
+from .parameter_spec import ParameterSpec, RECORD_BATCH_STEPS
 from .plant import VARIANTS
 from .sensor_params import SENSOR_NODE_PARAMETERS
 
@@ -68,6 +68,7 @@ PLANT_NODE_PARAMETERS = (
     ParameterSpec('start_step', 0, 'index of the first step; simulated time starts at '
                   'start_step * dt', _STEPS, read_only=True),
     _batch_spec('msbs/plant/truth', 'msbs/plant/truth_batch'),
+    RECORD_BATCH_STEPS,
 )
 
 #: Strategy of a controller started without ``strategy`` (``ros2 run``), the launch file's too:
@@ -136,6 +137,7 @@ def _controller_specs():
         ParameterSpec('max_measurement_age', 0.005, 'fail-safe when no valid positions for '
                       'longer than this [s]', (1e-4, 10.0)),
         _batch_spec('msbs/controller/status', 'msbs/controller/status_batch'),
+        RECORD_BATCH_STEPS,
     ]
     specs += [_gain_spec(key, value) for key, value in default_gains().to_flat().items()]
     return tuple(specs)

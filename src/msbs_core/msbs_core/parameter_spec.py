@@ -15,7 +15,8 @@ import math
 import operator
 from typing import Iterable, Mapping, NamedTuple, Optional, Tuple, Union
 
-__all__ = ['ParameterSpec', 'check_value', 'first_violation', 'spec_table']
+__all__ = ['MAX_RECORD_BATCH_STEPS', 'ParameterSpec', 'RECORD_BATCH_STEPS', 'check_value',
+           'first_violation', 'spec_table']
 
 Scalar = Union[float, int, str]
 
@@ -52,6 +53,15 @@ class ParameterSpec(NamedTuple):
     def kind(self) -> type:
         """Return the parameter's type: float, int or str."""
         return type(self.default)
+
+
+#: Largest ``record_batch_steps``.
+MAX_RECORD_BATCH_STEPS = 1000
+#: The record tap of every loop node (``msbs_ros_common.record_tap``; in each node's table).
+RECORD_BATCH_STEPS = ParameterSpec(
+    'record_batch_steps', 20, 'steps of the recorded messages per RecordBatch on the node\'s '
+    'record tap msbs/record/<node name>, which a recorder with record_taps reads instead of '
+    'the per-step topics; 0: no tap', (0, MAX_RECORD_BATCH_STEPS), read_only=True)
 
 
 def check_value(spec: ParameterSpec, value) -> Optional[str]:

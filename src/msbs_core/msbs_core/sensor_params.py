@@ -22,7 +22,7 @@ coil-pair current, rear coil-pair current (the order of the ``Measurement`` mess
 from dataclasses import dataclass, field, fields, replace
 from typing import Dict, Mapping, Tuple, Union
 
-from .parameter_spec import check_value, ParameterSpec
+from .parameter_spec import check_value, ParameterSpec, RECORD_BATCH_STEPS
 
 __all__ = [
     'CHANNELS',
@@ -355,10 +355,11 @@ def params_from_flat(flat: Mapping[str, Scalar], base: SensorParams = None) -> S
 
 
 #: Every parameter of the sensor node, defaults from :class:`SensorParams` (the node declares
-#: them; ``msbs_ros_common.parameters`` makes the descriptors and the on-set checks).
+#: them; ``msbs_ros_common.parameters`` makes the descriptors and the on-set checks), and its
+#: record tap's ``record_batch_steps``.
 SENSOR_NODE_PARAMETERS = tuple(
     ParameterSpec(name, default, _TABLE[name][0], _TABLE[name][1],
                   choices=STUCK_MODES if name.endswith('.mode') else (),
                   read_only=name == 'control_period')
     for name, default in {'control_period': DEFAULT_CONTROL_PERIOD,
-                          **params_to_flat(SensorParams())}.items())
+                          **params_to_flat(SensorParams())}.items()) + (RECORD_BATCH_STEPS,)

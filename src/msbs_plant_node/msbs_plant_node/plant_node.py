@@ -63,7 +63,7 @@ from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, rejection
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate
-from msbs_ros_common.record_tap import declare_record_tap, RecordTap
+from msbs_ros_common.record_tap import RecordTap
 from msbs_ros_common.stamps import NS_PER_S
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -98,7 +98,7 @@ class PlantNode(Node):
         self._specs = declare_parameters(self, PLANT_NODE_PARAMETERS)
         declare_realtime_priority(self)
         declare_wait_for_reader(self)
-        tap_steps = declare_record_tap(self)
+        tap_steps = int(self.get_parameter('record_batch_steps').value)
 
         path = self.get_parameter('params_file').value or str(default_params_path())
         self.params = load_params(path)

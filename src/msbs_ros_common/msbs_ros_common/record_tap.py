@@ -15,43 +15,27 @@ A tap not yet full is published at a pause, a reset and a stop (:meth:`RecordTap
 the nodes publish their batches), once no step came for :data:`TAP_IDLE`, and before a
 parameter of a node of the process changes (rclpy's pre-set callback): the recorder then holds
 every message published before the parameter event that the change publishes. With
-``record_batch_steps`` 0 the node has no tap.
+``record_batch_steps`` 0 the node has no tap (the parameter: its spec
+:data:`msbs_core.parameter_spec.RECORD_BATCH_STEPS`, in each loop node's table).
 """
 
 from array import array
 import time
 import weakref
 
+from msbs_core.parameter_spec import MAX_RECORD_BATCH_STEPS, RECORD_BATCH_STEPS
 from msbs_ros_common.cdr import pack_record_batch, record_batch_names
 from msbs_ros_common.qos import PUBLISHER_QOS
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
 
-__all__ = ['DEFAULT_RECORD_BATCH_STEPS', 'MAX_RECORD_BATCH_STEPS', 'RECORD_BATCH_PARAMETER', 'RecordTap', 'TAP_IDLE',
-           'declare_record_tap', 'tap_topic']
+__all__ = ['DEFAULT_RECORD_BATCH_STEPS', 'MAX_RECORD_BATCH_STEPS', 'RecordTap', 'TAP_IDLE',
+           'tap_topic']
 
-#: Name of the read-only parameter: steps per RecordBatch; 0 = no tap.
-RECORD_BATCH_PARAMETER = 'record_batch_steps'
 #: Steps per RecordBatch of a loop node started without ``record_batch_steps``.
-DEFAULT_RECORD_BATCH_STEPS = 20
-#: Largest ``record_batch_steps``.
-MAX_RECORD_BATCH_STEPS = 1000
+DEFAULT_RECORD_BATCH_STEPS = RECORD_BATCH_STEPS.default
 #: A tap not yet full is published once no step came for this long [s] (wall; a pause).
 TAP_IDLE = 0.05
 
 _TAPS = weakref.WeakSet()
-
-
-def declare_record_tap(node) -> int:
-    """Declare ``record_batch_steps`` (read-only) on ``node`` and return its value."""
-    node.declare_parameter(
-        RECORD_BATCH_PARAMETER, DEFAULT_RECORD_BATCH_STEPS, ParameterDescriptor(
-            type=ParameterType.PARAMETER_INTEGER, read_only=True,
-            description=f'steps of recorded messages per RecordBatch on {tap_topic(node)} '
-                        '(what a recorder with record_taps reads instead of the per-step '
-                        'topics); 0: no tap',
-            integer_range=[IntegerRange(from_value=0, to_value=MAX_RECORD_BATCH_STEPS,
-                                        step=1)]))
-    return int(node.get_parameter(RECORD_BATCH_PARAMETER).value)
 
 
 def tap_topic(node) -> str:

@@ -1,10 +1,8 @@
 """spin_loop delivers messages in order, answers services between them, keeps tick deadlines."""
 
-import os
 import threading
 import time
 
-from msbs_ros_common.environment import apply_ros_defaults
 import numpy as np
 import pytest
 import rclpy
@@ -15,20 +13,9 @@ from std_srvs.srv import Trigger
 from msbs_ros_common.loop import LoopTick, spin_loop
 from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS, RECORDER_QOS
 
-DOMAIN_ID = 160 + os.getpid() % 20
-
 
 class _Stop(Exception):
     """Ends spin_loop from a callback."""
-
-
-@pytest.fixture
-def context():
-    apply_ros_defaults()                   # discovery confined to this host
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
 
 
 def test_loop_input_messages_arrive_in_order_and_the_service_is_answered(context):

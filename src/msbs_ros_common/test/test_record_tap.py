@@ -1,20 +1,17 @@
 """RecordTap: a node's recorded messages, byte for byte, record_batch_steps steps per message."""
 
-import os
-
 from msbs_interfaces.msg import PlantTruth, PlantTruthBatch
 from msbs_ros_common import cdr
 from msbs_ros_common.batch import BatchPublisher
-from msbs_ros_common.environment import apply_ros_defaults
-from msbs_ros_common.record_tap import declare_record_tap, RecordTap
+from msbs_core.parameter_spec import RECORD_BATCH_STEPS
+from msbs_ros_common.parameters import declare_parameters
+from msbs_ros_common.record_tap import RecordTap
 import pytest
 import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
-
-DOMAIN_ID = 180 + os.getpid() % 20
 
 
 class Sent:
@@ -27,15 +24,6 @@ class Sent:
         assert isinstance(data, bytes)
         names, messages = cdr.read_record_batch(data)
         self.batches.append([(names[index], bytes(raw)) for index, raw in messages])
-
-
-@pytest.fixture
-def context():
-    apply_ros_defaults()                   # discovery confined to this host
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
 
 
 def _tap(node, topics, steps):
@@ -110,7 +98,8 @@ def test_a_parameter_change_in_the_process_publishes_every_tap_first(context):
 def test_record_batch_steps_is_read_only_and_0_means_no_tap(context):
     node = Node('with_parameter', context=context,
                 parameter_overrides=[Parameter('record_batch_steps', value=0)])
-    assert declare_record_tap(node) == 0
+    declare_parameters(node, [RECORD_BATCH_STEPS])
+    assert node.get_parameter('record_batch_steps').value == 0
     result = node.set_parameters([Parameter('record_batch_steps', value=5)])[0]
     assert not result.successful
     with pytest.raises(ValueError):

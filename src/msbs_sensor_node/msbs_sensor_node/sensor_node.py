@@ -23,7 +23,7 @@ from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, ParameterValueError, rejection
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate
-from msbs_ros_common.record_tap import declare_record_tap, RecordTap
+from msbs_ros_common.record_tap import RecordTap
 from msbs_ros_common.stamps import time_to_seconds
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
@@ -43,9 +43,11 @@ class SensorNode(Node):
         self._specs = declare_parameters(self, SENSOR_NODE_PARAMETERS)
         declare_realtime_priority(self)
         declare_wait_for_reader(self)
-        tap_steps = declare_record_tap(self)
+        tap_steps = int(self.get_parameter('record_batch_steps').value)
         control_period = self.get_parameter('control_period').value
-        self._names = tuple(name for name in self._specs if name != 'control_period')
+        # the sensor model's parameters (not the loop's period, not the record tap's)
+        self._names = tuple(name for name in self._specs
+                            if name not in ('control_period', 'record_batch_steps'))
         params = self._params_from_node()
         self._model = SensorModel(params, control_period=control_period)
         self.add_on_set_parameters_callback(self._validate_parameters)
