@@ -24,8 +24,10 @@ Sections (``--only``):
     ``benchmarks/relay_floor.py`` (three processes; composed, with a recording tap) and the
     ratios to them. The recorder reads the loop nodes' record taps (``record_taps``, 20 steps
     per RecordBatch, ``--record-batch-steps``; ``--per-topic-recording``: every topic per
-    step), and the composed floor's tap does the same. The recorded run is repeated with the
-    loop nodes under SCHED_FIFO (``--realtime-priority``, recorder 10 below).
+    step), and the composed floor's tap does the same; the runner watching ``/clock`` reads it
+    from the plant's record tap (``--runner-on-clock``: from ``/clock``, every step). The
+    recorded run is repeated with the loop nodes under SCHED_FIFO (``--realtime-priority``,
+    recorder 10 below).
 ``realtime``
     The graph with the plant in ``mode: realtime`` (a 2 kHz wall-clock timer): the plant's
     ``commands_missed`` (``command_timeout`` set to one period), its late ticks, and the command
@@ -141,6 +143,9 @@ class Graph:
     #: Steps per RecordBatch of the loop nodes' record taps, read by the recorder
     #: (``--per-topic-recording``: 0, the recorder takes every topic per step).
     record_batch_steps = DEFAULT_RECORD_BATCH_STEPS
+    #: The runner reads the plant's /clock from its record tap (``--runner-on-clock``: from
+    #: ``/clock``, one message per step to the runner's process).
+    runner_from_tap = True
 
     def __init__(self, *, domain_id: int, out_dir: Path, name: str,
                  control_period: float | None = None):
@@ -164,7 +169,8 @@ class Graph:
         self.log_dir = self.out_dir / f'{name}.logs'
         self.env = ros_environment(domain_id)
         # /clock from the plant's record tap, unless the loop nodes have none
-        self.runner = ScenarioRunner(domain_id, from_tap=bool(self.record_batch_steps))
+        self.runner = ScenarioRunner(
+            domain_id, from_tap=bool(self.record_batch_steps) and self.runner_from_tap)
         self.procs = {}
 
     def start(self, role: str, parameters: dict):
@@ -750,12 +756,15 @@ def main(argv=None) -> int:
                              'the record taps the recorder reads (default %(default)s)')
     parser.add_argument('--per-topic-recording', action='store_true',
                         help='the recorder takes every topic per step, not the record taps')
+    parser.add_argument('--runner-on-clock', action='store_true',
+                        help="the runner subscribes to /clock, not to the plant's record tap")
     parser.add_argument('--memory-seconds', type=float, default=None,
                         help='simulated length of the memory run (default: 10 quick, 600 full)')
     args = parser.parse_args(argv)
     mode = 'quick' if args.quick else 'full'
     Graph.composed = not args.separate
     Graph.record_batch_steps = 0 if args.per_topic_recording else int(args.record_batch_steps)
+    Graph.runner_from_tap = not args.runner_on_clock
     cfg = dict(MODES[mode])
     if args.memory_seconds:
         cfg['memory'] = float(args.memory_seconds)
@@ -765,7 +774,8 @@ def main(argv=None) -> int:
                                                + (argv if argv is not None else sys.argv[1:])),
                    started=time.strftime('%Y-%m-%d %H:%M:%S'), load_average_start=load_average(),
                    cpus=os.cpu_count(), composed=Graph.composed,
-                   record_batch_steps=Graph.record_batch_steps)
+                   record_batch_steps=Graph.record_batch_steps,
+                   runner_from_tap=Graph.runner_from_tap)
     t_all = time.perf_counter()
     sections = [s for s in SECTIONS if s in args.only]
     from msbs_bringup.domain import choose_domain_block, requested_domain
