@@ -22,9 +22,12 @@ def warm_up() -> float:
 
     A few control steps of every strategy with both engines of
     :func:`msbs_core.simulation.simulate` and of the linear plant variant, which reach every
-    kernel with the argument types the nodes and the offline runs use.
+    kernel with the argument types the nodes and the offline runs use, and one describing
+    function of the saturating current loops (the report's loop margins).
     """
     from .control import STRATEGIES
+    from .control.gains import default_gains
+    from .control.margins import current_loop_describing_function
     from .params import load_params
     from .simulation import simulate
     t0 = time.perf_counter()
@@ -34,6 +37,7 @@ def warm_up() -> float:
             simulate(params, strategy=strategy, duration=0.005, engine=engine,
                      switch_at=[(0.002, STRATEGIES[(STRATEGIES.index(strategy) + 1) % 3])])
         simulate(params, strategy=strategy, duration=0.005, variant='linear', engine='python')
+    current_loop_describing_function(params, default_gains(), 1.0, 2.0 * 3.14159 * 70.0)
     return time.perf_counter() - t0
 
 

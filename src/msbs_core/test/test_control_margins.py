@@ -252,3 +252,42 @@ def test_running_controller_measures_the_tabled_crossover_by_injection_at_the_vo
     assert abs(loop) == pytest.approx(1.0, rel=0.01)
     phase_margin = (np.degrees(np.angle(loop)) % 360.0) - 180.0
     assert phase_margin == pytest.approx(row.phase_margin, rel=0.01)
+
+
+def _reference_current_loop(demand, bias, latency, limits, pi, coil, dt):
+    # the loop written plainly, a list for the late measurement, Python's min/max
+    lo, hi, v_max, i_max = limits
+    kp, ki, integral = pi
+    ad, bd = coil
+    i, history, out_current = bias, [bias] * (latency + 1), []
+    for demanded in demand:
+        history.append(i)
+        measured = history[-1 - latency]
+        history.pop(0)
+        error = bias + min(max(demanded, lo), hi) - measured
+        u = kp * error + integral
+        out = min(max(u, -v_max), v_max)
+        step = dt * ki * error
+        if out != u and ((u > v_max and step > 0.0) or (u < -v_max and step < 0.0)):
+            step = 0.0
+        integral += step
+        out_current.append(i)
+        i = min(max(ad * i + bd * out, -i_max), i_max)
+    return np.array(out_current)
+
+
+@pytest.mark.parametrize('latency', [0, 1, 3])
+def test_current_loop_kernel_gives_the_bits_of_the_plain_loop_through_every_limit(latency):
+    # a demand that drives the loop through the demand clip, the voltage limit with the
+    # integration stopped, and the current clamp, both ways
+    from msbs_core import jit
+    from msbs_core.control.margins import current_loop_response
+    dt = 0.5e-3
+    t = np.arange(4000) * dt
+    demand = 9.0 * np.sin(2 * math.pi * 30.0 * t) + 0.3 * np.sin(2 * math.pi * 170.0 * t)
+    args = (1.7, latency, (-6.0, 4.0, 20.0, 5.0), (2.0, 200.0, 3.1), (math.exp(-0.05), 0.04),
+            dt)
+    expected = _reference_current_loop(demand, *args)
+    assert np.count_nonzero(np.abs(expected) == 5.0) > 0 and len(set(expected)) > 1000
+    for function in (current_loop_response, jit.python_source(current_loop_response)):
+        assert np.array_equal(function(demand, *args), expected)

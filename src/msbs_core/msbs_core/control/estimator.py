@@ -5,7 +5,7 @@ The feedback-decoupling law needs the full state X_v = [z_e1, dz_e1, I_vf, z_e5,
 (Eq. 17) but the sensors report quantized, noisy end heights and coil currents, possibly
 ``latency_steps`` control periods old. The filter runs on the controller's linear model
 (Eq. 22) discretised with a zero-order hold at the control period
-(``scipy.signal.cont2discrete``), with
+(:func:`discretise`, the computation of ``scipy.signal.cont2discrete``), with
 the applied voltage commands (clipped at +-v_max) as known input:
 
     x_{k+1} = Ad x_k + Bd u_k + G w_k,    y_k = Cm x_{k-d} + n_k,
@@ -29,7 +29,6 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from ..jit import kernel
 
@@ -105,6 +104,11 @@ def discretise(a, b, dt: float):
     """
     Return (Ad, Bd) of the zero-order-hold discretisation at period ``dt``.
 
+    The computation of ``scipy.signal.cont2discrete(..., method='zoh')``, the same floating
+    point operations (Van Loan: ``expm(dt [[A, B], [0, 0]]) = [[Ad, Bd], [0, I]]``), without
+    importing ``scipy.signal``: that import (``scipy.stats`` with it) was most of the start-up
+    time of a controller process (``python -X importtime``).
+
     Parameters
     ----------
     a : array_like, shape (n, n)
@@ -118,9 +122,9 @@ def discretise(a, b, dt: float):
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
     n, m = b.shape
-    ad, bd, _, _, _ = scipy.signal.cont2discrete(
-        (a, b, np.zeros((1, n)), np.zeros((1, m))), float(dt), method='zoh')
-    return ad, bd
+    em = np.vstack((np.hstack((a, b)), np.zeros((m, n + m))))
+    ms = scipy.linalg.expm(float(dt) * em)[:n, :]
+    return ms[:, :n], ms[:, n:]
 
 
 class EstimatorOutput(NamedTuple):

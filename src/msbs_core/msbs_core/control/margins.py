@@ -27,7 +27,8 @@ that returns there, with the other mode's loop closed. Two break points exist:
 
 The return ratio L(z) is returned with the negative-feedback convention of python-control
 (closed loop L / (1 + L)); margins come from ``control.stability_margins`` (``control.margin``
-is its first four outputs). Pure numpy/scipy/python-control, no ROS.
+is its first four outputs). Pure numpy/scipy/python-control, the current loop of the describing
+function a compiled kernel (:func:`current_loop_response`, :mod:`msbs_core.jit`); no ROS.
 
     python -m msbs_core.control.margins [--params FILE] [--break-point demand|voltage|all]
 """
@@ -40,6 +41,7 @@ from typing import List, NamedTuple, Optional, Sequence, Tuple
 import control
 import numpy as np
 
+from ..jit import kernel
 from ..linearization import analytic_linear_model
 from ..params import load_params, MsbsParams
 from ..physics import pitch_from_ends
@@ -59,6 +61,7 @@ __all__ = [
     'SaturatedOscillation',
     'bode_data',
     'current_loop_describing_function',
+    'current_loop_response',
     'controller_model',
     'current_loop_model',
     'decoupling_model',
@@ -728,27 +731,79 @@ def current_loop_describing_function(params: MsbsParams, gains: ControllerGains,
     drive = float(amplitude) * np.sin(omega * t)
     current = np.zeros((n, 2))
     for ch, sign in enumerate((1.0, -1.0)):
-        i = bias[ch]
-        history = [bias[ch]] * (latency + 1)           # measured = current latency steps ago
-        integral = float(np.asarray(lin.u_op)[ch])
-        lo, hi = -i_max - bias[ch], i_max - bias[ch]
-        for k in range(n):
-            history.append(i)
-            measured = history[-1 - latency]
-            history.pop(0)
-            error = bias[ch] + min(max(sign * drive[k], lo), hi) - measured
-            u = kp[ch] * error + integral
-            out = min(max(u, -v_max), v_max)
-            step = dt * ki[ch] * error
-            if out != u and ((u > v_max and step > 0.0) or (u < -v_max and step < 0.0)):
-                step = 0.0
-            integral += step
-            current[k, ch] = i
-            i = min(max(ad[ch] * i + bd[ch] * out, -i_max), i_max)
+        current[:, ch] = current_loop_response(
+            drive * sign, float(bias[ch]), latency,
+            (float(-i_max - bias[ch]), float(i_max - bias[ch]), float(v_max), float(i_max)),
+            (float(kp[ch]), float(ki[ch]), float(np.asarray(lin.u_op)[ch])),
+            (float(ad[ch]), float(bd[ch])), float(dt))
     diff = 0.5 * (current[:, 0] - current[:, 1])
     keep = t >= t[-1] - kept * 2.0 * math.pi / omega
     first = 2.0 * np.mean(diff[keep] * np.exp(-1j * omega * t[keep]))
     return complex(first / (-1j * float(amplitude)))
+
+
+@kernel
+def current_loop_response(demand, bias, latency, limits, pi, coil, dt):
+    """
+    Return the coil current [A], shape (n,), of one saturating current loop under ``demand``.
+
+    The loop of :func:`current_loop_describing_function` for one coil pair, step by step as
+    the controller and plant run it: demand deviation clipped to [lo, hi] on the bias
+    current; PI on the current measured ``latency`` periods late (the bias before the
+    start), conditional integration; voltage clipped at +-v_max; coil held over each period
+    (exact), current clamped at +-i_max. ``min``/``max`` are written out as Python's
+    (the first argument unless the second is strictly beyond it), so that the compiled and
+    the interpreted kernel give the same bits.
+
+    Parameters
+    ----------
+    demand : ndarray, shape (n,)
+        Demand deviation per step [A] (before the clip).
+    bias : float
+        Bias current, the operating point [A].
+    latency : int
+        Current-sensor latency [control periods], >= 0.
+    limits : tuple of float
+        (lo, hi) of the demand deviation [A], v_max [V], i_max [A].
+    pi : tuple of float
+        kp [V/A], ki [V/(A s)], the integral's initial value (the operating voltage) [V].
+    coil : tuple of float
+        (a_d, b_d) of the coil over one period: I+ = a_d I + b_d u [-, A/V].
+    dt : float
+        Control period [s].
+
+    """
+    lo, hi, v_max, i_max = limits
+    kp, ki, integral = pi
+    ad, bd = coil
+    n = demand.shape[0]
+    current = np.empty(n)
+    i = bias
+    for k in range(n):
+        current[k] = i
+        measured = current[k - latency] if k >= latency else bias
+        demanded = demand[k]
+        if lo > demanded:
+            demanded = lo
+        if demanded > hi:
+            demanded = hi
+        error = bias + demanded - measured
+        u = kp * error + integral
+        out = u
+        if -v_max > out:
+            out = -v_max
+        if out > v_max:
+            out = v_max
+        step = dt * ki * error
+        if out != u and ((u > v_max and step > 0.0) or (u < -v_max and step < 0.0)):
+            step = 0.0
+        integral += step
+        i = ad * i + bd * out
+        if -i_max > i:
+            i = -i_max
+        if i > i_max:
+            i = i_max
+    return current
 
 
 class SaturatedOscillation(NamedTuple):
