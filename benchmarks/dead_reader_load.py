@@ -43,14 +43,19 @@ def _cpu(procs, names):
     return {n: round((cpu_seconds(procs[n].pid) - start[n]) / wall, 3) for n in names}
 
 
-def _profile_with_lease(seconds, directory):
-    """Write a copy of the project's Fast DDS profile with another participant lease [s]."""
+def profile_copy(directory, **seconds):
+    """
+    Write a copy of the project's Fast DDS profile with other discovery periods; return it.
+
+    ``seconds`` maps an element of the profile's ``discovery_config`` (``leaseDuration``,
+    ``leaseAnnouncement``) to its new value [s, whole seconds].
+    """
     from msbs_ros_common.environment import fastdds_profile_path
     ns = 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'
     ElementTree.register_namespace('', ns)
     tree = ElementTree.parse(fastdds_profile_path())
-    lease = tree.getroot().find(f'.//{{{ns}}}leaseDuration/{{{ns}}}sec')
-    lease.text = str(int(seconds))
+    for element, value in seconds.items():
+        tree.getroot().find(f'.//{{{ns}}}{element}/{{{ns}}}sec').text = str(int(value))
     path = Path(directory) / 'fastdds_profile.xml'
     tree.write(path, xml_declaration=True, encoding='UTF-8')
     return path
@@ -108,8 +113,8 @@ def main(argv=None):
     print(f'ROS domain {args.domain_id}', file=sys.stderr, flush=True)
     with tempfile.TemporaryDirectory(prefix='dead_reader_') as tmp:
         if args.lease is not None:      # the nodes inherit it (apply_ros_defaults keeps it)
-            os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(_profile_with_lease(args.lease,
-                                                                                   tmp))
+            os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(
+                profile_copy(tmp, leaseDuration=args.lease))
         rows = run(priority=args.priority, domain_id=args.domain_id, log_dir=Path(tmp))
     print('| window (3 s) | plant | sensor | controller |')
     print('|---|---|---|---|')

@@ -252,9 +252,12 @@ def wait_until(predicate, timeout: float, graph: Graph = None, what='', state=No
     """
     Wait for ``predicate()``; on timeout fail with ``what``, ``state()`` and the graph's logs.
 
-    ``state`` (callable returning a str, optional) describes what was seen instead.
+    ``state`` (callable returning a str, optional) describes what was seen instead. The
+    predicate is looked at again after 0.5 ms, then at doubling intervals up to 20 ms: a
+    step's answer (well under a millisecond) is seen when it comes, a long wait costs no CPU.
     """
     deadline = time.monotonic() + timeout
+    pause = 0.0005
     while not predicate():
         if graph is not None:
             graph.assert_running()
@@ -262,4 +265,5 @@ def wait_until(predicate, timeout: float, graph: Graph = None, what='', state=No
             logs = graph.logs() if graph is not None else ''
             seen = f' (seen: {state()})' if state is not None else ''
             pytest.fail(f'timed out after {timeout} s waiting for {what}{seen}\n{logs}')
-        time.sleep(0.02)
+        time.sleep(pause)
+        pause = min(2.0 * pause, 0.02)

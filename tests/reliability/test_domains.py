@@ -136,8 +136,10 @@ def _demo_beside_a_default_domain_graph(tmp_path, demo_args):
 @pytest.mark.graph
 def test_a_demo_scenario_passes_beside_a_graph_in_the_default_domain_and_leaves_it_alone(
         tmp_path):
+    # a scenario that sets the strategy live to one the bystander does not run (it runs the
+    # default, geometric), so a set that reached the bystander would show
     _demo_beside_a_default_domain_graph(
-        tmp_path, ['--only', 's4_live_switch_pid_to_geometric', '--no-plots'])
+        tmp_path, ['--only', 's6_live_switch_pid_to_feedback_decoupling', '--no-plots'])
 
 
 @pytest.mark.graph

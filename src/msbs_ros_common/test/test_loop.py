@@ -97,10 +97,38 @@ class _SteppedClock:
         self.now += seconds
 
 
+class _IdleExecutor:
+    """
+    Stand-in for the events executor of a node with nothing to deliver: every wait returns at once.
+
+    The real executor would block for the wait's timeout, which the :class:`_SteppedClock` does
+    not see (it moves only when read): under that clock both give the loop the same schedule,
+    this one without spending the waits' wall time.
+    """
+
+    def __init__(self, context):
+        self.context = context
+        self.waits = 0
+
+    def add_node(self, node):
+        """Nothing to serve."""
+
+    def remove_node(self, node):
+        """Nothing to serve."""
+
+    def spin_once(self, timeout_sec=None):
+        """Deliver nothing, at once."""
+        self.waits += 1
+
+    def shutdown(self, timeout_sec=None):
+        """Nothing to stop."""
+
+
 def test_a_late_tick_is_made_up_by_one_call_per_elapsed_period(context, monkeypatch):
     import msbs_ros_common.loop as loop_module
     clock = _SteppedClock(step=1e-4)
     monkeypatch.setattr(loop_module, 'time', clock)
+    monkeypatch.setattr(loop_module, 'EventsExecutor', _IdleExecutor)
     node = Node('loop_ticks', context=context)
     node.create_subscription(Int32, 'loop_test/unused', lambda msg: None, LOOP_QOS)
     period = 0.01

@@ -3,13 +3,18 @@
   Fast DDS default participant profile of every msbs process (msbs_ros_common.environment; set through
   FASTRTPS_DEFAULT_PROFILES_FILE unless the caller's environment names a profile file already).
 
-  Participant lease 5 s (Fast DDS default: 20 s), announced every 3 s (the default). A node
+  Participant lease 5 s (Fast DDS default: 20 s), announced every second (default: 3 s). A node
   that is killed does not say goodbye: its readers stay matched until its lease expires, and
   meanwhile every reliable writer keeps up to PUBLISHER_DEPTH (10000) unacknowledged messages
   for it; measured at 1 kHz in real time, plant and sensor then needed 75-80 % of a core each
-  instead of 40-55 % until the reader was dropped (docs/reliability.md, finding R4). An
-  announcement every second was tried first: the plant's RSS then jumped by 15.6 MB during a
-  lockstep run, which failed test_short_run_through_the_graph_is_complete_finite_and_flat.
+  instead of 40-55 % until the reader was dropped (docs/reliability.md, finding R4).
+
+  A participant that joins learns of those already running only from their periodic
+  announcement (measured on a host whose only interface is the loopback, no multicast route),
+  and every process start waits for that: the composed graph's plant publishes nothing before
+  the recorder reads every topic. `python benchmarks/discovery_delay.py` (12 starts beside a
+  running participant): match after a median 1.21 s, at most 2.91 s with `--announcement 3`;
+  a median 0.05 s, at most 0.72 s with this profile.
 
   Writers send a heartbeat every 100 ms (Fast DDS default: 3 s). A reliable reader acknowledges,
   and asks again for what it missed, only in answer to a heartbeat. A lockstep graph pauses
@@ -29,7 +34,7 @@
             <nanosec>0</nanosec>
           </leaseDuration>
           <leaseAnnouncement>
-            <sec>3</sec>
+            <sec>1</sec>
             <nanosec>0</nanosec>
           </leaseAnnouncement>
         </discovery_config>
