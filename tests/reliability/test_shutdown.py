@@ -43,8 +43,20 @@ from rosgraph_msgs.msg import Clock  # noqa: I100
 KINDS = ('SIGINT', 'SIGTERM', 'double SIGINT')
 NODES = tuple(EXECUTABLES)
 LOOP_SERIES = ('truth', 'plant_measurement', 'measurement', 'command', 'status')
+
+
+def _announcement_period() -> float:
+    """Return the participant announcement period of the project's Fast DDS profile [s]."""
+    from xml.etree import ElementTree
+    from msbs_ros_common.environment import fastdds_profile_path
+    ns = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'
+    period = ElementTree.parse(fastdds_profile_path()).getroot().find(
+        f'.//{ns}leaseAnnouncement')
+    return int(period.find(f'{ns}sec').text) + 1e-9 * int(period.find(f'{ns}nanosec').text)
+
+
 #: Participant announcement period of msbs_ros_common/config/fastdds_profile.xml [s].
-ANNOUNCEMENT_PERIOD = 3.0
+ANNOUNCEMENT_PERIOD = _announcement_period()
 RECORDED = ('/clock', '/msbs/plant/truth', '/msbs/plant/measurement', '/msbs/sensor/measurement',
             '/msbs/controller/command', '/msbs/controller/status')
 

@@ -13,8 +13,8 @@
   announcement (measured on a host whose only interface is the loopback, no multicast route),
   and every process start waits for that: the composed graph's plant publishes nothing before
   the recorder reads every topic. `python benchmarks/discovery_delay.py` (12 starts beside a
-  running participant): match after a median 1.21 s, at most 2.91 s with `--announcement 3`;
-  a median 0.05 s, at most 0.72 s with this profile.
+  running participant): match after a median 0.05 s, at most 0.72 s with this profile; a median
+  1.21 s, at most 2.91 s with the benchmark's announcement option at 3 s (Fast DDS's default).
 
   Writers send a heartbeat every 100 ms (Fast DDS default: 3 s). A reliable reader acknowledges,
   and asks again for what it missed, only in answer to a heartbeat. A lockstep graph pauses
