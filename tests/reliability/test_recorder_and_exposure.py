@@ -126,8 +126,10 @@ def test_fastdds_profile_shortens_the_lease_and_the_heartbeat_and_yields_to_the_
     assert participant.get('is_default_profile') == 'true'
     lease = participant.find('f:rtps/f:builtin/f:discovery_config/f:leaseDuration', ns)
     announce = participant.find('f:rtps/f:builtin/f:discovery_config/f:leaseAnnouncement', ns)
+    # lease 5 s, announced every second: a process that joins waits for the running ones'
+    # announcement (benchmarks/discovery_delay.py), and a missed one does not drop a peer
     assert (lease.findtext('f:sec', namespaces=ns), announce.findtext('f:sec', namespaces=ns)) \
-        == ('5', '3')
+        == ('5', '1')
     writer = root.find('f:data_writer', ns)
     assert writer.get('is_default_profile') == 'true'
     heartbeat = writer.find('f:times/f:heartbeatPeriod', ns)
