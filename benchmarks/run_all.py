@@ -284,15 +284,15 @@ def _lockstep_run(duration: float, *, domain_id: int, out_dir: Path, name: str,
     total = int(round(duration / graph.dt))
     batch = {'batch_steps': int(batch_steps)}
     try:
-        # without the recorder nothing waits for the runner's subscription: the plant starts
-        # paused at step 1 (its /clock repeated until seen) and is released from there
-        graph.start_graph(mode='lockstep', record=record, max_steps=total if record else 1,
+        # nothing waits for the runner's subscription (the plant waits for the recorder only,
+        # and a short run can end before the runner matches): the plant starts paused at
+        # step 1 (its /clock repeated until seen) and is released from there
+        graph.start_graph(mode='lockstep', record=record, max_steps=1,
                           loop_extra={'realtime_priority': int(priority)},
                           plant_extra=batch, controller_extra=batch,
                           recorder_extra={'realtime_priority': max(int(priority) - 10, 0)})
-        if not record:
-            graph.runner.wait_clock(int(round(graph.dt * 1e9)), 120.0, graph.procs.values())
-            graph.runner.set_parameters('plant_node', {'max_steps': total})
+        graph.runner.wait_clock(int(round(graph.dt * 1e9)), 120.0, graph.procs.values())
+        graph.runner.set_parameters('plant_node', {'max_steps': total})
         budget = 120.0 + 30.0 * duration
         started = time.monotonic()
         graph.runner.wait_clock(int(warmup * 1e9), 120.0, graph.procs.values())
