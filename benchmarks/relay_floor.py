@@ -4,7 +4,9 @@ The floor of the lockstep loop: bare rclpy relays plant -> sensor -> controller 
 The relays exchange the graph's own messages with the graph's QoS and do no work in their
 callbacks: the "plant" publishes /clock, PlantTruth and Measurement of step k and, on the
 VoltageCommand of step k, publishes step k+1; the "sensor" republishes the Measurement; the
-"controller" answers with a VoltageCommand and a ControllerStatus. They publish and take the
+"controller" takes /clock (as the controller node with ``use_sim_time``, the graph's
+simulated time) and answers the Measurement with a VoltageCommand and a ControllerStatus.
+They publish and take the
 way the nodes do: CDR bytes packed with ``msbs_ros_common.cdr`` (``Publisher.publish(bytes)``)
 and raw subscriptions (``raw=True``) that read the step from the bytes. The wall time per step
 of this loop is the floor the real graph is compared with (benchmarks/run_all.py).
@@ -90,6 +92,7 @@ def _relay(role, node, batch=1, record_batch=0):
         ControllerStatus, ControllerStatusBatch, Measurement, VoltageCommand)
     from msbs_ros_common.batch import BatchPublisher
     from msbs_ros_common.cdr import COMMAND, ENCAPSULATION, read_measurement, status_layout
+    from rosgraph_msgs.msg import Clock
     if role == 'sensor':
         pub = node.create_publisher(Measurement, 'msbs/sensor/measurement', _qos())
         tap = _tap(node, ('msbs/sensor/measurement',), record_batch)
@@ -123,6 +126,7 @@ def _relay(role, node, batch=1, record_batch=0):
             tap.end_step()
     node.create_subscription(Measurement, 'msbs/sensor/measurement', answer, _qos('sub'),
                              raw=True)
+    node.create_subscription(Clock, '/clock', lambda _data: None, _qos('sub'), raw=True)
 
 
 def _serve(node, lean):

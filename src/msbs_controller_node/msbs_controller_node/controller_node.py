@@ -37,6 +37,7 @@ from msbs_ros_common.batch import BatchPublisher
 from msbs_ros_common.cdr import (
     command_layout, COMMAND, ENCAPSULATION, read_clock, read_measurement, status_layout,
     string_values)
+from msbs_ros_common.loop import steady_clock
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, rejection
 from msbs_ros_common.priority import declare_realtime_priority
@@ -44,7 +45,9 @@ from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS
 from msbs_ros_common.record_tap import RecordTap
 from msbs_ros_common.stamps import NS_PER_S, ns_from_seconds, time_to_seconds
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock_type import ClockType
 from rclpy.node import Node
+from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 
 __all__ = ['BATCH_IDLE', 'ControllerNode', 'DEFAULT_STRATEGY', 'main']
@@ -88,18 +91,16 @@ class ControllerNode(Node):
         self.status_pub = self._batch.publisher
         if self._batch.steps > 1:
             # a batch not yet full goes out once no measurement came for BATCH_IDLE (a pause)
-            self.create_timer(BATCH_IDLE, self._flush_idle_batch)
+            self.create_timer(BATCH_IDLE, self._flush_idle_batch, clock=steady_clock())
         self._reader = ReaderGate(self, (self.command_pub, self.status_pub),
                                   tap=self.tap.publisher if self.tap is not None else None)
         self._labels = None                 # (strategy, previous, names, units) of the last
         self._label_values = ()             # status, and their pack values
         self._sim_now = None
-        if self.get_parameter('use_sim_time').value:
-            # simulated time from /clock, reliably (rclpy's TimeSource subscription is best
-            # effort): the plant publishes the /clock of a step before the sensor can answer
-            # its measurement, so the executor (arrival order) takes it before the measurement
-            # it stamps
-            self.create_subscription(Clock, '/clock', self._on_clock, LOOP_QOS, raw=True)
+        self._ros_clock = self.get_clock()
+        self._clock_sub = None
+        self._use_sim_time = False
+        self._serve_sim_time(bool(self._value('use_sim_time')))
         self.create_subscription(Measurement, 'msbs/sensor/measurement', self._on_measurement,
                                  LOOP_QOS, raw=True)
         self.get_logger().info(f'controller ready, strategy {self._controller.strategy}')
@@ -156,6 +157,8 @@ class ControllerNode(Node):
         """Apply accepted values (post-set callback)."""
         names = {p.name for p in parameters}
         ctrl = self._controller
+        if 'use_sim_time' in names:
+            self._serve_sim_time(bool(self._value('use_sim_time')))
         if names & {key for key in default_gains().to_flat()}:
             gains = self._gains_from_parameters()
             for group in GAIN_GROUPS:
@@ -181,10 +184,38 @@ class ControllerNode(Node):
                 self.get_logger().info(
                     f'strategy switch requested: {old} -> {new} (t = {self._last_stamp:.6f} s)')
 
+    def _serve_sim_time(self, enabled: bool):
+        """
+        Follow /clock with one raw, reliable subscription while ``use_sim_time`` is true.
+
+        Simulated time comes from /clock reliably (rclpy's TimeSource subscription is best
+        effort): the plant publishes the /clock of a step before the sensor can answer its
+        measurement, so the executor (arrival order) takes it before the measurement it
+        stamps. That subscription also sets the node's ROS clock (:meth:`_on_clock`), so the
+        subscription rclpy's TimeSource makes for ``use_sim_time`` (a second take of every
+        /clock, each deserialized into a Python message) is removed.
+        """
+        self._use_sim_time = enabled
+        if not enabled:
+            if self._clock_sub is not None:
+                self.destroy_subscription(self._clock_sub)
+            self._clock_sub = None
+            self._sim_now = None
+            return
+        if self._clock_sub is None:
+            self._clock_sub = self.create_subscription(Clock, '/clock', self._on_clock,
+                                                       LOOP_QOS, raw=True)
+        for subscription in list(self.subscriptions):
+            if subscription.topic_name == '/clock' and subscription is not self._clock_sub:
+                self.destroy_subscription(subscription)         # the TimeSource's
+
     # ------------------------------------------------------------------ loop
     def _on_clock(self, data):
-        # the /clock's CDR bytes (a raw subscription)
-        self._sim_now = time_to_seconds(*read_clock(data))
+        # the /clock's CDR bytes (a raw subscription): simulated time, and the node's clock
+        sec, nanosec = read_clock(data)
+        self._sim_now = time_to_seconds(sec, nanosec)
+        self._ros_clock.set_ros_time_override(
+            Time(seconds=sec, nanoseconds=nanosec, clock_type=ClockType.ROS_TIME))
 
     def _on_measurement(self, data):
         """Answer one measurement with one command and one status (lockstep)."""
@@ -196,7 +227,7 @@ class ControllerNode(Node):
         t = time_to_seconds(sec, nanosec)
         self._last_stamp = t
         now = None
-        if self.get_parameter('use_sim_time').value:
+        if self._use_sim_time:
             now = self._sim_now if self._sim_now is not None \
                 else self.get_clock().now().nanoseconds * 1e-9
         # Controller.answer: update's step, the output in the controller's buffers (read here,
@@ -246,7 +277,7 @@ class ControllerNode(Node):
         # are made only when they change. No NaN leaves the node: a quantity that does not
         # apply (current demand under feedback_decoupling, errors in the fail-safe) is
         # published as 0.0.
-        errors = [_finite(value) for value in out.errors]
+        errors = _finite_values(out.errors)
         labels = (out.strategy, out.previous_strategy, tuple(out.error_names), len(errors),
                   tuple(out.error_units))
         if labels != self._labels:
@@ -254,16 +285,22 @@ class ControllerNode(Node):
             self._label_values = _label_values(*labels)
         strategy, previous, names, units = self._label_values
         switch_sec, switch_nanosec = divmod(ns_from_seconds(out.last_switch_time), NS_PER_S)
-        demand = out.current_demand
-        saturated = out.voltage_saturated
         self._batch.publish(
             labels, sec, nanosec, 1, b'', step, *strategy, *previous, switch_sec,
             switch_nanosec, out.switch_count, *names, len(errors), *errors, *units,
-            _finite(demand[0]), _finite(demand[1]), voltage_front, voltage_rear,
-            saturated[0], saturated[1], out.failsafe_active, out.measurement_valid,
+            *_finite_values(out.current_demand), voltage_front, voltage_rear,
+            *out.voltage_saturated.tolist(), out.failsafe_active, out.measurement_valid,
             out.invalid_measurements, out.stale_measurements,
-            *map(_finite, out.state_estimate), _finite(out.z_cm_estimate),
+            *_finite_values(out.state_estimate), _finite(out.z_cm_estimate),
             _finite(out.pitch_estimate))
+
+
+def _finite_values(array) -> list:
+    """Return a float array's values as a list, each not finite as 0.0 (:func:`_finite`)."""
+    values = array.tolist()
+    if all(map(math.isfinite, values)):
+        return values
+    return [value if math.isfinite(value) else 0.0 for value in values]
 
 
 def _label_values(strategy, previous_strategy, error_names, errors, error_units):

@@ -22,11 +22,13 @@ from dataclasses import dataclass
 import time
 from typing import Callable, Optional, Sequence
 
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
-__all__ = ['LoopTick', 'WAKE_PERIOD', 'spin_loop']
+__all__ = ['LoopTick', 'WAKE_PERIOD', 'spin_loop', 'steady_clock']
 
 #: Largest number of missed periods made up by a late LoopTick (beyond it they are dropped).
 MAX_CATCH_UP = 200
@@ -41,6 +43,16 @@ WAKE_PERIOD = 0.05
 SETTLE_IDLE = 5
 SETTLE_WAIT = 0.01
 SETTLE_LIMIT = 1.0
+
+
+def steady_clock() -> Clock:
+    """
+    Return a steady clock for a node's wall-time timers (``create_timer(..., clock=...)``).
+
+    The node's own clock follows /clock under ``use_sim_time``: a timer on it stands still
+    while the plant is paused, and every /clock makes the executor look at it again.
+    """
+    return Clock(clock_type=ClockType.STEADY_TIME)
 
 
 @dataclass

@@ -25,6 +25,7 @@ import weakref
 
 from msbs_core.parameter_spec import MAX_RECORD_BATCH_STEPS, RECORD_BATCH_STEPS
 from msbs_ros_common.cdr import pack_record_batch, record_batch_names
+from msbs_ros_common.loop import steady_clock
 from msbs_ros_common.qos import PUBLISHER_QOS
 
 __all__ = ['DEFAULT_RECORD_BATCH_STEPS', 'MAX_RECORD_BATCH_STEPS', 'RecordTap', 'TAP_IDLE',
@@ -70,7 +71,7 @@ class RecordTap:
         self._context = node.context
         self._clear()
         self.last_fill = 0.0
-        node.create_timer(TAP_IDLE, self._flush_idle)
+        node.create_timer(TAP_IDLE, self._flush_idle, clock=steady_clock())
         node.add_pre_set_parameters_callback(self._before_parameters)
         _TAPS.add(self)
 
