@@ -210,8 +210,15 @@ def _realtime_rows(add, r, label):
     period = r.get('control_period', 5e-4)
     add(label, f'plant tick rate ({r["duration"]:.0f} s wall)', r['tick_rate_hz'], 'Hz',
         f'{1.0 / period:.0f}')
-    add(label, 'commands_missed (timeout 1 period)', r['missed_fraction'], '%', '< 1 %',
-        r['missed_fraction'] < 0.01)
+    if 'stale_command_fraction' in r:
+        add(label, 'periods without a fresh command (truth whose command_step is not the '
+            'step before)', r['stale_command_fraction'], '%', '< 1 %',
+            r['stale_command_fraction'] < 0.01)
+        add(label, 'commands_missed (watchdog, timeout 1 period: a late tick counts too)',
+            r['missed_fraction'], '%')
+    else:
+        add(label, 'commands_missed (timeout 1 period)', r['missed_fraction'], '%', '< 1 %',
+            r['missed_fraction'] < 0.01)
     add(label, 'late tick deadlines (made up)', r['late_ticks'] / max(r['plant_steps'], 1), '%')
     add(label, f'command latency p50 (plant, {r["latency_samples"]} commands)',
         r['latency_p50_s'], 'ms')
@@ -250,6 +257,15 @@ def _pct(value) -> str:
 
 def _ms(value) -> str:
     return f'{value * 1e3:.2f} ms'
+
+
+def _stale(run) -> float:
+    """Return a real-time run's fraction of periods without a fresh command.
+
+    The answer to the measurement of the step before, by step (``stale_command_fraction``);
+    results without it: the plant's ``commands_missed`` with a one-period timeout.
+    """
+    return run.get('stale_command_fraction', run['missed_fraction'])
 
 
 def _joined(values, fmt) -> str:
@@ -299,9 +315,9 @@ def summary_rows(results):
     if runs:
         names = ' / '.join('normal scheduling' if not q.get('realtime_priority') else
                            f'SCHED_FIFO {q["realtime_priority"]}' for q in runs)
-        add('realtime', f'real time 2 kHz: commands missed ({names})',
-            _joined([q['missed_fraction'] for q in runs], _pct), '< 1 %',
-            all(q['missed_fraction'] < 0.01 for q in runs))
+        add('realtime', f'real time 2 kHz: periods without a fresh command ({names})',
+            _joined([_stale(q) for q in runs], _pct), '< 1 %',
+            all(_stale(q) < 0.01 for q in runs))
         add('realtime', f'real time 2 kHz: command latency p99 ({names})',
             _joined([q['latency_p99_s'] for q in runs], _ms), '< 0.50 ms',
             all(q['latency_p99_s'] < q.get('control_period', 5e-4) for q in runs))
@@ -315,9 +331,9 @@ def summary_rows(results):
     q = results.get('realtime_fifo_1khz')
     if q:
         add('realtime', f'real time 1 kHz, SCHED_FIFO {q["realtime_priority"]}: commands '
-            'missed / samples on a stop', f'{_pct(q["missed_fraction"])} / '
+            'missed / samples on a stop', f'{_pct(_stale(q))} / '
             f'{_pct(q["contact_fraction"])}', '< 1 % / 0 %',
-            q['missed_fraction'] < 0.01 and q['contact_fraction'] == 0)
+            _stale(q) < 0.01 and q['contact_fraction'] == 0)
     else:
         absent('realtime', 'real time 1 kHz, SCHED_FIFO: commands missed / samples on a stop')
     r = results.get('offline')

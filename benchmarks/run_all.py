@@ -418,12 +418,15 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
                   control_period=control_period)
     truth = {}
     latency = {}
-    held = dict(samples=0, contact=0, max_abs_z=0.0)
+    held = dict(samples=0, contact=0, max_abs_z=0.0, fresh=0)
 
     def on_truth(msg):
         truth['last'] = (msg.step, msg.commands_missed, msg.failsafe_active, msg.late_ticks)
         if truth.get('measuring'):
             held['samples'] += 1
+            # a fresh command: the plant integrated this step with the answer to the
+            # measurement it published one tick before (PlantTruth.command_step)
+            held['fresh'] += msg.command_step == msg.step - 1
             held['contact'] += bool(msg.contact_front or msg.contact_rear)
             held['max_abs_z'] = max(held['max_abs_z'], abs(msg.z_front), abs(msg.z_rear))
             if msg.command_latency >= 0.0:
@@ -492,6 +495,7 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
         control_period=graph.dt, latency_steps=latency_steps,
         truth_samples=held['samples'],
         contact_fraction=held['contact'] / max(held['samples'], 1),
+        stale_command_fraction=1.0 - held['fresh'] / max(held['samples'], 1),
         max_abs_end_height=held['max_abs_z'], recorded=record, batch_steps=int(batch_steps),
         switch_pid_to_geometric_at_s=switched)
 
@@ -719,7 +723,7 @@ def bench_memory(cfg, *, domain_base: int, out_dir: Path, keep_bag: bool):
     load = load_average()
     duration = cfg['memory']
     run = _lockstep_run(duration, domain_id=domain_base + 3, out_dir=out_dir,
-                        name='bench_memory', sample_period=max(1.0, duration / 120.0))
+                        name='bench_memory', sample_period=max(0.1, duration / 600.0))
     samples = run.pop('samples')
     return dict(run=run, rss=_rss_summary(samples), load_average=load,
                 load_average_end=load_average()), run['bag']
