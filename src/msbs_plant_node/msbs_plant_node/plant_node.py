@@ -65,6 +65,7 @@ from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate
 from msbs_ros_common.record_tap import RecordTap
 from msbs_ros_common.stamps import NS_PER_S
+from msbs_ros_common.step_flushes import step_flushes
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -154,6 +155,10 @@ class PlantNode(Node):
         else:
             self._start_time = self._wall()
             self.loop_tick = LoopTick(self.params.timing.control_period, self._tick)
+        # real time: the batches of the process's nodes that fall due in a step are published
+        # once the plant has taken that step's command (msbs_ros_common.step_flushes)
+        self._step_flushes = step_flushes(self.context)
+        self._step_flushes.enabled = self.mode == 'realtime'
         if self._reader:
             self._publish(self._plant.sample())
         self.get_logger().info(
@@ -340,6 +345,7 @@ class PlantNode(Node):
             if u is not None:
                 self._latest_command = u
             self._latest_command_time = self._wall()
+            self._step_flushes.run()    # the step's loop is closed: its batches go out now
             return
         k = self._plant.step_index + self._step0
         if step != k:

@@ -15,6 +15,7 @@ import time
 
 from msbs_ros_common.cdr import SampleBatch
 from msbs_ros_common.qos import PUBLISHER_QOS
+from msbs_ros_common.step_flushes import step_flushes
 
 __all__ = ['BatchPublisher']
 
@@ -51,6 +52,7 @@ class BatchPublisher:
     def __init__(self, node, *, sample_type, batch_type, topic: str, batch_topic: str,
                  batch_steps: int, layout, tap=None, tap_index: int = 0):
         self.steps = int(batch_steps)
+        self._flushes = step_flushes(getattr(node, 'context', None))
         self._packed = SampleBatch(layout, single=self.steps == 1)
         self._tap, self._tap_index = tap, int(tap_index)
         # the per-step message of each sample for the tap (the published one with steps 1)
@@ -80,7 +82,9 @@ class BatchPublisher:
             self._single.add(strings, *values)
             self._tap.add(self._tap_index, self._single.payload())
             self._single.clear()
-        if packed.count == self.steps:
+        if packed.count >= self.steps:
+            if 1 < self.steps and packed.count < 2 * self.steps and self._flushes.defer(self):
+                return                  # published at the end of the real-time step
             payload = packed.payload()
             self.publisher.publish(payload)
             packed.clear()

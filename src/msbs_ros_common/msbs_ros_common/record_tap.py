@@ -27,6 +27,7 @@ from msbs_core.parameter_spec import MAX_RECORD_BATCH_STEPS, RECORD_BATCH_STEPS
 from msbs_ros_common.cdr import pack_record_batch, record_batch_names
 from msbs_ros_common.loop import steady_clock
 from msbs_ros_common.qos import PUBLISHER_QOS
+from msbs_ros_common.step_flushes import step_flushes
 
 __all__ = ['DEFAULT_RECORD_BATCH_STEPS', 'MAX_RECORD_BATCH_STEPS', 'RecordTap', 'TAP_IDLE',
            'tap_topic']
@@ -69,6 +70,7 @@ class RecordTap:
         self._names = record_batch_names(self.topic_names)
         self.publisher = node.create_publisher(RecordBatch, tap_topic(node), PUBLISHER_QOS)
         self._context = node.context
+        self._flushes = step_flushes(getattr(node, 'context', None))
         self._clear()
         self.last_fill = 0.0
         node.create_timer(TAP_IDLE, self._flush_idle, clock=steady_clock())
@@ -97,6 +99,8 @@ class RecordTap:
         self.last_fill = time.monotonic()
         self._held_steps += 1
         if self._held_steps >= self.steps:
+            if self._held_steps < 2 * self.steps and self._flushes.defer(self):
+                return                  # published at the end of the real-time step
             self.flush()
 
     def flush(self) -> None:

@@ -60,3 +60,39 @@ def test_a_batch_goes_out_once_full_and_a_partial_batch_on_flush():
     batch.flush()                               # nothing pending: nothing sent
     _fill(batch, range(7, 10))                  # a full batch again after a partial one
     assert batch.publisher.sent[-1] == [7, 8, 9]
+
+
+class FakeContext:
+    """A process's rclpy context, as far as msbs_ros_common.step_flushes needs one."""
+
+
+def test_a_full_batch_waits_for_the_end_of_a_real_time_step_when_its_process_defers():
+    from msbs_ros_common.step_flushes import step_flushes
+    node = FakeNode()
+    node.context = FakeContext()
+    batch = BatchPublisher(node, sample_type=PlantTruth, batch_type=PlantTruthBatch,
+                           topic='t', batch_topic='t_batch', batch_steps=3,
+                           layout=cdr.truth_layout)
+    flushes = step_flushes(node.context)
+    flushes.enabled = True                      # what the real-time plant of the process does
+    _fill(batch, range(3))
+    assert batch.publisher.sent == []           # due, held until the step's command is taken
+    flushes.run()
+    assert batch.publisher.sent == [[0, 1, 2]]
+    flushes.run()                               # nothing due: nothing sent
+    assert batch.publisher.sent == [[0, 1, 2]]
+    _fill(batch, range(3, 9))                   # no end of step comes: at twice the steps,
+    assert batch.publisher.sent == [[0, 1, 2], [3, 4, 5, 6, 7, 8]]     # out at once
+    _fill(batch, range(9, 11))
+    batch.flush()                               # a pause, reset or stop publishes at once
+    assert batch.publisher.sent[-1] == [9, 10]
+
+
+def test_a_batch_of_a_process_that_does_not_defer_goes_out_once_full():
+    node = FakeNode()
+    node.context = FakeContext()
+    batch = BatchPublisher(node, sample_type=PlantTruth, batch_type=PlantTruthBatch,
+                           topic='t', batch_topic='t_batch', batch_steps=2,
+                           layout=cdr.truth_layout)
+    _fill(batch, range(4))
+    assert batch.publisher.sent == [[0, 1], [2, 3]]
