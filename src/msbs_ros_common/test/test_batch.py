@@ -33,8 +33,8 @@ def _fill(batch, steps):
                       *[0.0] * 19, *[False] * 6, 0, 0, False, 0, 0.0, 0)
 
 
-def _publisher(steps):
-    return BatchPublisher(FakeNode(), sample_type=PlantTruth, batch_type=PlantTruthBatch,
+def _publisher(steps, node=None):
+    return BatchPublisher(node or FakeNode(), sample_type=PlantTruth, batch_type=PlantTruthBatch,
                           topic='t', batch_topic='t_batch', batch_steps=steps,
                           layout=cdr.truth_layout)
 
@@ -70,9 +70,7 @@ def test_a_full_batch_waits_for_the_end_of_a_real_time_step_when_its_process_def
     from msbs_ros_common.step_flushes import step_flushes
     node = FakeNode()
     node.context = FakeContext()
-    batch = BatchPublisher(node, sample_type=PlantTruth, batch_type=PlantTruthBatch,
-                           topic='t', batch_topic='t_batch', batch_steps=3,
-                           layout=cdr.truth_layout)
+    batch = _publisher(3, node)
     flushes = step_flushes(node.context)
     flushes.enabled = True                      # what the real-time plant of the process does
     _fill(batch, range(3))
@@ -91,8 +89,6 @@ def test_a_full_batch_waits_for_the_end_of_a_real_time_step_when_its_process_def
 def test_a_batch_of_a_process_that_does_not_defer_goes_out_once_full():
     node = FakeNode()
     node.context = FakeContext()
-    batch = BatchPublisher(node, sample_type=PlantTruth, batch_type=PlantTruthBatch,
-                           topic='t', batch_topic='t_batch', batch_steps=2,
-                           layout=cdr.truth_layout)
+    batch = _publisher(2, node)
     _fill(batch, range(4))
     assert batch.publisher.sent == [[0, 1], [2, 3]]
