@@ -70,7 +70,7 @@ class RecordTap:
         self._names = record_batch_names(self.topic_names)
         self.publisher = node.create_publisher(RecordBatch, tap_topic(node), PUBLISHER_QOS)
         self._context = node.context
-        self._flushes = step_flushes(getattr(node, 'context', None))
+        self._flushes = step_flushes(node.context)
         self._clear()
         self.last_fill = 0.0
         node.create_timer(TAP_IDLE, self._flush_idle, clock=steady_clock())
