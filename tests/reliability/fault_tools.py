@@ -117,6 +117,7 @@ class Probe:
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
         self._clients = {}
+        self._subscriptions = {}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -138,8 +139,15 @@ class Probe:
         """
         store = []
         callback = store.append if keep is None else (lambda msg: store.append(keep(msg)))
-        self.node.create_subscription(msg_type, topic, callback, qos)
+        self._subscriptions[topic] = self.node.create_subscription(msg_type, topic, callback, qos)
         return store
+
+    def wait_for_publishers(self, topics, timeout=30.0):
+        """Wait until each collected topic in ``topics`` is matched by a publisher."""
+        for topic in topics:
+            subscription = self._subscriptions[topic]
+            assert wait_for(lambda: subscription.get_publisher_count() >= 1, timeout), \
+                f'{topic}: no publisher matched the probe within {timeout} s'
 
     def publisher(self, msg_type, topic, qos):
         """Create a publisher on ``topic``."""

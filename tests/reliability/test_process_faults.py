@@ -61,8 +61,14 @@ def _truth_row(msg):
 
 
 def _start_loop(graph, tmp_path, *, mode, strategy='geometric', plant=None, sensor=None,
-                controller=None, recorder=None):
-    """Start recorder, plant, sensor and controller; return {node name: its parameters}."""
+                controller=None, recorder=None, probe=None, probe_topics=()):
+    """
+    Start recorder, plant, sensor and controller; return {node name: its parameters}.
+
+    With ``probe``, sensor and controller start only once the plant's publishers of
+    ``probe_topics`` have matched the probe: the plant waits for the recorder alone, so a probe
+    that matched after the first command would miss the run's first steps.
+    """
     reader = {'wait_for_reader': '/recorder_node'}      # no message before the recorder reads
     parameters = {
         'recorder_node': {'output_dir': str(tmp_path / 'bag'), 'scenario': 'faults',
@@ -73,6 +79,8 @@ def _start_loop(graph, tmp_path, *, mode, strategy='geometric', plant=None, sens
                             **(controller or {})},
     }
     for name, values in parameters.items():
+        if name == 'sensor_node' and probe is not None:
+            probe.wait_for_publishers(probe_topics)
         graph.start(name, values)
     return parameters
 
@@ -159,7 +167,8 @@ def test_lockstep_pauses_while_a_loop_node_is_dead_and_resumes_with_no_step_lost
         graph, probe, tmp_path, victim):
     truth = probe.collect(PlantTruth, 'msbs/plant/truth', PUBLISHER_QOS, keep=_truth_row)
     clock = probe.collect(Clock, '/clock', PUBLISHER_QOS, keep=lambda m: stamp_to_ns(m.clock))
-    victim_parameters = _start_loop(graph, tmp_path, mode='lockstep')[victim]
+    victim_parameters = _start_loop(graph, tmp_path, mode='lockstep', probe=probe,
+                                    probe_topics=('msbs/plant/truth', '/clock'))[victim]
 
     def last_step():
         return truth[-1][0] if truth else -1
