@@ -106,6 +106,7 @@ def table_rows(results):
             add('a lockstep', f'CPU {role} (fraction of one core; CPU per step)',
                 f'{c:.2f} ({c * g["wall_per_step_s"] * 1e3:.3f} ms)', '-')
     for key, label in (('realtime', 'b realtime'),
+                       ('realtime_any_cpu', 'b realtime, observers on any CPU'),
                        ('realtime_fifo', 'b realtime, SCHED_FIFO'),
                        ('realtime_fifo_1khz', 'b realtime 1 kHz, SCHED_FIFO')):
         if key in results:
@@ -204,6 +205,9 @@ def _realtime_rows(add, r, label):
             r['realtime_priority'], '-')
     if r.get('recorded'):
         add(label, 'recorder running', 'yes', '-')
+    if 'observer_cpu' in r:
+        add(label, 'CPU of the recorder and the benchmark process (the graph: any)',
+            'any' if r['observer_cpu'] is None else r['observer_cpu'], '-')
     if r.get('switch_pid_to_geometric_at_s') is not None:
         add(label, 'live switch pid -> geometric at (wall, into the run)',
             r['switch_pid_to_geometric_at_s'], 's')
@@ -315,6 +319,8 @@ def summary_rows(results):
     if runs:
         names = ' / '.join('normal scheduling' if not q.get('realtime_priority') else
                            f'SCHED_FIFO {q["realtime_priority"]}' for q in runs)
+        if runs[0].get('observer_cpu') is not None:
+            names += f'; recorder on CPU {runs[0]["observer_cpu"]}'
         add('realtime', f'real time 2 kHz: periods without a fresh command ({names})',
             _joined([_stale(q) for q in runs], _pct), '< 1 %',
             all(_stale(q) < 0.01 for q in runs))

@@ -33,13 +33,15 @@ Sections (``--only``):
     ``commands_missed`` (``command_timeout`` set to one period), its late ticks, and the command
     latency the plant measures (PlantTruth.command_latency: publishing the measurement of step k
     to receiving the controller's command of step k), one sample per command step seen in the
-    truth samples a probe in this process receives, and whether the model touched a stop. Three
-    runs: 2 kHz with the recorder under normal scheduling, the same with the loop nodes under
+    truth samples a probe in this process receives, and whether the model touched a stop. Runs:
+    2 kHz with the recorder under normal scheduling, the same with the loop nodes under
     SCHED_FIFO (``realtime_priority``, ``--realtime-priority``, default 20; the probe stays
     under normal scheduling), both starting with ``pid`` and switched live to ``geometric``
     after a sixth of the run, and 1 kHz under SCHED_FIFO with ``estimator.latency_steps`` 2,
-    geometric, without recorder. The runs with priority are skipped where SCHED_FIFO is
-    refused.
+    geometric, without recorder. In these the recorder (``cpu_affinity``) and this process
+    run on one CPU (``--observer-cpu``, default the last), the graph on any; the 2 kHz run
+    under normal scheduling is repeated with the recorder and this process on any CPU. The
+    runs with priority are skipped where SCHED_FIFO is refused.
 ``offline``
     The ROS-free core: real-time factor of one ``simulate`` run with the compiled loop
     (``engine='compiled'``, msbs_core.fast_loop) and with the Python loop over the same
@@ -260,6 +262,18 @@ class Graph:
             self.runner.close()
 
 
+def _observer_cpu(asked: int | None) -> int | None:
+    """The observers' CPU of the real-time runs: ``asked``, else the last one (None: any)."""
+    cpus = sorted(os.sched_getaffinity(0))
+    if asked is None:
+        return cpus[-1] if len(cpus) > 1 else None
+    if asked < 0:
+        return None
+    if asked not in cpus:
+        raise SystemExit(f'--observer-cpu {asked}: this process may use CPUs {cpus}')
+    return asked
+
+
 def _granted(priority: int) -> int:
     """Return ``priority`` if this machine grants SCHED_FIFO at it, else 0 (and say why)."""
     from msbs_ros_common.priority import realtime_priority_refusal
@@ -397,7 +411,7 @@ def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
 def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
                    control_period: float | None = None, latency_steps: int | None = None,
                    record: bool = False, switch_at: float | None = None,
-                   batch_steps: int = 1):
+                   batch_steps: int = 1, observer_cpu: int | None = None):
     """
     Section b: realtime plant; commands_missed, late ticks and the plant's command latency.
 
@@ -407,13 +421,18 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
     SetParameters) this many seconds into the measured window. The probe stays under normal
     scheduling and takes PlantTruth best effort: it may see only part of the samples, but every
     figure but the CPU comes from the plant itself. ``batch_steps``: the plant's and the
-    controller's (the probe then takes the truth batches).
+    controller's (the probe then takes the truth batches). ``observer_cpu``: the recorder
+    (``cpu_affinity``) and this benchmark process, the probe's, run on this CPU only, so that
+    their work does not land on the loop's CPU (:mod:`msbs_ros_common.affinity`).
     """
     from msbs_interfaces.msg import PlantTruth, PlantTruthBatch
+    from msbs_ros_common.affinity import set_cpu_affinity
+    from msbs_ros_common.priority import process_threads
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     load = load_average()
     name = 'bench_realtime' + (f'_fifo{priority}' if priority else '') + (
-        f'_{control_period * 1e3:g}ms' if control_period else '') + ('_rec' if record else '')
+        f'_{control_period * 1e3:g}ms' if control_period else '') + ('_rec' if record else '') \
+        + (f'_cpu{observer_cpu}' if observer_cpu is not None else '')
     graph = Graph(domain_id=domain_base + 2, out_dir=out_dir, name=name,
                   control_period=control_period)
     truth = {}
@@ -441,15 +460,22 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
     else:
         node.create_subscription(PlantTruth, 'msbs/plant/truth', on_truth, probe_qos)
     duration = cfg['realtime']
+    own_cpus = os.sched_getaffinity(0)
+    observers = {} if observer_cpu is None else {'cpu_affinity': [int(observer_cpu)]}
     try:
         graph.start_graph(mode='realtime', record=record, max_steps=0,
                           strategy='geometric' if switch_at is None else 'pid',
                           plant_extra={'command_timeout': graph.dt,
                                        'batch_steps': int(batch_steps)},
                           loop_extra={'realtime_priority': int(priority)},
+                          recorder_extra=observers,
                           controller_extra={'batch_steps': int(batch_steps)} | (
                               {} if latency_steps is None else {
                                   'estimator.latency_steps': int(latency_steps)}))
+        if observer_cpu is not None:
+            # every thread of this process, the probe's; once the graph is started (a child
+            # process inherits the CPUs of its parent)
+            set_cpu_affinity([int(observer_cpu)])
         deadline = time.monotonic() + 120.0
         while not truth and time.monotonic() < deadline:
             graph.check_alive()
@@ -474,6 +500,9 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
         last_truth = truth.get('last')
     finally:
         graph.close()
+        if observer_cpu is not None:              # back to every CPU it had
+            for tid in process_threads():
+                os.sched_setaffinity(tid, own_cpus)
         if record:
             shutil.rmtree(graph.bag, ignore_errors=True)
     lat = np.array(list(latency.values()))
@@ -497,7 +526,7 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
         contact_fraction=held['contact'] / max(held['samples'], 1),
         stale_command_fraction=1.0 - held['fresh'] / max(held['samples'], 1),
         max_abs_end_height=held['max_abs_z'], recorded=record, batch_steps=int(batch_steps),
-        switch_pid_to_geometric_at_s=switched)
+        switch_pid_to_geometric_at_s=switched, observer_cpu=observer_cpu)
 
 
 def _continuous_loop(params):
@@ -747,6 +776,11 @@ def main(argv=None) -> int:
     parser.add_argument('--realtime-priority', type=int, default=20,
                         help='SCHED_FIFO priority of the loop nodes in the lockstep run with '
                              'priority and the realtime runs with priority (0: skip them)')
+    parser.add_argument('--observer-cpu', type=int, default=None,
+                        help='CPU of the recorder and of this process (the probe) in the '
+                             'real-time runs (default: the last CPU when there are two or more; '
+                             '-1: any CPU). The 2 kHz run under normal scheduling is also made '
+                             'with them on any CPU')
     parser.add_argument('--keep-bags', action='store_true')
     parser.add_argument('--separate', action='store_true',
                         help='plant, sensor and controller as three processes (default: the '
@@ -799,16 +833,21 @@ def main(argv=None) -> int:
         elif section == 'realtime':
             # 2 kHz with the recorder, pid switched live to geometric after 1/6 of the run
             switch_at = cfg['realtime'] / 6.0
+            observer = _observer_cpu(args.observer_cpu)
+            recorded = dict(record=True, switch_at=switch_at, batch_steps=args.batch_steps)
             results[section] = bench_realtime(cfg, domain_base=args.domain_base,
-                                              out_dir=out_dir, record=True, switch_at=switch_at,
-                                              batch_steps=args.batch_steps)
+                                              out_dir=out_dir, observer_cpu=observer,
+                                              **recorded)
+            if observer is not None:
+                results['realtime_any_cpu'] = bench_realtime(
+                    cfg, domain_base=args.domain_base, out_dir=out_dir, **recorded)
             if priority:
                 results['realtime_fifo'] = bench_realtime(
                     cfg, domain_base=args.domain_base, out_dir=out_dir, priority=priority,
-                    record=True, switch_at=switch_at, batch_steps=args.batch_steps)
+                    observer_cpu=observer, **recorded)
                 results['realtime_fifo_1khz'] = bench_realtime(
                     cfg, domain_base=args.domain_base, out_dir=out_dir, priority=priority,
-                    control_period=0.001, latency_steps=2)
+                    control_period=0.001, latency_steps=2, observer_cpu=observer)
         elif section == 'offline':
             results[section] = bench_offline(cfg, workers=args.workers)
         elif section == 'memory':

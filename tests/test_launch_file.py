@@ -88,7 +88,8 @@ def test_launch_file_is_installed_to_share_launch(install_base):
 
 #: msbs_ros_common functions that declare one parameter on the node they are given.
 SHARED_DECLARATIONS = {'declare_wait_for_reader': 'wait_for_reader',
-                       'declare_realtime_priority': 'realtime_priority'}
+                       'declare_realtime_priority': 'realtime_priority',
+                       'declare_cpu_affinity': 'cpu_affinity'}
 
 
 def _declared_parameters(package, executable):

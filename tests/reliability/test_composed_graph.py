@@ -7,6 +7,7 @@ read back from the code.
 """
 
 from concurrent.futures import ThreadPoolExecutor
+import os
 import signal
 import time
 
@@ -111,11 +112,18 @@ def test_a_node_prefixed_parameter_on_the_command_line_reaches_that_node_alone(g
 
 
 def test_a_common_parameter_on_the_command_line_reaches_every_node(graph, probe):
-    _start_composed(graph, ros_args=['-p', 'realtime_priority:=0', '-p', 'use_sim_time:=true'])
+    # cpu_affinity: the last CPU this test may use, for every thread of the process
+    cpu = max(os.sched_getaffinity(0))
+    process = _start_composed(graph, ros_args=[
+        '-p', 'realtime_priority:=0', '-p', 'use_sim_time:=true', '-p', f'cpu_affinity:=[{cpu}]'])
     _wait_for_names(probe, graph, LOOP_NODES)
     for node in LOOP_NODES:
-        assert probe.get_parameters(node.lstrip('/'), ['use_sim_time']) == \
-            {'use_sim_time': True}
+        assert probe.get_parameters(node.lstrip('/'), ['use_sim_time', 'cpu_affinity']) == \
+            {'use_sim_time': True, 'cpu_affinity': [cpu]}
+    threads = [int(tid) for tid in os.listdir(f'/proc/{process.pid}/task')]
+    assert len(threads) > 1
+    assert {tid: os.sched_getaffinity(tid) for tid in threads} == \
+        {tid: {cpu} for tid in threads}
 
 
 def test_sigint_and_sigterm_stop_the_composed_graph_with_exit_code_0(graph, probe):

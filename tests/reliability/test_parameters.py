@@ -100,6 +100,7 @@ INVALID = [
     ('recorder_node', 'output_dir', '/tmp', 'read-only'),
     ('recorder_node', 'seed', 'x', 'read-only, wrong type'),
     ('recorder_node', 'realtime_priority', 10, 'read-only'),
+    ('recorder_node', 'cpu_affinity', [0], 'read-only'),
 ]
 
 
@@ -192,10 +193,10 @@ def test_every_node_still_accepts_a_valid_value_after_the_invalid_ones(nodes):
 
 _TABLES = {'plant_node': PLANT_NODE_PARAMETERS, 'sensor_node': SENSOR_NODE_PARAMETERS,
            'controller_node': CONTROLLER_NODE_PARAMETERS}
-#: Declared by every node outside the core's tables: rclpy's own, and msbs_ros_common.priority.
-#: rclpy's own parameters and the process-level ones msbs_ros_common declares on every node
+#: Declared by every node outside the core's tables: rclpy's own parameters and the
+#: process-level ones msbs_ros_common declares on every node
 _NOT_IN_TABLES = {'use_sim_time', 'start_type_description_service', 'realtime_priority',
-                  'wait_for_reader'}
+                  'cpu_affinity', 'wait_for_reader'}
 _KINDS = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
           str: ParameterType.PARAMETER_STRING}
 

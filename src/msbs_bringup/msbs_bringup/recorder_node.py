@@ -48,6 +48,7 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from msbs_interfaces.msg import RecordBatch
+from msbs_ros_common.affinity import declare_cpu_affinity
 from msbs_ros_common.cdr import read_record_batch
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.priority import declare_realtime_priority
@@ -168,6 +169,7 @@ class RecorderNode(Node):
                 description='with record_taps: the RecordBatch topics to read (the loop '
                             'nodes\' msbs/record/<node name>)', read_only=True))
         declare_realtime_priority(self)
+        declare_cpu_affinity(self)
 
     def _validate_parameters(self, parameters):
         for param in parameters:

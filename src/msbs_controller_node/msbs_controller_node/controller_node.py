@@ -33,6 +33,7 @@ from msbs_core.node_parameters import (
 from msbs_core.params import default_params_path, load_params
 from msbs_interfaces.msg import (
     ControllerStatus, ControllerStatusBatch, Measurement, VoltageCommand)
+from msbs_ros_common.affinity import declare_cpu_affinity
 from msbs_ros_common.batch import BatchPublisher
 from msbs_ros_common.cdr import (
     command_layout, COMMAND, ENCAPSULATION, read_clock, read_measurement, status_layout,
@@ -73,6 +74,7 @@ class ControllerNode(Node):
         super().__init__('controller_node', **kwargs)
         self._specs = declare_parameters(self, CONTROLLER_NODE_PARAMETERS)
         declare_realtime_priority(self)
+        declare_cpu_affinity(self)
         declare_wait_for_reader(self)
         tap_steps = int(self.get_parameter('record_batch_steps').value)
         self._controller = self._build_controller()

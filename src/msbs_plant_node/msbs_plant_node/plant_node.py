@@ -55,6 +55,7 @@ from msbs_core.node_parameters import PLANT_NODE_PARAMETERS
 from msbs_core.params import default_params_path, load_params
 from msbs_core.plant import Plant
 from msbs_interfaces.msg import Measurement, PlantTruth, PlantTruthBatch, VoltageCommand
+from msbs_ros_common.affinity import declare_cpu_affinity
 from msbs_ros_common.batch import BatchPublisher
 from msbs_ros_common.cdr import (
     CLOCK, ENCAPSULATION, MEASUREMENT, read_command, string_values, truth_layout)
@@ -98,6 +99,7 @@ class PlantNode(Node):
         super().__init__('plant_node', **kwargs)
         self._specs = declare_parameters(self, PLANT_NODE_PARAMETERS)
         declare_realtime_priority(self)
+        declare_cpu_affinity(self)
         declare_wait_for_reader(self)
         tap_steps = int(self.get_parameter('record_batch_steps').value)
 

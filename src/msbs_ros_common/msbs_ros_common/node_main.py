@@ -3,6 +3,7 @@
 import time
 from typing import Callable, Optional, Sequence, Tuple, Type
 
+from msbs_ros_common.affinity import apply_cpu_affinity, CpuAffinityError
 from msbs_ros_common.environment import apply_ros_defaults, describe_ros_environment
 from msbs_ros_common.loop import spin_loop
 from msbs_ros_common.priority import apply_realtime_priority
@@ -90,8 +91,9 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Optional[Sequence[s
     Discovery is confined to this host unless the environment says otherwise
     (:func:`msbs_ros_common.environment.apply_ros_defaults`); the domain is the caller's
     ``ROS_DOMAIN_ID`` (0 when unset), as for any ROS 2 node. One log line at start-up names
-    both. A node that declares ``realtime_priority`` (:mod:`msbs_ros_common.priority`) gets it
-    applied to its process before it is served.
+    both. A node that declares ``realtime_priority`` (:mod:`msbs_ros_common.priority`) or
+    ``cpu_affinity`` (:mod:`msbs_ros_common.affinity`) gets it applied to its process before it
+    is served; a ``cpu_affinity`` that names no usable CPU is a fatal configuration error.
 
     Parameters
     ----------
@@ -122,12 +124,13 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Optional[Sequence[s
         for factory in factories:
             nodes.append(factory())
         nodes[0].get_logger().info(describe_ros_environment(environment))
+        apply_cpu_affinity(nodes)
         for node in nodes:
             apply_realtime_priority(node)
         serve(nodes, stop)
     except (KeyboardInterrupt, ExternalShutdownException) + tuple(stop_on):
         pass
-    except (ParameterException,) + tuple(fatal) as error:
+    except (ParameterException, CpuAffinityError) + tuple(fatal) as error:
         get_logger(name).fatal(f'{type(error).__name__}: {error}')
         code = 1
     finally:

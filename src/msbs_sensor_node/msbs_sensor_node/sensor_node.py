@@ -18,6 +18,7 @@ from msbs_core.sensor import (
     SensorModel, SensorParameterError, params_from_flat, sample_ratio)
 from msbs_core.sensor_params import SENSOR_NODE_PARAMETERS
 from msbs_interfaces.msg import Measurement
+from msbs_ros_common.affinity import declare_cpu_affinity
 from msbs_ros_common.cdr import ENCAPSULATION, MEASUREMENT, measurement_layout, read_measurement
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, ParameterValueError, rejection
@@ -42,6 +43,7 @@ class SensorNode(Node):
         super().__init__('sensor_node', **kwargs)
         self._specs = declare_parameters(self, SENSOR_NODE_PARAMETERS)
         declare_realtime_priority(self)
+        declare_cpu_affinity(self)
         declare_wait_for_reader(self)
         tap_steps = int(self.get_parameter('record_batch_steps').value)
         control_period = self.get_parameter('control_period').value
