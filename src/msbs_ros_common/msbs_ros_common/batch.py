@@ -88,6 +88,7 @@ class BatchPublisher:
             payload = packed.payload()
             self.publisher.publish(payload)
             packed.clear()
+            self._flushes.forget(self)
             if self._tap is not None and self._single is None:
                 self._tap.add(self._tap_index, payload)
 
@@ -96,3 +97,4 @@ class BatchPublisher:
         if self._packed.count:
             self.publisher.publish(self._packed.payload())
             self._packed.clear()
+            self._flushes.forget(self)

@@ -21,7 +21,6 @@ every message published before the parameter event that the change publishes. Wi
 
 from array import array
 import time
-import weakref
 
 from msbs_core.parameter_spec import MAX_RECORD_BATCH_STEPS, RECORD_BATCH_STEPS
 from msbs_ros_common.cdr import pack_record_batch, record_batch_names
@@ -36,8 +35,6 @@ __all__ = ['DEFAULT_RECORD_BATCH_STEPS', 'MAX_RECORD_BATCH_STEPS', 'RecordTap', 
 DEFAULT_RECORD_BATCH_STEPS = RECORD_BATCH_STEPS.default
 #: A tap not yet full is published once no step came for this long [s] (wall; a pause).
 TAP_IDLE = 0.05
-
-_TAPS = weakref.WeakSet()
 
 
 def tap_topic(node) -> str:
@@ -69,13 +66,12 @@ class RecordTap:
         self.topic_names = tuple(node.resolve_topic_name(topic) for topic in topics)
         self._names = record_batch_names(self.topic_names)
         self.publisher = node.create_publisher(RecordBatch, tap_topic(node), PUBLISHER_QOS)
-        self._context = node.context
         self._flushes = step_flushes(node.context)
+        self._flushes.register(self)
         self._clear()
         self.last_fill = 0.0
         node.create_timer(TAP_IDLE, self._flush_idle, clock=steady_clock())
         node.add_pre_set_parameters_callback(self._before_parameters)
-        _TAPS.add(self)
 
     def _clear(self):
         self._index = bytearray()
@@ -109,6 +105,7 @@ class RecordTap:
             return
         payload = pack_record_batch(self._names, self._index, self._ends, bytes(self._data))
         self._clear()
+        self._flushes.forget(self)
         self.publisher.publish(payload)
 
     def _flush_idle(self):
@@ -117,7 +114,5 @@ class RecordTap:
 
     def _before_parameters(self, parameters):
         # the parameter event follows: first what the process's nodes published before it
-        for tap in list(_TAPS):
-            if tap._context is self._context:
-                tap.flush()
+        self._flushes.flush_registered()
         return parameters

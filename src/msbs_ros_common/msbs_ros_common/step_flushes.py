@@ -13,6 +13,11 @@ batch that falls due is only marked, and the plant publishes the marked ones onc
 the step's command (:meth:`StepFlushes.run`), in the time left until the next tick. A batch
 marked and not published by the time it holds twice its steps (no command comes) is published
 at once; an explicit ``flush`` (a pause, a reset, a stop, a parameter change) always publishes.
+
+The same per-process :class:`StepFlushes` knows the process's record taps
+(:meth:`StepFlushes.register`): before a parameter of any node of the process changes, every
+tap of the process is published (:meth:`StepFlushes.flush_registered`), so that the recorder
+holds every message published before the parameter event.
 """
 
 import weakref
@@ -23,11 +28,21 @@ _BY_CONTEXT = weakref.WeakKeyDictionary()
 
 
 class StepFlushes:
-    """The batches of one process (one rclpy context) marked for the end of the step."""
+    """The batches of one process (one rclpy context): marked for the end of the step, taps."""
 
     def __init__(self):
         self.enabled = False
         self._due = []
+        self._registered = weakref.WeakSet()
+
+    def register(self, batch) -> None:
+        """Remember ``batch`` (it has ``flush()``) for :meth:`flush_registered`."""
+        self._registered.add(batch)
+
+    def flush_registered(self) -> None:
+        """Publish every registered batch of the process (before a parameter change)."""
+        for batch in list(self._registered):
+            batch.flush()
 
     def defer(self, batch) -> bool:
         """Mark ``batch`` (it has ``flush()``) for :meth:`run`; False when not enabled."""
@@ -36,6 +51,11 @@ class StepFlushes:
         if not any(item is batch for item in self._due):
             self._due.append(batch)
         return True
+
+    def forget(self, batch) -> None:
+        """Unmark ``batch``: it has just been published (a flush, or full twice over)."""
+        if self._due:
+            self._due = [item for item in self._due if item is not batch]
 
     def run(self) -> None:
         """Publish the marked batches, in the order they fell due."""

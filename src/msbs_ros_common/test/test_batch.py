@@ -81,7 +81,10 @@ def test_a_full_batch_waits_for_the_end_of_a_real_time_step_when_its_process_def
     assert batch.publisher.sent == [[0, 1, 2]]
     _fill(batch, range(3, 9))                   # no end of step comes: at twice the steps,
     assert batch.publisher.sent == [[0, 1, 2], [3, 4, 5, 6, 7, 8]]     # out at once
-    _fill(batch, range(9, 11))
+    _fill(batch, range(9, 10))
+    flushes.run()                               # published at twice the steps: no longer due,
+    assert batch.publisher.sent[-1] == [3, 4, 5, 6, 7, 8]       # no partial batch goes out
+    _fill(batch, range(10, 11))
     batch.flush()                               # a pause, reset or stop publishes at once
     assert batch.publisher.sent[-1] == [9, 10]
 
