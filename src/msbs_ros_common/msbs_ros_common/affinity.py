@@ -61,7 +61,7 @@ def set_cpu_affinity(cpus: Sequence[int]) -> int:
     Returns
     -------
     int
-        Number of threads changed.
+        Number of threads restricted (0: nothing changed).
 
     Raises
     ------
