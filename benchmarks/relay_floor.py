@@ -73,10 +73,8 @@ def _status_values():
 
 def _tap(node, topics, record_batch):
     """Return the relay's record tap of ``topics`` (``record_batch`` steps), or None (0)."""
-    if not record_batch:
-        return None
-    from msbs_ros_common.record_tap import RecordTap
-    return RecordTap(node, topics, steps=record_batch)
+    from msbs_ros_common.record_tap import record_tap
+    return record_tap(node, topics, steps=record_batch)
 
 
 def _relay(role, node, batch=1, record_batch=0):

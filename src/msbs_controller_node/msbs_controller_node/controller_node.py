@@ -43,7 +43,7 @@ from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, rejection
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate
-from msbs_ros_common.record_tap import RecordTap
+from msbs_ros_common.record_tap import record_tap
 from msbs_ros_common.stamps import NS_PER_S, ns_from_seconds, time_to_seconds
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock_type import ClockType
@@ -76,13 +76,12 @@ class ControllerNode(Node):
         declare_realtime_priority(self)
         declare_cpu_affinity(self)
         declare_wait_for_reader(self)
-        tap_steps = int(self.get_parameter('record_batch_steps').value)
         self._controller = self._build_controller()
         self._switches_logged = 0
         self._last_stamp = 0.0
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self.tap = RecordTap(self, TAPPED_TOPICS, steps=tap_steps) if tap_steps else None
+        self.tap = record_tap(self, TAPPED_TOPICS)
         self.command_pub = self.create_publisher(VoltageCommand, 'msbs/controller/command',
                                                  PUBLISHER_QOS)
         self._batch = BatchPublisher(
@@ -94,8 +93,7 @@ class ControllerNode(Node):
         if self._batch.steps > 1:
             # a batch not yet full goes out once no measurement came for BATCH_IDLE (a pause)
             self.create_timer(BATCH_IDLE, self._flush_idle_batch, clock=steady_clock())
-        self._reader = ReaderGate(self, (self.command_pub, self.status_pub),
-                                  tap=self.tap.publisher if self.tap is not None else None)
+        self._reader = ReaderGate(self, (self.command_pub, self.status_pub), tap=self.tap)
         self._labels = None                 # (strategy, previous, names, units) of the last
         self._label_values = ()             # status, and their pack values
         self._sim_now = None

@@ -64,7 +64,7 @@ from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, rejection
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate
-from msbs_ros_common.record_tap import RecordTap
+from msbs_ros_common.record_tap import record_tap
 from msbs_ros_common.stamps import NS_PER_S
 from msbs_ros_common.step_flushes import step_flushes
 from rcl_interfaces.msg import SetParametersResult
@@ -101,7 +101,6 @@ class PlantNode(Node):
         declare_realtime_priority(self)
         declare_cpu_affinity(self)
         declare_wait_for_reader(self)
-        tap_steps = int(self.get_parameter('record_batch_steps').value)
 
         path = self.get_parameter('params_file').value or str(default_params_path())
         self.params = load_params(path)
@@ -126,7 +125,7 @@ class PlantNode(Node):
         self._build_plant()
 
         self._variant_values = {}
-        self.tap = RecordTap(self, TAPPED_TOPICS, steps=tap_steps) if tap_steps else None
+        self.tap = record_tap(self, TAPPED_TOPICS)
         self.clock_pub = self.create_publisher(Clock, '/clock', PUBLISHER_QOS)
         self._batch = BatchPublisher(
             self, sample_type=PlantTruth, batch_type=PlantTruthBatch, topic='msbs/plant/truth',
@@ -137,7 +136,7 @@ class PlantNode(Node):
         self.meas_pub = self.create_publisher(Measurement, 'msbs/plant/measurement',
                                               PUBLISHER_QOS)
         self._reader = ReaderGate(self, (self.clock_pub, self.truth_pub, self.meas_pub),
-                                  tap=self.tap.publisher if self.tap is not None else None)
+                                  tap=self.tap)
         self.create_subscription(VoltageCommand, 'msbs/controller/command', self._on_command,
                                  LOOP_QOS, raw=True)
         self.loop_tick = None

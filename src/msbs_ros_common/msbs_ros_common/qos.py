@@ -53,8 +53,8 @@ class ReaderGate:
     True once the node named by ``wait_for_reader`` reads every message of ``publishers``.
 
     "Reads" means: a subscription of that node is on each topic of ``publishers``, or on the
-    topic of ``tap`` (the node's :class:`msbs_ros_common.record_tap.RecordTap` publisher, which
-    carries the same messages: a recorder reading the taps), and every publisher (the tap's
+    topic of ``tap`` (the node's :class:`msbs_ros_common.record_tap.RecordTap`, which carries
+    the same messages: a recorder reading the taps), and every publisher (the tap's
     too) is matched with every subscription in the graph on its topic. Once true it stays
     true.
 
@@ -64,15 +64,15 @@ class ReaderGate:
         The publishing node (it has declared ``wait_for_reader``).
     publishers : sequence of rclpy.publisher.Publisher
         The node's publishers whose messages the reader must not miss.
-    tap : rclpy.publisher.Publisher, optional
-        The publisher of the node's record tap.
+    tap : msbs_ros_common.record_tap.RecordTap, optional
+        The node's record tap (None: it has none).
 
     """
 
     def __init__(self, node, publishers, tap=None):
         self._node = node
         self._publishers = list(publishers)
-        self._tap = tap
+        self._tap = tap.publisher if tap is not None else None
         reader = node.get_parameter(READER_PARAMETER).value
         self.reader = _full_name(*reader.rsplit('/', 1)) if reader else ''
         self._open = not self.reader

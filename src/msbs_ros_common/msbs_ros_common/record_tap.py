@@ -29,7 +29,7 @@ from msbs_ros_common.qos import PUBLISHER_QOS
 from msbs_ros_common.step_flushes import step_flushes
 
 __all__ = ['DEFAULT_RECORD_BATCH_STEPS', 'MAX_RECORD_BATCH_STEPS', 'RecordTap', 'TAP_IDLE',
-           'tap_topic']
+           'record_tap', 'tap_topic']
 
 #: Steps per RecordBatch of a loop node started without ``record_batch_steps``.
 DEFAULT_RECORD_BATCH_STEPS = RECORD_BATCH_STEPS.default
@@ -40,6 +40,17 @@ TAP_IDLE = 0.05
 def tap_topic(node) -> str:
     """Return the (relative) tap topic of ``node``: ``msbs/record/<node name>``."""
     return f'msbs/record/{node.get_name()}'
+
+
+def record_tap(node, topics, steps=None):
+    """
+    Return the :class:`RecordTap` of ``node`` for ``topics``, or None when it has none.
+
+    ``steps`` None: the node's ``record_batch_steps`` parameter. 0 steps: no tap.
+    """
+    if steps is None:
+        steps = node.get_parameter(RECORD_BATCH_STEPS.name).value
+    return RecordTap(node, topics, steps=int(steps)) if steps else None
 
 
 class RecordTap:

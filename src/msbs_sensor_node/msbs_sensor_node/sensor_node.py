@@ -24,7 +24,7 @@ from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, ParameterValueError, rejection
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate
-from msbs_ros_common.record_tap import RecordTap
+from msbs_ros_common.record_tap import record_tap
 from msbs_ros_common.stamps import time_to_seconds
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
@@ -45,7 +45,6 @@ class SensorNode(Node):
         declare_realtime_priority(self)
         declare_cpu_affinity(self)
         declare_wait_for_reader(self)
-        tap_steps = int(self.get_parameter('record_batch_steps').value)
         control_period = self.get_parameter('control_period').value
         # the sensor model's parameters (not the loop's period, not the record tap's)
         self._names = tuple(name for name in self._specs
@@ -55,9 +54,8 @@ class SensorNode(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._publisher = self.create_publisher(Measurement, OUTPUT_TOPIC, PUBLISHER_QOS)
-        self.tap = RecordTap(self, (OUTPUT_TOPIC,), steps=tap_steps) if tap_steps else None
-        self._reader = ReaderGate(self, (self._publisher,),
-                                  tap=self.tap.publisher if self.tap is not None else None)
+        self.tap = record_tap(self, (OUTPUT_TOPIC,))
+        self._reader = ReaderGate(self, (self._publisher,), tap=self.tap)
         self.create_subscription(Measurement, INPUT_TOPIC, self._on_measurement, LOOP_QOS,
                                  raw=True)
         self.get_logger().info(
