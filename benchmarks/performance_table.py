@@ -29,6 +29,7 @@ SECTION_COMMANDS = {
     'offline': 'python benchmarks/run_all.py --only offline',
     'analysis': 'python benchmarks/run_all.py --only analysis',
     'memory': 'python benchmarks/run_all.py --only memory',
+    'demo': 'python benchmarks/run_all.py --only demo',
 }
 
 
@@ -182,6 +183,11 @@ def table_rows(results):
             add('e memory', f'{role} RSS slope, whole run / second half',
                 f'{m["slope_mib_per_sim_min"]:.2f} / '
                 f'{m["second_half_slope_mib_per_sim_min"]:.2f}', 'MiB/sim-min', 'flat')
+    if 'demo' in results:
+        r = results['demo']
+        add('f demo', f'make demo wall time ({r["scenarios"]} scenarios, analysis, report)',
+            r['wall_s'], 's', '< 60 s', r['wall_s'] < 60.0)
+        add('f demo', 'make demo CPU time (it and its processes)', r['cpu_s'], 's')
     return rows
 
 
@@ -285,8 +291,9 @@ def summary_rows(results):
     Return the figures a user asks for first, as (figure, value, target, met, command) rows.
 
     Lockstep real-time factor and ratio to the relay floor, the real-time hold at 2 kHz (and at
-    1 kHz under SCHED_FIFO), the offline real-time factor, sweep throughput, analysis time and
-    memory. A section the run did not measure gives a row with the value ``not measured``.
+    1 kHz under SCHED_FIFO), the offline real-time factor, sweep throughput, analysis time,
+    memory and the wall time of ``make demo``. A section the run did not measure gives a row
+    with the value ``not measured``.
     """
     rows = []
 
@@ -380,6 +387,12 @@ def summary_rows(results):
             f'{max(finite):.2f} MiB per simulated minute', 'flat')
     else:
         absent('memory', 'node memory, peak RSS', 'node memory growth')
+    r = results.get('demo')
+    if r:
+        add('demo', f'`make demo` wall time ({r["scenarios"]} scenarios through the graph, '
+            'analysis and report)', f'{r["wall_s"]:.1f} s', '< 60 s', r['wall_s'] < 60.0)
+    else:
+        absent('demo', '`make demo` wall time')
     return rows
 
 

@@ -56,6 +56,10 @@ Sections (``--only``):
 ``memory``
     RSS of each node (``/proc/<pid>/status`` VmRSS, VmHWM) over a long lockstep run with
     recording: start, end, peak and slope.
+``demo``
+    What ``make demo`` runs after its setup, ``python -m msbs_bringup.demo`` (every scenario
+    through the composed graph, the analysis and ``report.md``), into a directory of its own:
+    wall time and the CPU time of it and its children. The same in both modes.
 
 Every process is started in a process group of its own and stopped with SIGINT to the group,
 SIGKILL after a timeout. Five consecutive ROS domains of their own: from ``--domain-base`` (or
@@ -83,7 +87,7 @@ sys.path.insert(0, str(HERE))
 
 from performance_table import format_rows, full_markdown, table_rows, update_readme  # noqa: E402
 
-SECTIONS = ('lockstep', 'realtime', 'offline', 'analysis', 'memory')
+SECTIONS = ('lockstep', 'realtime', 'offline', 'analysis', 'memory', 'demo')
 #: batch_steps of plant and controller in the lockstep and the recorded real-time runs: truth
 #: and status are recorder-only data, 20 steps (10 ms at 2 kHz) per message.
 DEFAULT_BATCH_STEPS = 20
@@ -747,6 +751,30 @@ def bench_analysis(bag: Path, out_dir: Path):
     return out
 
 
+def bench_demo(*, domain_base: int, out_dir: Path):
+    """
+    Section f: ``python -m msbs_bringup.demo`` (what ``make demo`` runs) into ``out_dir``/demo.
+
+    Its scenarios run in the domains from ``domain_base`` on (two at a time on two CPUs).
+    """
+    import resource
+    out = out_dir / 'demo'
+    shutil.rmtree(out, ignore_errors=True)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    result = subprocess.run(
+        [sys.executable, '-m', 'msbs_bringup.demo', '--out', str(out), '--domain-id',
+         str(domain_base)], capture_output=True, text=True, timeout=1800,
+        start_new_session=True)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if result.returncode != 0 or not (out / 'report.md').is_file():
+        raise RuntimeError(f'the demo failed ({result.returncode}):\n{result.stderr[-2000:]}')
+    bags = sorted(p for p in (out / 'bags').iterdir() if (p / 'metadata.yaml').is_file())
+    return dict(wall_s=wall, scenarios=len(bags),
+                cpu_s=(after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
+
+
 def bench_memory(cfg, *, domain_base: int, out_dir: Path, keep_bag: bool):
     """Section e: RSS of every node over a long lockstep run with recording."""
     load = load_average()
@@ -850,6 +878,8 @@ def main(argv=None) -> int:
                     control_period=0.001, latency_steps=2, observer_cpu=observer)
         elif section == 'offline':
             results[section] = bench_offline(cfg, workers=args.workers)
+        elif section == 'demo':
+            results[section] = bench_demo(domain_base=args.domain_base, out_dir=out_dir)
         elif section == 'memory':
             results[section], memory_bag = bench_memory(
                 cfg, domain_base=args.domain_base, out_dir=out_dir, keep_bag=args.keep_bags)

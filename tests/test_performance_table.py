@@ -46,6 +46,7 @@ RESULTS = {
         'sensor': {'peak_mib': 195.6, 'second_half_slope_mib_per_sim_min': -0.002},
         'controller': {'peak_mib': 211.3, 'second_half_slope_mib_per_sim_min': -0.001},
         'recorder': {'peak_mib': 82.3, 'second_half_slope_mib_per_sim_min': 0.16}}},
+    'demo': {'wall_s': 47.93, 'cpu_s': 92.4, 'scenarios': 11},
 }
 
 #: The block for RESULTS, written out by hand.
@@ -81,6 +82,8 @@ EXPECTED = '\n'.join([
     '| 211 / 209 / 82 / 196 MiB |  |  | `python benchmarks/run_all.py --only memory` |',
     '| node memory growth over the second half of the run (largest of the nodes) '
     '| 0.16 MiB per simulated minute | flat |  | `python benchmarks/run_all.py --only memory` |',
+    '| `make demo` wall time (11 scenarios through the graph, analysis and report) | 47.9 s '
+    '| < 60 s | yes | `python benchmarks/run_all.py --only demo` |',
 ])
 
 
@@ -107,13 +110,13 @@ def test_a_quick_run_names_the_quick_commands_and_marks_missing_sections():
     text = pt.summary_markdown(quick)
     assert text.startswith('Measured by `make bench BENCH_ARGS=--quick` (quick mode, 2 CPUs)')
     rows = [line for line in text.split('\n') if line.startswith('| ') and '---' not in line]
-    assert len(rows) == 1 + 12                       # header + the same twelve figures
+    assert len(rows) == 1 + 13                       # header + the same thirteen figures
     assert '| 80 / 88 / 92 | >= 50 | yes | `python benchmarks/run_all.py --only offline ' \
         '--quick` |' in text
     # a quick run analyses the memory run's bag: measured alone with both sections
     assert '`python benchmarks/run_all.py --only analysis memory --quick` |' in text
     missing = [r for r in rows[1:] if '| not measured |' in r]
-    assert len(missing) == 10                        # all but the two offline figures
+    assert len(missing) == 11                        # all but the two offline figures
 
 
 def test_readme_block_is_what_the_generator_writes_from_the_json(tmp_path):
@@ -138,7 +141,7 @@ def test_readme_holds_one_generated_block_in_the_generators_layout():
     assert lines[0].startswith('Measured by `make bench')
     assert lines[2:4] == ['| figure | value | target | met | measured alone by |',
                           '|---|---|---|---|---|']
-    assert len(lines) == 4 + 12
+    assert len(lines) == 4 + 13
     for row in lines[4:]:
         assert '`python benchmarks/run_all.py --only ' in row     # every figure names its command
 
