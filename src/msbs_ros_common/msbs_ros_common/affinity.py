@@ -3,12 +3,12 @@ The CPUs a node's process runs on (Linux ``sched_setaffinity``), parameter ``cpu
 
 On a machine with few cores the kernel wakes a reader's threads on the CPU of the thread that
 woke them: when the real-time loop (the composed ``graph``) publishes its record taps, the
-recorder's receive thread and then its Python thread (0.5-1 ms for one batch) ran on the loop's
-CPU, and the loop's next tick waited for them (``benchmarks/run_all.py --only realtime``;
+recorder's receive thread and then its Python thread ran on the loop's CPU, and the loop's next
+tick waited for them (``benchmarks/sched_trace.py``, ``benchmarks/run_all.py --only realtime``;
 docs/performance.md). Keeping the recorder, and any other observer, on a CPU of its own leaves
 the loop's CPU to the loop.
 
-Every node of the project declares ``cpu_affinity`` (read-only integer array, default empty =
+Every node of the project declares ``cpu_affinity`` (read-only integer array, default ``[-1]`` =
 every CPU the process may use, nothing changed); :func:`msbs_ros_common.node_main.run_nodes`
 applies it to every thread of the process once the node exists (the DDS threads too: they
 receive the messages), and threads started later inherit it. The nodes of one process (the
