@@ -275,3 +275,29 @@ def wait_until(predicate, timeout: float, graph: Graph = None, what='', state=No
             pytest.fail(f'timed out after {timeout} s waiting for {what}{seen}\n{logs}')
         time.sleep(pause)
         pause = min(2.0 * pause, 0.02)
+
+
+def pause_plant(probe: Probe, clock_ns: list, graph: Graph, *, ahead: int,
+                period_ns: int = 500_000) -> int:
+    """
+    Pause a lockstep plant at least ``ahead`` steps past the latest ``/clock``; return the step.
+
+    ``clock_ns`` is a list the probe appends each ``/clock`` to (in ns). The plant refuses a
+    ``max_steps`` it has passed already (a loaded machine can run ahead of the probe by more
+    than ``ahead`` steps): the request is then made again twice as far ahead. The paused plant
+    repeats the ``/clock`` of ``max_steps`` and goes no further.
+    """
+    for _ in range(8):
+        target = clock_ns[-1] // period_ns + ahead
+        result = probe.set_parameters('plant_node', {'max_steps': int(target)})[0]
+        if result.successful:
+            break
+        assert 'not ahead of the plant' in result.reason, result.reason
+        ahead *= 2
+    else:
+        pytest.fail(f'the plant refused every max_steps up to {target}')
+    wait_until(lambda: clock_ns[-1] // period_ns >= target, 60.0, graph, f'step {target}')
+    republish = probe.get_parameters('plant_node', ['republish_period'])['republish_period']
+    time.sleep(2.0 * republish)
+    assert clock_ns[-1] // period_ns == target, 'the plant went past max_steps'
+    return target

@@ -11,7 +11,7 @@ import os
 import signal
 import time
 
-from fault_tools import wait_until
+from fault_tools import pause_plant, wait_until
 from msbs_bringup.processes import start_graph, start_node
 import numpy as np
 from rosgraph_msgs.msg import Clock
@@ -225,10 +225,8 @@ def test_a_late_echo_reader_sees_current_truth_while_the_recorder_loses_nothing(
     wait_until(lambda: seen, 30.0, graph, 'a truth sample for the late reader')
     step, clock_step = seen[0]
     assert clock_step - 20 <= step <= clock_step + 1, seen
-    # stop at an exact step; the recorder has every step of every topic
-    end = clocks[-1] // period_ns + 200
-    assert probe.set_parameters('plant_node', {'max_steps': int(end)})[0].successful
-    wait_until(lambda: clocks[-1] // period_ns >= end, 60.0, graph, f'step {end}')
+    # pause the plant; the recorder has every step of every topic up to the pause
+    end = pause_plant(probe, clocks, graph, ahead=2000, period_ns=period_ns)
     graph.processes.pop('graph').stop()
     assert graph.processes.pop('recorder_node').stop(timeout=60.0) == 0
     counts = load_run(bag).counts

@@ -25,7 +25,7 @@ from rosbags.rosbag2 import Reader
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from fault_tools import IDEAL_SENSOR, wait_until  # noqa: I100
+from fault_tools import IDEAL_SENSOR, pause_plant, wait_until  # noqa: I100
 
 # These tests kill and restart processes of a live graph on a 2-core machine; their timing
 # (discovery of a restarted node, recorder lag: docs/reliability.md R1, R3) varies with the load,
@@ -185,11 +185,9 @@ def test_lockstep_pauses_while_a_loop_node_is_dead_and_resumes_with_no_step_lost
     wait_until(lambda: last_step() >= paused_step + SEGMENT, 60.0, graph,
                f'the run to resume after restarting {victim} (stalled at step {paused_step})')
     # pause the plant, then close the bag
-    probe.set_parameters('plant_node', {'max_steps': last_step() + 20})
-    wait_until(lambda: probe.get_parameters('plant_node', ['max_steps'])['max_steps'] > 0,
-               10.0, graph, 'max_steps')
+    final_step = pause_plant(probe, clock, graph, ahead=20) - 1     # its truth is withheld
     time.sleep(0.5)
-    final_step = last_step()
+    assert last_step() == final_step
     # the recorder can lag the loop by a second or more on a loaded 2-core machine (R3): let it
     # take the last step's messages before it is stopped
     time.sleep(3.0)

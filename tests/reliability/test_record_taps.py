@@ -7,7 +7,7 @@ topic, byte for byte, with the same bag timestamps, and every step once.
 
 import time
 
-from fault_tools import next_domain_id, wait_until
+from fault_tools import next_domain_id, pause_plant, wait_until
 from msbs_bringup.bag_io import project_typestore
 from msbs_bringup.processes import start_graph
 from rclpy.qos import QoSProfile
@@ -131,9 +131,7 @@ def test_a_late_reader_sees_the_current_step_while_the_recorder_reads_the_taps(g
     # first truth sample that has the new value, as a per-topic recording stamps it (the
     # process's taps are published before the event)
     assert probe.set_parameters('plant_node', {'dynamic_pressure': 123.0})[0].successful
-    end = clocks[-1] // PERIOD_NS + 2000            # ahead of the plant, however fast
-    assert probe.set_parameters('plant_node', {'max_steps': int(end)})[0].successful
-    wait_until(lambda: clocks[-1] // PERIOD_NS >= end, 60.0, graph, f'step {end}')
+    end = pause_plant(probe, clocks, graph, ahead=2000, period_ns=PERIOD_NS)
     graph.processes.pop('graph').stop()
     assert graph.processes.pop('recorder_node').stop(timeout=60.0) == 0
     messages = _messages(bag)

@@ -12,7 +12,8 @@ Thin ROS shell around :class:`msbs_core.plant.Plant`. Two modes (parameter ``mod
   simulated time stays paused and every step appears once in truth). ``start_step``
   (read-only) is the index of the first step, so a plant started in the middle of a run
   continues its simulated time. ``max_steps`` (0 = unlimited, settable live) pauses the plant
-  at that absolute step: it integrates to step ``max_steps`` and
+  at that absolute step (a step whose truth is published already is refused): it integrates
+  to step ``max_steps`` and
   publishes its ``/clock`` (time has advanced; a watcher of ``/clock`` knows the plant is there
   and that the command of the step before was applied; repeated every ``republish_period``
   while paused), but withholds that step's truth and measurement until ``max_steps`` is
@@ -189,6 +190,11 @@ class PlantNode(Node):
         if refused is not None:
             return refused
         for p in parameters:
+            if p.name == 'max_steps' and p.value and self._behind(p.value):
+                return SetParametersResult(
+                    successful=False,
+                    reason=f'max_steps {p.value} is not ahead of the plant: step '
+                           f'{self._plant.step_index + self._step0} is published already')
             if p.name == 'initial_z_cm' or p.name == 'initial_pitch_deg':
                 z0 = p.value if p.name == 'initial_z_cm' else self._cfg['initial_z_cm']
                 th = p.value if p.name == 'initial_pitch_deg' else self._cfg['initial_pitch_deg']
@@ -297,6 +303,11 @@ class PlantNode(Node):
                 'holding the previous command')
         self._rejecting = True
         return None
+
+    def _behind(self, max_steps: int) -> bool:
+        """Return whether the plant can no longer pause at ``max_steps`` (its truth is out)."""
+        step = self._plant.step_index + self._step0
+        return max_steps < step or (max_steps == step and self._withheld is None)
 
     def _paused_at(self, step: int) -> bool:
         max_steps = self._cfg['max_steps']

@@ -3,7 +3,8 @@ Node test: ``start_step`` and the ``max_steps`` pause that lets a runner act at 
 
 With ``start_step`` = 100 and ``max_steps`` = 110 the plant publishes the truth of steps
 100..109, integrates to 110 and publishes only its ``/clock``; raising ``max_steps`` through the
-SetParameters service (what ``ros2 param set`` calls) releases the withheld step 110.
+SetParameters service (what ``ros2 param set`` calls) releases the withheld step 110. A
+``max_steps`` whose truth is published already cannot pause the plant there and is refused.
 """
 
 import os
@@ -27,7 +28,8 @@ QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.K
                  depth=100)
 
 
-def test_plant_pauses_at_max_steps_with_clock_only_and_resumes_when_it_is_raised(tmp_path):
+def test_plant_pauses_at_max_steps_resumes_when_raised_and_refuses_a_step_already_out(
+        tmp_path):
     from msbs_interfaces.msg import PlantTruth, VoltageCommand
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
@@ -73,15 +75,31 @@ def test_plant_pauses_at_max_steps_with_clock_only_and_resumes_when_it_is_raised
 
         client = node.create_client(SetParameters, '/plant/set_parameters')
         assert client.wait_for_service(timeout_sec=10.0)
-        value = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=115)
-        future = client.call_async(SetParameters.Request(
-            parameters=[Parameter(name='max_steps', value=value)]))
-        assert spin_for(10.0, future.done) and future.result().results[0].successful
+
+        def set_max_steps(steps):
+            value = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=steps)
+            future = client.call_async(SetParameters.Request(
+                parameters=[Parameter(name='max_steps', value=value)]))
+            assert spin_for(10.0, future.done)
+            return future.result().results[0]
+
+        assert set_max_steps(115).successful
         assert spin_for(10.0, lambda: clock_ns() == 115 * PERIOD_NS)
         spin_for(0.3)
         assert sorted({t.step for t in truths}) == list(range(100, 115))
         for t in truths:
             assert t.header.stamp.sec * 10**9 + t.header.stamp.nanosec == t.step * PERIOD_NS
+        # paused at 115 (its truth withheld): 115 again is the pause itself, 114 is behind
+        assert set_max_steps(115).successful
+        refused = set_max_steps(114)
+        assert not refused.successful and 'step 115 is published already' in refused.reason
+        spin_for(0.3)
+        assert clock_ns() == 115 * PERIOD_NS and max(t.step for t in truths) == 114
+        # running past step 130: 120 is behind
+        assert set_max_steps(0).successful
+        assert spin_for(10.0, lambda: max(t.step for t in truths) >= 130)
+        refused = set_max_steps(120)
+        assert not refused.successful and 'not ahead of the plant' in refused.reason
     finally:
         executor.shutdown()
         node.destroy_node()
