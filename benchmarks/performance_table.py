@@ -37,10 +37,21 @@ class BlockError(ValueError):
     """Raised when a file does not hold exactly one well-formed generated block."""
 
 
+def median_pair(pairs):
+    """
+    Return the (graph, floor) pair of wall times whose ratio graph / floor is the median.
+
+    With an even number of pairs, the upper of the two middle ones.
+    """
+    return sorted(pairs, key=lambda pair: pair[0] / pair[1])[len(pairs) // 2]
+
+
 # ---------------------------------------------------------------------------- full table
 def _fmt(value, unit):
     if value is None:
         return '-'
+    if isinstance(value, str):          # already formatted (a pair of values)
+        return value
     if unit == 'ms':
         return f'{value * 1e3:.3f}'
     if unit == '%':
@@ -100,7 +111,14 @@ def table_rows(results):
             c = r['composed_floor_with_tap']
             add('a lockstep', 'composed relay floor with recording tap, wall per step',
                 c['wall_per_step_s'], 'ms')
-            add('a lockstep', 'ratio graph with recorder / composed floor with tap',
+            for index, pair in enumerate(r.get('ratio_pairs', ())):
+                add('a lockstep', f'pair {index + 1}: graph with recorder / composed floor '
+                    'with tap, wall per step',
+                    f'{pair["graph_wall_per_step_s"] * 1e3:.3f} / '
+                    f'{pair["floor_wall_per_step_s"] * 1e3:.3f}', 'ms')
+            pairs = len(r.get('ratio_pairs', ()))
+            add('a lockstep', 'ratio graph with recorder / composed floor with tap'
+                + (f' (median of {pairs} pairs)' if pairs > 1 else ''),
                 r['ratio_to_composed_floor_with_tap'], '-', '<= 1.5',
                 r['ratio_to_composed_floor_with_tap'] <= 1.5)
         for role, c in sorted(g['cpu_fraction'].items()):
@@ -310,16 +328,25 @@ def summary_rows(results):
         if 'composed_floor_with_tap' in r:
             # the composed graph: its targets, against the floor of the composed design
             rtf_target, floor = 2.0, 'composed floor (same publish/take, no work)'
-            ratio, f = r['ratio_to_composed_floor_with_tap'], r['composed_floor_with_tap']
+            ratio = r['ratio_to_composed_floor_with_tap']
+            # the median of the pairs (graph, then floor at once), where measured in pairs
+            pair = r.get('ratio_pair') or dict(
+                graph_wall_per_step_s=g['wall_per_step_s'],
+                floor_wall_per_step_s=r['composed_floor_with_tap']['wall_per_step_s'])
+            pairs = len(r.get('ratio_pairs', ())) or 1
+            if pairs > 1:
+                floor += f', median of {pairs} pairs'
         else:
             rtf_target, floor = 1.0, 'relay floor (DDS alone)'
-            ratio, f = r['ratio_to_floor'], r['floor']
+            ratio = r['ratio_to_floor']
+            pair = dict(graph_wall_per_step_s=g['wall_per_step_s'],
+                        floor_wall_per_step_s=r['floor']['wall_per_step_s'])
         add('lockstep', f'lockstep real-time factor, 2 kHz graph with recording '
             f'({g["duration"]:g} s simulated)', f'{g["real_time_factor"]:.2f}',
             f'>= {rtf_target:g}', g['real_time_factor'] >= rtf_target)
         add('lockstep', f'lockstep wall time per step / {floor}',
-            f'{ratio:.2f} ({_ms(g["wall_per_step_s"])} / '
-            f'{_ms(f["wall_per_step_s"])})', '<= 1.5', ratio <= 1.5)
+            f'{ratio:.2f} ({pair["graph_wall_per_step_s"] * 1e3:.3f} ms / '
+            f'{pair["floor_wall_per_step_s"] * 1e3:.3f} ms)', '<= 1.5', ratio <= 1.5)
     else:
         absent('lockstep', 'lockstep real-time factor', 'lockstep wall time per step / floor')
     runs = [results[k] for k in ('realtime', 'realtime_fifo') if results.get(k)]

@@ -24,7 +24,9 @@ Sections (``--only``):
     ``benchmarks/relay_floor.py`` (three processes; composed, with a recording tap) and the
     ratios to them. The recorder reads the loop nodes' record taps (``record_taps``, 20 steps
     per RecordBatch, ``--record-batch-steps``; ``--per-topic-recording``: every topic per
-    step), and the composed floor's tap does the same; the runner watching ``/clock`` reads it
+    step), and the composed floor's tap does the same. The ratio to the composed floor is the
+    median of three pairs (full mode; quick: one), each a recorded graph run followed at once
+    by the composed floor; the runner watching ``/clock`` reads it
     from the plant's record tap (``--runner-on-clock``: from ``/clock``, every step). The
     recorded run is repeated with the loop nodes under SCHED_FIFO (``--realtime-priority``,
     recorder 10 below).
@@ -85,7 +87,8 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from performance_table import format_rows, full_markdown, table_rows, update_readme  # noqa: E402
+from performance_table import (  # noqa: E402
+    format_rows, full_markdown, median_pair, table_rows, update_readme)
 
 SECTIONS = ('lockstep', 'realtime', 'offline', 'analysis', 'memory', 'demo')
 #: batch_steps of plant and controller in the lockstep and the recorded real-time runs: truth
@@ -100,10 +103,10 @@ CLK_TCK = os.sysconf('SC_CLK_TCK')
 
 #: Durations per mode: quick / full.
 MODES = {
-    'quick': dict(lockstep=3.0, floor_steps=3000, realtime=5.0, offline_run=0.5,
+    'quick': dict(lockstep=3.0, floor_steps=3000, ratio_pairs=1, realtime=5.0, offline_run=0.5,
                   batch_runs=4, batch_duration=0.25, pyctrl=0.2, analysis_bag=None,
                   memory=10.0),
-    'full': dict(lockstep=10.0, floor_steps=10000, realtime=60.0, offline_run=2.0,
+    'full': dict(lockstep=10.0, floor_steps=10000, ratio_pairs=3, realtime=60.0, offline_run=2.0,
                  batch_runs=200, batch_duration=1.0, pyctrl=1.0, analysis_bag=60.0,
                  memory=600.0),
 }
@@ -370,13 +373,28 @@ def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
     loop nodes under SCHED_FIFO at ``priority`` and the recorder 10 below. ``batch_steps``:
     the plant's and controller's (truth and status per message) in every graph run, and the
     composed floor's.
+
+    The ratio to the composed floor is the median of ``cfg['ratio_pairs']`` pairs, each the
+    graph with recording and then at once the composed floor: the machine's speed drifts
+    between runs seconds apart, and each pair's two runs see the same speed.
     """
     from relay_floor import measure_floor
     load = load_average()
-    run = _lockstep_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
-                        name='bench_lockstep', batch_steps=batch_steps)
-    shutil.rmtree(run['bag'], ignore_errors=True)
-    run.pop('samples')
+
+    def composed_floor():
+        return measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, composed=True,
+                             with_tap=True, batch=batch_steps,
+                             record_batch=Graph.record_batch_steps)
+
+    def recorded_run(name):
+        result = _lockstep_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
+                               name=name, batch_steps=batch_steps)
+        shutil.rmtree(result['bag'], ignore_errors=True)
+        result.pop('samples')
+        return result
+    run = recorded_run('bench_lockstep')
+    composed_tap = composed_floor()
+    pairs = [(run['wall_per_step_s'], composed_tap['wall_per_step_s'])]
     fifo = None
     if priority:
         fifo = _lockstep_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
@@ -392,14 +410,17 @@ def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
     lean = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, lean=True)
     lean_tap = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, lean=True,
                              with_tap=True)
-    composed_tap = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, composed=True,
-                                 with_tap=True, batch=batch_steps,
-                                 record_batch=Graph.record_batch_steps)
+    for index in range(1, cfg['ratio_pairs']):
+        pairs.append((recorded_run(f'bench_lockstep_pair{index}')['wall_per_step_s'],
+                      composed_floor()['wall_per_step_s']))
+    graph_s, floor_s = median_pair(pairs)
     return dict(graph=run, graph_without_recorder=bare, graph_fifo=fifo, floor=floor,
                 lean_floor=lean, lean_floor_with_tap=lean_tap,
                 composed_floor_with_tap=composed_tap,
-                ratio_to_composed_floor_with_tap=run['wall_per_step_s']
-                / composed_tap['wall_per_step_s'],
+                ratio_pairs=[dict(graph_wall_per_step_s=g, floor_wall_per_step_s=f)
+                             for g, f in pairs],
+                ratio_to_composed_floor_with_tap=graph_s / floor_s,
+                ratio_pair=dict(graph_wall_per_step_s=graph_s, floor_wall_per_step_s=floor_s),
                 ratio_to_floor_fifo=None if fifo is None else
                 fifo['wall_per_step_s'] / floor['wall_per_step_s'],
                 ratio_to_lean_floor=bare['wall_per_step_s'] / lean['wall_per_step_s'],

@@ -58,7 +58,7 @@ EXPECTED = '\n'.join([
     '|---|---|---|---|---|',
     '| lockstep real-time factor, 2 kHz graph with recording (10 s simulated) | 0.37 | >= 1 '
     '| no | `python benchmarks/run_all.py --only lockstep` |',
-    '| lockstep wall time per step / relay floor (DDS alone) | 1.49 (1.35 ms / 0.91 ms) '
+    '| lockstep wall time per step / relay floor (DDS alone) | 1.49 (1.347 ms / 0.907 ms) '
     '| <= 1.5 | yes | `python benchmarks/run_all.py --only lockstep` |',
     '| real time 2 kHz: periods without a fresh command (normal scheduling / SCHED_FIFO 20) '
     '| 1.2 % / 31.3 % | < 1 % | no | `python benchmarks/run_all.py --only realtime` |',
@@ -101,8 +101,29 @@ def test_a_composed_graph_run_is_held_to_its_targets_against_the_composed_floor(
     assert '| lockstep real-time factor, 2 kHz graph with recording (10 s simulated) | 2.10 ' \
         '| >= 2 | yes |' in text
     assert '| lockstep wall time per step / composed floor (same publish/take, no work) ' \
-        '| 1.40 (0.24 ms / 0.17 ms) | <= 1.5 | yes |' in text
+        '| 1.40 (0.238 ms / 0.170 ms) | <= 1.5 | yes |' in text
     assert 'relay floor (DDS alone)' not in text
+
+
+def test_the_median_pair_is_the_one_whose_ratio_is_in_the_middle():
+    # ratios 2.0, 1.6, 2.2: the middle one is 2.0, not the pair of the middle graph time
+    pairs = [(0.000070, 0.000035), (0.000064, 0.000040), (0.000066, 0.000030)]
+    assert pt.median_pair(pairs) == (0.000070, 0.000035)
+    assert pt.median_pair(pairs[:1]) == pairs[0]
+
+
+def test_a_ratio_measured_in_pairs_shows_the_median_pair_and_their_number():
+    pairs = [dict(graph_wall_per_step_s=g, floor_wall_per_step_s=f)
+             for g, f in ((0.000070, 0.000035), (0.000064, 0.000040), (0.000066, 0.000030))]
+    lockstep = dict(RESULTS['lockstep'],
+                    graph={'duration': 10.0, 'real_time_factor': 7.1,
+                           'wall_per_step_s': 0.000070},
+                    composed_floor_with_tap={'wall_per_step_s': 0.000035},
+                    ratio_pairs=pairs, ratio_pair=pairs[0],
+                    ratio_to_composed_floor_with_tap=2.0)
+    text = pt.summary_markdown(dict(RESULTS, lockstep=lockstep))
+    assert '| lockstep wall time per step / composed floor (same publish/take, no work), ' \
+        'median of 3 pairs | 2.00 (0.070 ms / 0.035 ms) | <= 1.5 | no |' in text
 
 
 def test_a_quick_run_names_the_quick_commands_and_marks_missing_sections():

@@ -60,6 +60,10 @@ BATCH_IDLE = 0.05
 TAPPED_TOPICS = ('msbs/controller/command', 'msbs/controller/status')
 
 
+#: The node clock's type under use_sim_time (an enum member looked up once, not per /clock).
+_ROS_TIME = ClockType.ROS_TIME
+
+
 def _finite(value) -> float:
     """Return ``value`` as a float, 0.0 when it is not finite (not applicable)."""
     value = float(value)
@@ -215,7 +219,7 @@ class ControllerNode(Node):
         sec, nanosec = read_clock(data)
         self._sim_now = time_to_seconds(sec, nanosec)
         self._ros_clock.set_ros_time_override(
-            Time(seconds=sec, nanoseconds=nanosec, clock_type=ClockType.ROS_TIME))
+            Time(nanoseconds=sec * NS_PER_S + nanosec, clock_type=_ROS_TIME))
 
     def _on_measurement(self, data):
         """Answer one measurement with one command and one status (lockstep)."""

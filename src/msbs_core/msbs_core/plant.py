@@ -26,12 +26,13 @@ import numpy as np
 from .equilibrium import NoEquilibriumError, solve_equilibrium
 from .linearization import analytic_linear_model, LinearModel
 from .params import MsbsParams
-from .jit import kernel, python_source
+from .jit import kernel, python_source, record_type
 from .physics import (aero_force, fast_model, PlantConfig, nonlinear_integrate, nonlinear_loads,
                       plant_input, rk4, stop_force)
 
 __all__ = ['LinearConfig', 'Plant', 'PlantDivergedError', 'PlantSample', 'VARIANTS',
-           'linear_deriv', 'linear_integrate', 'nonlinear_step']
+           'linear_deriv', 'linear_integrate', 'make_plant_handle', 'nonlinear_step',
+           'nonlinear_step_on', 'PlantHandle']
 
 VARIANTS = ('nonlinear', 'linear')
 
@@ -261,6 +262,31 @@ def nonlinear_step(cfg, x, u, q, dt, substeps):
     return applied, x_next, nonlinear_loads(cfg, x_next, q[1])
 
 
+class PlantArgs(NamedTuple):
+    """What :func:`nonlinear_step_on` reads from its :data:`PlantHandle`."""
+
+    #: The plant's configuration.
+    cfg: PlantConfig
+
+
+#: The record of :class:`PlantArgs` (:func:`msbs_core.jit.record_type`): a call that passes it
+#: passes one pointer, where the configuration itself is 26 floats checked and converted on
+#: every call; made by :func:`make_plant_handle`.
+PlantHandle = record_type(PlantArgs, 'PlantHandle')
+
+
+@kernel
+def make_plant_handle(cfg):
+    """Return the :data:`PlantHandle` of a :class:`~msbs_core.physics.PlantConfig`."""
+    return PlantHandle(cfg)
+
+
+@kernel
+def nonlinear_step_on(handle, x, u, q, dt, substeps):
+    """:func:`nonlinear_step` with the configuration of a :data:`PlantHandle`."""
+    return nonlinear_step(handle.cfg, x, u, q, dt, substeps)
+
+
 class _LinearFast:
     """The linear variant's :class:`LinearConfig` and its deviation kinematics."""
 
@@ -350,6 +376,7 @@ class Plant:
         self._q0 = float(q0)
         self._fm = fast_model(params)
         self._p = self._fm.config
+        self._handle = make_plant_handle(self._p)
         self._lin = None
         self._lin_fast = None
         if variant == 'linear':
@@ -518,9 +545,9 @@ class Plant:
             q_next = self._q
             if not self._q_stepped and self._schedule_due(self._k + 1):
                 q_next = float(self.params.aero.dynamic_pressure_after)
-            applied, x, loads = nonlinear_step(self._p, tuple(self._x), (u_f, u_b, *self._u),
-                                               (self._q, q_next), self.dt / self.substeps,
-                                               self.substeps)
+            applied, x, loads = nonlinear_step_on(self._handle, tuple(self._x),
+                                                  (u_f, u_b, *self._u), (self._q, q_next),
+                                                  self.dt / self.substeps, self.substeps)
             u_f, u_b, sat_f, sat_b, accepted = applied
         else:
             u_f, u_b, sat_f, sat_b, accepted = plant_input(self._p, u_f, u_b, *self._u)

@@ -56,7 +56,7 @@ def test_the_compiled_signatures_take_at_most_eight_arguments():
     compiled = [k for k in kernels if k.signatures]
     # the entry points called from Python are among the compiled ones (the kernels they call
     # are compiled into them)
-    assert {'closed_loop', 'nonlinear_step', 'sensor_answer',
+    assert {'closed_loop', 'nonlinear_step_on', 'sensor_answer',
             'controller_answer'} <= {k.py_func.__name__ for k in compiled}
     for k in compiled:
         for signature in k.signatures:

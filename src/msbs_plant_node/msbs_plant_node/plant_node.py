@@ -291,7 +291,8 @@ class PlantNode(Node):
     def _checked_voltages(self, step, u):
         """Return the command's voltages ``u``, or None (counted, logged once per burst)."""
         limit = self._cfg['command_reject_voltage']
-        if all(math.isfinite(v) and abs(v) <= limit for v in u):
+        u_f, u_b = u
+        if math.isfinite(u_f) and math.isfinite(u_b) and abs(u_f) <= limit and abs(u_b) <= limit:
             if self._rejecting:
                 self.get_logger().info('valid commands again')
             self._rejecting = False
