@@ -121,6 +121,9 @@ def table_rows(results):
                 + (f' (median of {pairs} pairs)' if pairs > 1 else ''),
                 r['ratio_to_composed_floor_with_tap'], '-', '<= 1.5',
                 r['ratio_to_composed_floor_with_tap'] <= 1.5)
+        if 'steal_fraction' in g:
+            add('a lockstep', 'CPU time stolen by the hypervisor during the recorded run '
+                '(/proc/stat steal, both CPUs)', g['steal_fraction'], '%')
         for role, c in sorted(g['cpu_fraction'].items()):
             add('a lockstep', f'CPU {role} (fraction of one core; CPU per step)',
                 f'{c:.2f} ({c * g["wall_per_step_s"] * 1e3:.3f} ms)', '-')
@@ -257,6 +260,9 @@ def _realtime_rows(add, r, label):
     for role, c in sorted(r['cpu_fraction'].items()):
         add(label, f'CPU {role} (fraction of one core)', c, '-')
     add(label, 'realtime RTF (plant steps x dt / wall)', r['real_time_factor'], '-')
+    if 'steal_fraction' in r:
+        add(label, 'CPU time stolen by the hypervisor (/proc/stat steal, both CPUs)',
+            r['steal_fraction'], '%')
     if 'contact_fraction' in r:
         add(label, 'truth samples in contact with a stop (model not held)',
             r['contact_fraction'], '%')

@@ -118,6 +118,18 @@ def load_average() -> float:
     return float(os.getloadavg()[0])
 
 
+def cpu_times() -> tuple:
+    """
+    Return (steal, total) CPU time of the machine in clock ticks (/proc/stat ``cpu`` line).
+
+    Steal is time the hypervisor ran something else while this VM's CPUs wanted to run: a
+    tick served late with steal beside it was delayed outside the machine.
+    """
+    with open('/proc/stat') as f:
+        values = [int(v) for v in f.readline().split()[1:9]]
+    return values[7], sum(values)
+
+
 def cpu_seconds(pid: int) -> float:
     """Return utime + stime of a process [s] (/proc/<pid>/stat fields 14 and 15)."""
     with open(f'/proc/{pid}/stat') as f:
@@ -318,6 +330,7 @@ def _lockstep_run(duration: float, *, domain_id: int, out_dir: Path, name: str,
         started = time.monotonic()
         graph.runner.wait_clock(int(warmup * 1e9), 120.0, graph.procs.values())
         first = graph.snapshot()
+        times_first = cpu_times()
         samples = [first]
         end_ns = int(round(total * graph.dt * 1e9))
         next_sample = time.perf_counter() + sample_period
@@ -330,6 +343,7 @@ def _lockstep_run(duration: float, *, domain_id: int, out_dir: Path, name: str,
                 next_sample += sample_period
             time.sleep(0.002)
         last = graph.snapshot()
+        times_last = cpu_times()
         samples.append(last)
     finally:
         graph.close()
@@ -341,6 +355,8 @@ def _lockstep_run(duration: float, *, domain_id: int, out_dir: Path, name: str,
     return dict(duration=duration, steps=int(round(steps)), wall=wall,
                 realtime_priority=int(priority), batch_steps=int(batch_steps),
                 wall_per_step_s=wall / steps, real_time_factor=sim / wall,
+                steal_fraction=(times_last[0] - times_first[0])
+                / max(times_last[1] - times_first[1], 1),
                 cpu_fraction=cpu, samples=samples, bag=str(graph.bag) if record else None)
 
 
@@ -509,6 +525,7 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
             raise RuntimeError('realtime graph: no truth at the probe within 120 s')
         time.sleep(1.0)                       # let the loop settle
         start = graph.snapshot()
+        times_start = cpu_times()
         first_truth = truth.get('last')
         truth['measuring'] = True
         t_start = time.perf_counter()
@@ -522,6 +539,7 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
             time.sleep(0.05)
         truth['measuring'] = False
         end = graph.snapshot()
+        times_end = cpu_times()
         last_truth = truth.get('last')
     finally:
         graph.close()
@@ -551,7 +569,8 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
         contact_fraction=held['contact'] / max(held['samples'], 1),
         stale_command_fraction=1.0 - held['fresh'] / max(held['samples'], 1),
         max_abs_end_height=held['max_abs_z'], recorded=record, batch_steps=int(batch_steps),
-        switch_pid_to_geometric_at_s=switched, observer_cpu=observer_cpu)
+        switch_pid_to_geometric_at_s=switched, observer_cpu=observer_cpu,
+        steal_fraction=(times_end[0] - times_start[0]) / max(times_end[1] - times_start[1], 1))
 
 
 def _continuous_loop(params):
