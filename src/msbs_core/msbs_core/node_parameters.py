@@ -64,8 +64,8 @@ PLANT_NODE_PARAMETERS = (
     ParameterSpec('command_reject_voltage', 1000.0, 'commands with |u| above this are rejected '
                   'as out of range [V] (below it, the plant saturates at v_max)', (1.0, 1.0e6)),
     ParameterSpec('max_steps', 0, 'pause at this absolute step: integrate to it, publish its '
-                  '/clock, withhold its truth and measurement until raised (0 = unlimited)',
-                  _STEPS),
+                  '/clock, withhold its truth and measurement until raised (0 = unlimited; a '
+                  'step whose truth is published already is refused)', _STEPS),
     ParameterSpec('start_step', 0, 'index of the first step; simulated time starts at '
                   'start_step * dt', _STEPS, read_only=True),
     _batch_spec('msbs/plant/truth', 'msbs/plant/truth_batch'),
