@@ -194,7 +194,7 @@ class PlantNode(Node):
                 return SetParametersResult(
                     successful=False,
                     reason=f'max_steps {p.value} is not ahead of the plant: step '
-                           f'{self._plant.step_index + self._step0} is published already')
+                           f'{self._step_now} is published already')
             if p.name == 'initial_z_cm' or p.name == 'initial_pitch_deg':
                 z0 = p.value if p.name == 'initial_z_cm' else self._cfg['initial_z_cm']
                 th = p.value if p.name == 'initial_pitch_deg' else self._cfg['initial_pitch_deg']
@@ -305,9 +305,14 @@ class PlantNode(Node):
         self._rejecting = True
         return None
 
+    @property
+    def _step_now(self) -> int:
+        """Return the absolute index of the plant's current step (``start_step`` on)."""
+        return self._plant.step_index + self._step0
+
     def _behind(self, max_steps: int) -> bool:
         """Return whether the plant can no longer pause at ``max_steps`` (its truth is out)."""
-        step = self._plant.step_index + self._step0
+        step = self._step_now
         return max_steps < step or (max_steps == step and self._withheld is None)
 
     def _paused_at(self, step: int) -> bool:
@@ -320,7 +325,7 @@ class PlantNode(Node):
             self._stopped_logged = True
 
     def _limit_reached(self) -> bool:
-        step = self._plant.step_index + self._step0
+        step = self._step_now
         if self._paused_at(step):
             self._log_pause(step)
             return True
@@ -360,7 +365,7 @@ class PlantNode(Node):
             self._latest_command_time = self._wall()
             self._step_flushes.run()    # the step's loop is closed: its batches go out now
             return
-        k = self._plant.step_index + self._step0
+        k = self._step_now
         if step != k:
             self.get_logger().debug(f'ignoring command for step {step} (at step {k})')
             return

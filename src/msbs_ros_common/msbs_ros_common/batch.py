@@ -85,16 +85,19 @@ class BatchPublisher:
         if packed.count >= self.steps:
             if 1 < self.steps and packed.count < 2 * self.steps and self._flushes.defer(self):
                 return                  # published at the end of the real-time step
-            payload = packed.payload()
-            self.publisher.publish(payload)
-            packed.clear()
-            self._flushes.forget(self)
+            payload = self._publish_packed()
             if self._tap is not None and self._single is None:
                 self._tap.add(self._tap_index, payload)
 
     def flush(self):
         """Publish the samples of a batch not yet full (nothing with batch_steps 1)."""
         if self._packed.count:
-            self.publisher.publish(self._packed.payload())
-            self._packed.clear()
-            self._flushes.forget(self)
+            self._publish_packed()
+
+    def _publish_packed(self) -> bytes:
+        """Publish the samples packed so far, no longer due at the end of the step; return it."""
+        payload = self._packed.payload()
+        self.publisher.publish(payload)
+        self._packed.clear()
+        self._flushes.forget(self)
+        return payload
