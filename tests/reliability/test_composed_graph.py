@@ -46,26 +46,33 @@ def _start_composed(graph, parameters=None, ros_args=()):
 def test_the_composed_graph_shows_each_node_once_with_its_own_services(graph, probe):
     _start_composed(graph)
     _wait_for_names(probe, graph, LOOP_NODES)
-    wanted = [f'{node}/set_parameters' for node in LOOP_NODES] + ['/msbs/plant/reset']
-    services = {}
+    # What ``ros2 node info`` lists for each node: its own services and subscriptions. The
+    # graph learns a process's endpoints and which node owns each from separate discovery
+    # messages, so the view by node is waited for, not read once.
+    wanted = {
+        'plant_node': ({'/plant_node/set_parameters', '/msbs/plant/reset'},
+                       {'/msbs/controller/command'}),
+        'sensor_node': ({'/sensor_node/set_parameters'}, set()),
+        'controller_node': ({'/controller_node/set_parameters'}, {'/msbs/sensor/measurement'}),
+    }
+    seen = {}
 
-    def all_services():
-        services.update(probe.node.get_service_names_and_types())
-        return all(name in services for name in wanted)
-    wait_until(all_services, 30.0, graph, f'services {wanted}', lambda: str(sorted(services)))
-    by_node = {name: {service for service, _ in
-                      probe.node.get_service_names_and_types_by_node(name, '/')}
-               for name in ('plant_node', 'sensor_node', 'controller_node')}
-    for name, names in by_node.items():
-        assert f'/{name}/set_parameters' in names, (name, names)
-    assert '/msbs/plant/reset' in by_node['plant_node']
-    # each node's subscriptions are its own (ros2 node info lists them)
-    subscribed = {name for name, _ in probe.node.get_subscriber_names_and_types_by_node(
-        'controller_node', '/')}
-    assert '/msbs/sensor/measurement' in subscribed
-    subscribed = {name for name, _ in probe.node.get_subscriber_names_and_types_by_node(
-        'plant_node', '/')}
-    assert '/msbs/controller/command' in subscribed
+    def each_node_has_its_own():
+        for name in wanted:
+            seen[name] = (
+                {service for service, _ in
+                 probe.node.get_service_names_and_types_by_node(name, '/')},
+                {topic for topic, _ in
+                 probe.node.get_subscriber_names_and_types_by_node(name, '/')})
+        return all(services <= seen[name][0] and topics <= seen[name][1]
+                   for name, (services, topics) in wanted.items())
+    wait_until(each_node_has_its_own, 30.0, graph, f'services and subscriptions by node {wanted}',
+               lambda: str(seen))
+    # no node holds another's services
+    for name, (services, _) in seen.items():
+        others = {f'/{other}/set_parameters' for other in wanted if other != name}
+        assert not services & others, (name, services)
+    assert '/msbs/plant/reset' not in seen['controller_node'][0] | seen['sensor_node'][0]
 
 
 def test_the_separate_executables_show_each_node_once(graph, probe):
