@@ -11,8 +11,9 @@ subscriptions are reliable and volatile with ``LOOP_DEPTH``.
 Since no history is replayed, a recording must not begin before the recorder reads every
 topic: a node whose ``wait_for_reader`` parameter names a node (the recorder, ``/recorder_node``)
 publishes nothing until that node's subscriptions to every topic it publishes (or to its record
-tap, :mod:`msbs_ros_common.record_tap`) are discovered and matched (:class:`ReaderGate`); the
-lockstep plant offers its first step again every ``republish_period`` meanwhile.
+tap, :mod:`msbs_ros_common.record_tap`), and to the node's ``/parameter_events``, are discovered
+and matched (:class:`ReaderGate`); the lockstep plant offers its first step again every
+``republish_period`` meanwhile.
 """
 
 from msbs_ros_common.environment import LOOP_DEPTH, PUBLISHER_DEPTH
@@ -33,6 +34,8 @@ RECORDER_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
 
 #: Name of the parameter naming the node that must read every topic before the first message.
 READER_PARAMETER = 'wait_for_reader'
+#: The topic of every node's parameter events (rclpy's own publisher of each node).
+PARAMETER_EVENTS = '/parameter_events'
 
 
 def declare_wait_for_reader(node) -> None:
@@ -54,9 +57,11 @@ class ReaderGate:
 
     "Reads" means: a subscription of that node is on each topic of ``publishers``, or on the
     topic of ``tap`` (the node's :class:`msbs_ros_common.record_tap.RecordTap`, which carries
-    the same messages: a recorder reading the taps), and every publisher (the tap's
-    too) is matched with every subscription in the graph on its topic. Once true it stays
-    true.
+    the same messages: a recorder reading the taps), and on ``/parameter_events`` (which no
+    tap carries: the events of the node's parameter changes, volatile like every topic, are
+    lost to a reader not yet matched), and every publisher (the tap's and the node's
+    parameter events' too) is matched with every subscription in the graph on its topic.
+    Once true it stays true.
 
     Parameters
     ----------
@@ -73,6 +78,10 @@ class ReaderGate:
         self._node = node
         self._publishers = list(publishers)
         self._tap = tap.publisher if tap is not None else None
+        # rclpy's publisher of the node's parameter events (absent when the node was made
+        # with start_parameter_services=False)
+        self._events = next((publisher for publisher in node.publishers
+                             if publisher.topic_name == PARAMETER_EVENTS), None)
         reader = node.get_parameter(READER_PARAMETER).value
         self.reader = _full_name(*reader.rsplit('/', 1)) if reader else ''
         self._open = not self.reader
@@ -89,17 +98,21 @@ class ReaderGate:
         """Return True once the reader reads every topic (always, without a reader)."""
         if self._open:
             return True
-        publishers = self._publishers + ([self._tap] if self._tap is not None else [])
+        events = [self._events] if self._events is not None else []
+        publishers = self._publishers + ([self._tap] if self._tap is not None else []) + events
         seen = {publisher.topic_name: self._subscriptions(publisher)
                 for publisher in publishers}
         matched = all(every for _, every in seen.values())
         per_step = all(seen[publisher.topic_name][0] for publisher in self._publishers)
         tapped = self._tap is not None and seen[self._tap.topic_name][0]
-        if not (matched and (per_step or tapped)):
+        changes = all(seen[publisher.topic_name][0] for publisher in events)
+        if not (matched and (per_step or tapped) and changes):
             if not self._logged:
                 waited = ', '.join(publisher.topic_name for publisher in self._publishers)
                 if self._tap is not None:
                     waited = f'{self._tap.topic_name} (or {waited})'
+                if events:
+                    waited = f'{waited} and {PARAMETER_EVENTS}'
                 self._node.get_logger().info(f'waiting for {self.reader} to read {waited}')
                 self._logged = True
             return False
