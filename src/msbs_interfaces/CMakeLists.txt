@@ -36,6 +36,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PlantTruthBatch.msg"
   "msg/ControllerStatusBatch.msg"
   "msg/RecordBatch.msg"
+  "msg/MatchedWriters.msg"
   DEPENDENCIES builtin_interfaces std_msgs
 )
 

@@ -15,6 +15,12 @@ recorded topics, several steps per message; :mod:`msbs_ros_common.record_tap`) i
 per-step graph topics, and writes each message under its own topic exactly as if it had taken
 it from there: the same bytes, stamps, repeat filter and counts.
 
+The writers its subscriptions have matched on their own side go out on
+``recorder_node/matched_writers`` (:mod:`msbs_ros_common.matched_writers`): a loop node
+started with ``wait_for_reader: /recorder_node`` publishes nothing before its writers are in
+that set, so the recorder takes the messages of different writers in the order they were
+published from the first step on.
+
 Bag timestamps are simulated time: ``header.stamp`` for the project's messages, the ``clock``
 field for ``/clock``, and for ``/parameter_events`` the last ``/clock`` value taken before the
 event (see docs/recording.md).
@@ -50,6 +56,7 @@ from rcl_interfaces.msg import (
 from msbs_interfaces.msg import RecordBatch
 from msbs_ros_common.affinity import declare_cpu_affinity
 from msbs_ros_common.cdr import read_record_batch
+from msbs_ros_common.matched_writers import MatchedWriters
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import RECORDER_QOS
@@ -121,6 +128,8 @@ class RecorderNode(Node):
                 self.create_subscription(_msg_class(batch.msgtype), name,
                                          self._make_batch_callback(batch, topics), GRAPH_QOS,
                                          raw=True)
+        # the writers its subscriptions have matched, for the loop nodes' wait_for_reader
+        self.matched_writers = MatchedWriters(self)
         how = 'from the record taps' if taps else 'per topic'
         self.get_logger().info(
             f'recording {len(topics)} topics ({how}) to {self._output} (MCAP, metadata v9)')

@@ -17,6 +17,8 @@ and matched (:class:`ReaderGate`); the lockstep plant offers its first step agai
 """
 
 from msbs_ros_common.environment import LOOP_DEPTH, PUBLISHER_DEPTH
+from msbs_ros_common.matched_writers import (
+    MATCHED_WRITERS_QOS, matched_writers_topic, own_writer_gids)
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -43,7 +45,8 @@ def declare_wait_for_reader(node) -> None:
     node.declare_parameter(READER_PARAMETER, '', ParameterDescriptor(
         type=ParameterType.PARAMETER_STRING, read_only=True,
         description='fully qualified name of a node (the recorder: /recorder_node) that must '
-                    'read every topic this node publishes before it publishes anything; '
+                    'read every topic this node publishes, and announce this node\'s writers '
+                    'matched on <name>/matched_writers, before it publishes anything; '
                     'empty: publish at once'))
 
 
@@ -59,9 +62,13 @@ class ReaderGate:
     topic of ``tap`` (the node's :class:`msbs_ros_common.record_tap.RecordTap`, which carries
     the same messages: a recorder reading the taps), and on ``/parameter_events`` (which no
     tap carries: the events of the node's parameter changes, volatile like every topic, are
-    lost to a reader not yet matched), and every publisher (the tap's and the node's
-    parameter events' too) is matched with every subscription in the graph on its topic.
-    Once true it stays true.
+    lost to a reader not yet matched), every publisher (the tap's and the node's
+    parameter events' too) is matched with every subscription in the graph on its topic, and
+    the reader has matched, on its own side, each of the node's writers on the topics it
+    reads: they are in the reader's latest ``MatchedWriters`` message
+    (:mod:`msbs_ros_common.matched_writers`; a message the reader takes before it has
+    matched the writer is delayed behind the messages of other writers). Once true it stays
+    true.
 
     Parameters
     ----------
@@ -75,6 +82,7 @@ class ReaderGate:
     """
 
     def __init__(self, node, publishers, tap=None):
+        from msbs_interfaces.msg import MatchedWriters
         self._node = node
         self._publishers = list(publishers)
         self._tap = tap.publisher if tap is not None else None
@@ -86,6 +94,23 @@ class ReaderGate:
         self.reader = _full_name(*reader.rsplit('/', 1)) if reader else ''
         self._open = not self.reader
         self._logged = False
+        self._reader_matched = frozenset()      # GIDs of the writers the reader matched
+        self._announcements = None
+        if not self._open:
+            self._announcements = node.create_subscription(
+                MatchedWriters, matched_writers_topic(self.reader), self._on_matched,
+                MATCHED_WRITERS_QOS)
+
+    def _on_matched(self, message):
+        self._reader_matched = frozenset(message.gids)
+
+    def _matched_by_reader(self, publishers) -> bool:
+        """Return whether the reader announced each of the node's writers of ``publishers``."""
+        for publisher in publishers:
+            own = own_writer_gids(self._node, publisher.topic_name)
+            if not own or not own <= self._reader_matched:
+                return False
+        return True
 
     def _subscriptions(self, publisher):
         """Return (the reader subscribes, every subscription is matched) for one topic."""
@@ -106,14 +131,18 @@ class ReaderGate:
         per_step = all(seen[publisher.topic_name][0] for publisher in self._publishers)
         tapped = self._tap is not None and seen[self._tap.topic_name][0]
         changes = all(seen[publisher.topic_name][0] for publisher in events)
-        if not (matched and (per_step or tapped) and changes):
+        read = (self._publishers if per_step else [self._tap]) + events
+        if not (matched and (per_step or tapped) and changes
+                and self._matched_by_reader(read)):
             if not self._logged:
                 waited = ', '.join(publisher.topic_name for publisher in self._publishers)
                 if self._tap is not None:
                     waited = f'{self._tap.topic_name} (or {waited})'
                 if events:
                     waited = f'{waited} and {PARAMETER_EVENTS}'
-                self._node.get_logger().info(f'waiting for {self.reader} to read {waited}')
+                self._node.get_logger().info(
+                    f'waiting for {self.reader} to read {waited} and to announce those '
+                    f'writers matched on {matched_writers_topic(self.reader)}')
                 self._logged = True
             return False
         self._open = True

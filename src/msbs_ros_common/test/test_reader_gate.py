@@ -1,8 +1,16 @@
-"""ReaderGate: a node publishes nothing before the reader it waits for reads every topic."""
+"""
+ReaderGate: a node publishes nothing before the reader it waits for reads every topic.
+
+The reader is a plain node in the same process (one participant): it announces its matched
+writers with :class:`msbs_ros_common.matched_writers.MatchedWriters`, as the recorder does.
+The gate is looked at while the executor serves both nodes.
+"""
 
 import time
 
+from msbs_ros_common.matched_writers import MatchedWriters
 from msbs_ros_common.qos import declare_wait_for_reader, PUBLISHER_QOS, ReaderGate
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_parameter_events
@@ -13,11 +21,18 @@ from std_msgs.msg import Float64
 TIMEOUT = 10.0
 
 
-def _wait(predicate, what):
+def _wait(executor, predicate, what):
     deadline = time.monotonic() + TIMEOUT
     while not predicate():
         assert time.monotonic() < deadline, f'timed out waiting for {what}'
-        time.sleep(0.01)
+        executor.spin_once(timeout_sec=0.01)
+
+
+def _serve(executor, seconds):
+    """Serve the nodes for ``seconds`` (the graph and the announcements have caught up)."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.01)
 
 
 def _gated(context):
@@ -28,17 +43,41 @@ def _gated(context):
     return node, publisher, ReaderGate(node, (publisher,))
 
 
+def _executor(context, *nodes):
+    executor = SingleThreadedExecutor(context=context)
+    for node in nodes:
+        executor.add_node(node)
+    return executor
+
+
+def _read_data(reader):
+    reader.create_subscription(Float64, 'data', lambda _msg: None, PUBLISHER_QOS)
+
+
+def _read_events(reader):
+    reader.create_subscription(ParameterEvent, '/parameter_events', lambda _msg: None,
+                               qos_profile_parameter_events)
+
+
+def _writer_gids(node):
+    return {bytes(info.endpoint_gid).hex()
+            for topic in ('/data', '/parameter_events')
+            for info in node.get_publishers_info_by_topic(topic) if info.node_name == 'gated'}
+
+
 def test_the_gate_opens_only_once_the_reader_also_reads_the_nodes_parameter_events(context):
     node, publisher, gate = _gated(context)
     reader = Node('reader', context=context)
-    reader.create_subscription(Float64, 'data', lambda _msg: None, PUBLISHER_QOS)
-    _wait(lambda: publisher.get_subscription_count() == 1, 'the data topic matched')
-    time.sleep(0.2)                     # the graph has had time to show all there is
+    announcer = MatchedWriters(reader)
+    executor = _executor(context, node, reader)
+    _read_data(reader)
+    _wait(executor, lambda: publisher.get_subscription_count() == 1, 'the data topic matched')
+    _serve(executor, 0.2)
     assert not gate                     # a change of a parameter now would be lost to it
-    reader.create_subscription(ParameterEvent, '/parameter_events', lambda _msg: None,
-                               qos_profile_parameter_events)
-    _wait(lambda: bool(gate), 'the gate to open')
-    assert gate                         # and it stays open
+    _read_events(reader)
+    _wait(executor, lambda: bool(gate), 'the gate to open')
+    assert _writer_gids(node) <= set(announcer.announced)
+    executor.shutdown()
     reader.destroy_node()
     node.destroy_node()
 
@@ -46,14 +85,40 @@ def test_the_gate_opens_only_once_the_reader_also_reads_the_nodes_parameter_even
 def test_the_gate_stays_closed_while_the_reader_reads_only_the_parameter_events(context):
     node, publisher, gate = _gated(context)
     reader = Node('reader', context=context)
-    reader.create_subscription(ParameterEvent, '/parameter_events', lambda _msg: None,
-                               qos_profile_parameter_events)
+    MatchedWriters(reader)
+    executor = _executor(context, node, reader)
+    _read_events(reader)
     events = next(p for p in node.publishers if p.topic_name == '/parameter_events')
-    _wait(lambda: events.get_subscription_count() >= 1, 'the parameter events matched')
-    time.sleep(0.2)
+    _wait(executor, lambda: events.get_subscription_count() >= 1, 'the parameter events matched')
+    _serve(executor, 0.2)
     assert not gate
-    reader.create_subscription(Float64, 'data', lambda _msg: None, PUBLISHER_QOS)
-    _wait(lambda: bool(gate), 'the gate to open')
+    _read_data(reader)
+    _wait(executor, lambda: bool(gate), 'the gate to open')
+    executor.shutdown()
+    reader.destroy_node()
+    node.destroy_node()
+
+
+def test_the_gate_waits_for_the_reader_to_announce_the_nodes_writers_matched(context):
+    node, publisher, gate = _gated(context)
+    reader = Node('reader', context=context)
+    executor = _executor(context, node, reader)
+    _read_data(reader)
+    _read_events(reader)
+    events = next(p for p in node.publishers if p.topic_name == '/parameter_events')
+    _wait(executor, lambda: publisher.get_subscription_count() == 1
+          and events.get_subscription_count() >= 1, 'both topics matched on the writer side')
+    _serve(executor, 0.3)
+    assert not gate                     # matched, but the reader has said nothing
+    announcer = MatchedWriters(reader)
+    _wait(executor, lambda: bool(gate), 'the gate to open')
+    announced = set(announcer.announced)
+    assert _writer_gids(node) <= announced
+    # the reader's own parameter events writer is matched by its own subscription too
+    assert {bytes(info.endpoint_gid).hex()
+            for info in reader.get_publishers_info_by_topic('/parameter_events')
+            if info.node_name == 'reader'} <= announced
+    executor.shutdown()
     reader.destroy_node()
     node.destroy_node()
 
