@@ -12,8 +12,9 @@ Since no history is replayed, a recording must not begin before the recorder rea
 topic: a node whose ``wait_for_reader`` parameter names a node (the recorder, ``/recorder_node``)
 publishes nothing until that node's subscriptions to every topic it publishes (or to its record
 tap, :mod:`msbs_ros_common.record_tap`), and to the node's ``/parameter_events``, are discovered
-and matched (:class:`ReaderGate`); the lockstep plant offers its first step again every
-``republish_period`` meanwhile.
+and matched on both sides: the node's writers matched with them, and the reader's announcement
+of them matched on its own side (:mod:`msbs_ros_common.matched_writers`; :class:`ReaderGate`).
+The lockstep plant offers its first step again every ``republish_period`` meanwhile.
 """
 
 from msbs_ros_common.environment import LOOP_DEPTH, PUBLISHER_DEPTH
