@@ -78,9 +78,9 @@ class MatchedWriters:
         from msbs_interfaces.msg import MatchedWriters as MatchedWritersMessage
         self._node = node
         self._message = MatchedWritersMessage
-        name = f'{node.get_namespace().rstrip("/")}/{node.get_name()}'
         self.publisher = node.create_publisher(
-            MatchedWritersMessage, matched_writers_topic(name), MATCHED_WRITERS_QOS)
+            MatchedWritersMessage, matched_writers_topic(node.get_fully_qualified_name()),
+            MATCHED_WRITERS_QOS)
         self._counts = {}                   # subscription -> (writers in the graph, matched)
         self._gids = {}                     # subscription -> GIDs of its matched writers
         self.announced = None
@@ -104,7 +104,7 @@ class MatchedWriters:
             writers = {gid_text(info) for info in node.get_publishers_info_by_topic(topic)
                        if qos_check_compatible(info.qos_profile, qos)[0]
                        != QoSCompatibility.ERROR}
-            if subscription.get_publisher_count() == len(writers):
+            if counts[1] == len(writers):
                 self._gids[subscription] = writers
             else:                           # which of them are matched is not known
                 self._gids[subscription] = self._gids.get(subscription, set()) & writers

@@ -96,11 +96,10 @@ class ReaderGate:
         self._open = not self.reader
         self._logged = False
         self._reader_matched = frozenset()      # GIDs of the writers the reader matched
-        self._announcements = None
+        self._own_gids = {}                     # topic -> GIDs of the node's writers on it
         if not self._open:
-            self._announcements = node.create_subscription(
-                MatchedWriters, matched_writers_topic(self.reader), self._on_matched,
-                MATCHED_WRITERS_QOS)
+            node.create_subscription(MatchedWriters, matched_writers_topic(self.reader),
+                                     self._on_matched, MATCHED_WRITERS_QOS)
 
     def _on_matched(self, message):
         self._reader_matched = frozenset(message.gids)
@@ -108,7 +107,10 @@ class ReaderGate:
     def _matched_by_reader(self, publishers) -> bool:
         """Return whether the reader announced each of the node's writers of ``publishers``."""
         for publisher in publishers:
-            own = own_writer_gids(self._node, publisher.topic_name)
+            topic = publisher.topic_name
+            own = self._own_gids.get(topic)
+            if not own:                 # a writer's GID is its own for its life: read once
+                own = self._own_gids[topic] = own_writer_gids(self._node, topic)
             if not own or not own <= self._reader_matched:
                 return False
         return True
