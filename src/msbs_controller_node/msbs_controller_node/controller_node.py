@@ -252,7 +252,8 @@ class ControllerNode(Node):
                     f'at step {record.step} (requested t = {record.t:.6f} s), voltage jump '
                     f'[{record.voltage_jump[0]:+.2e}, {record.voltage_jump[1]:+.2e}] V '
                     f'(measurements so far: {out.invalid_measurements} with a channel not '
-                    f'used, {out.stale_measurements} stale; clock {now} s, stamp {t:.6f} s)')
+                    f'used, {out.stale_measurements} stale; clock '
+                    f'{"none" if now is None else f"{now:.6f} s"}, stamp {t:.6f} s)')
             self._switches_logged = len(switches)
         voltage_front, voltage_rear = float(out.voltage[0]), float(out.voltage[1])
         layout = COMMAND if frame_length == 1 else command_layout(
