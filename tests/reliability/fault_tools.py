@@ -277,6 +277,30 @@ def wait_until(predicate, timeout: float, graph: Graph = None, what='', state=No
         pause = min(2.0 * pause, 0.02)
 
 
+def first_sample_against_clock(probe: Probe, graph: Graph, msg_type, topic: str, qos,
+                               clocks: list, *, period_ns: int) -> tuple:
+    """
+    Subscribe ``topic`` now; return (its first message's step, /clock steps before and after).
+
+    ``clocks`` is the probe's list of ``/clock`` values [ns] (``Probe.collect``). The probe takes
+    its subscriptions' messages in its executor's order, not in the order they arrived: when it
+    takes the first sample, ``/clock`` messages published before it may still wait behind it.
+    So the plant's ``/clock`` at the sample lies between ``before``, the latest ``/clock`` taken
+    before the sample, and ``after``, the first taken after it (with depth 1 the newest that
+    arrived; the plant publishes a step's ``/clock`` before its measurement and truth).
+    """
+    seen = []
+
+    def first(msg):
+        if not seen:
+            seen.append((msg.step, len(clocks)))
+    probe.node.create_subscription(msg_type, topic, first, qos)
+    wait_until(lambda: seen, 30.0, graph, f'a first message on {topic}')
+    step, taken = seen[0]
+    wait_until(lambda: len(clocks) > taken, 30.0, graph, 'a /clock after the first message')
+    return step, clocks[taken - 1] // period_ns, clocks[taken] // period_ns
+
+
 def pause_plant(probe: Probe, clock_ns: list, graph: Graph, *, ahead: int,
                 period_ns: int = 500_000) -> int:
     """

@@ -11,7 +11,7 @@ import os
 import signal
 import time
 
-from fault_tools import pause_plant, wait_until
+from fault_tools import first_sample_against_clock, pause_plant, wait_until
 from msbs_bringup.processes import start_graph, start_node
 import numpy as np
 from rosgraph_msgs.msg import Clock
@@ -222,16 +222,11 @@ def test_a_late_echo_reader_sees_current_truth_while_the_recorder_loses_nothing(
                            keep=lambda m: (m.clock.sec * 10 ** 9 + m.clock.nanosec))
     wait_until(lambda: clocks, 60.0, graph, 'the plant stepping')
     time.sleep(5.0)
-    qos = _echo_qos(probe.node, '/msbs/plant/truth')
-    seen = []
-
-    def first(msg):
-        if not seen:
-            seen.append((msg.step, clocks[-1] // period_ns))
-    probe.node.create_subscription(PlantTruth, '/msbs/plant/truth', first, qos)
-    wait_until(lambda: seen, 30.0, graph, 'a truth sample for the late reader')
-    step, clock_step = seen[0]
-    assert clock_step - 20 <= step <= clock_step + 1, seen
+    step, before, after = first_sample_against_clock(
+        probe, graph, PlantTruth, '/msbs/plant/truth', _echo_qos(probe.node, '/msbs/plant/truth'),
+        clocks, period_ns=period_ns)
+    # at most 20 steps behind the plant's /clock, and not ahead of it
+    assert before - 20 <= step <= after + 1, (step, before, after)
     # pause the plant; the recorder has every step of every topic up to the pause
     end = pause_plant(probe, clocks, graph, ahead=2000, period_ns=period_ns)
     graph.processes.pop('graph').stop()

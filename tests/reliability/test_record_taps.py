@@ -7,7 +7,7 @@ topic, byte for byte, with the same bag timestamps, and every step once.
 
 import time
 
-from fault_tools import next_domain_id, pause_plant, wait_until
+from fault_tools import first_sample_against_clock, next_domain_id, pause_plant, wait_until
 from msbs_bringup.bag_io import project_typestore
 from msbs_bringup.processes import start_graph
 from rclpy.qos import QoSProfile
@@ -116,17 +116,12 @@ def test_a_late_reader_sees_the_current_step_while_the_recorder_reads_the_taps(g
                            keep=lambda m: (m.clock.sec * 10 ** 9 + m.clock.nanosec))
     wait_until(lambda: clocks, 60.0, graph, 'the plant stepping')
     time.sleep(3.0)
-    seen = []
-
-    def first(msg):
-        if not seen:
-            seen.append((msg.step, clocks[-1] // PERIOD_NS))
     # ros2 topic echo's default: depth 10, the publishers' reliable and volatile policies
-    probe.node.create_subscription(Measurement, '/msbs/sensor/measurement', first,
-                                   QoSProfile(depth=10))
-    wait_until(lambda: seen, 30.0, graph, 'a measurement for the late reader')
-    step, clock_step = seen[0]
-    assert clock_step - 20 <= step <= clock_step + 1, seen
+    step, before, after = first_sample_against_clock(
+        probe, graph, Measurement, '/msbs/sensor/measurement', QoSProfile(depth=10), clocks,
+        period_ns=PERIOD_NS)
+    # at most 20 steps behind the plant's /clock, and not ahead of it
+    assert before - 20 <= step <= after + 1, (step, before, after)
     # a live change: its parameter event is stamped with the /clock of the step before the
     # first truth sample that has the new value, as a per-topic recording stamps it (the
     # process's taps are published before the event)
