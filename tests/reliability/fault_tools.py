@@ -229,6 +229,10 @@ class Graph:
         log_dir = self.log_dir if run == 0 else self.log_dir / f'{name}.{run}'
         process = start_node(package, executable, name=name, parameters=parameters,
                              ros_args=ros_args, log_dir=log_dir, domain_id=self.domain_id)
+        return self.adopt(name, process)
+
+    def adopt(self, name: str, process: NodeProcess) -> NodeProcess:
+        """Make ``process`` (started elsewhere) the graph's ``name``: logged and stopped."""
         self.processes[name] = process
         self._history.append(process)
         return process

@@ -38,9 +38,7 @@ def _wait_for_names(probe, graph, expected, timeout=60.0):
 def _start_composed(graph, parameters=None, ros_args=()):
     process = start_graph(parameters or {}, ros_args=ros_args, log_dir=graph.log_dir / 'graph',
                           domain_id=graph.domain_id)
-    graph.processes['graph'] = process
-    graph._history.append(process)
-    return process
+    return graph.adopt('graph', process)
 
 
 def test_the_composed_graph_shows_each_node_once_with_its_own_services(graph, probe):
@@ -85,8 +83,7 @@ def test_a_remapped_node_name_renames_that_node_alone(graph, probe):
     # start_node passes -r __node:=<name>, as launch does for name=
     process = start_node('msbs_controller_node', 'controller_node', name='rig_controller',
                          log_dir=graph.log_dir, domain_id=graph.domain_id)
-    graph.processes['rig_controller'] = process
-    graph._history.append(process)
+    graph.adopt('rig_controller', process)
     _start_composed(graph, ros_args=['-r', 'plant_node:__node:=rig_plant',
                                      '-r', 'controller_node:__node:=rig_controller_2'])
     _wait_for_names(probe, graph, ['/rig_controller', '/rig_controller_2', '/rig_plant',

@@ -111,7 +111,7 @@ def test_a_late_reader_sees_the_current_step_while_the_recorder_reads_the_taps(g
     process = start_graph({'plant_node': reader, 'sensor_node': reader,
                            'controller_node': dict(reader, use_sim_time=True)},
                           log_dir=graph.log_dir / 'graph', domain_id=graph.domain_id)
-    graph.processes['graph'] = process
+    graph.adopt('graph', process)
     clocks = probe.collect(Clock, '/clock', QoSProfile(depth=1),
                            keep=lambda m: (m.clock.sec * 10 ** 9 + m.clock.nanosec))
     wait_until(lambda: clocks, 60.0, graph, 'the plant stepping')
