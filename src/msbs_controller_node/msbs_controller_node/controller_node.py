@@ -26,7 +26,7 @@ import sys
 import time
 
 from msbs_core.control.controller import (
-    Controller, ControllerStepError, EstimatorSettings, SetpointError)
+    Controller, ControllerStepError, ERRORS, EstimatorSettings, SetpointError)
 from msbs_core.control.gains import default_gains, GainError
 from msbs_core.node_parameters import (
     CONTROLLER_NODE_PARAMETERS, DEFAULT_STRATEGY, GAIN_GROUPS, MISMATCH_NAMES)
@@ -64,12 +64,6 @@ TAPPED_TOPICS = ('msbs/controller/command', 'msbs/controller/status')
 _ROS_TIME = ClockType.ROS_TIME
 
 
-def _finite(value) -> float:
-    """Return ``value`` as a float, 0.0 when it is not finite (not applicable)."""
-    value = float(value)
-    return value if math.isfinite(value) else 0.0
-
-
 class ControllerNode(Node):
     """ROS node wrapping :class:`msbs_core.control.controller.Controller`."""
 
@@ -98,10 +92,11 @@ class ControllerNode(Node):
             # a batch not yet full goes out once no measurement came for BATCH_IDLE (a pause)
             self.create_timer(BATCH_IDLE, self._flush_idle_batch, clock=steady_clock())
         self._reader = ReaderGate(self, (self.command_pub, self.status_pub), tap=self.tap)
-        self._labels = None                 # (strategy, previous, names, units) of the last
-        self._label_values = ()             # status, and their pack values
+        self._labels = None                 # the last status's strategies and switch, and
+        self._label_values = ()             # what they give its packing (_label_values)
         self._sim_now = None
-        self._ros_clock = self.get_clock()
+        self._clock_time = self._clock_synced = None    # (sec, nanosec) of /clock
+        self._ros_clock = super().get_clock()
         self._clock_sub = None
         self._use_sim_time = False
         self._serve_sim_time(bool(self._value('use_sim_time')))
@@ -141,6 +136,10 @@ class ControllerNode(Node):
     # ------------------------------------------------------------------ parameters
     def _validate_parameters(self, parameters):
         """Reject invalid values (on-set callback); nothing is applied here."""
+        # rclpy stamps the parameter event of an accepted change with the node's clock
+        # after this callback (a pre-set callback would not do: rclpy joins the lists of
+        # all of them, and the record tap has one)
+        self._sync_clock()
         refused = rejection(self._specs, parameters)
         if refused is not None:
             return refused
@@ -195,8 +194,8 @@ class ControllerNode(Node):
         Simulated time comes from /clock reliably (rclpy's TimeSource subscription is best
         effort): the plant publishes the /clock of a step before the sensor can answer its
         measurement, so the executor (arrival order) takes it before the measurement it
-        stamps. That subscription also sets the node's ROS clock (:meth:`_on_clock`), so the
-        subscription rclpy's TimeSource makes for ``use_sim_time`` (a second take of every
+        stamps. That subscription also gives the node's ROS clock its time (:meth:`get_clock`),
+        so the subscription rclpy's TimeSource makes for ``use_sim_time`` (a second take of every
         /clock, each deserialized into a Python message) is removed.
         """
         self._use_sim_time = enabled
@@ -205,6 +204,7 @@ class ControllerNode(Node):
                 self.destroy_subscription(self._clock_sub)
             self._clock_sub = None
             self._sim_now = None
+            self._clock_time = self._clock_synced = None
             return
         if self._clock_sub is None:
             self._clock_sub = self.create_subscription(Clock, '/clock', self._on_clock,
@@ -215,11 +215,31 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ loop
     def _on_clock(self, data):
-        # the /clock's CDR bytes (a raw subscription): simulated time, and the node's clock
+        # the /clock's CDR bytes (a raw subscription): simulated time; the node's ROS clock is
+        # set from it when read (get_clock, _sync_clock)
         sec, nanosec = read_clock(data)
+        self._clock_time = sec, nanosec
         self._sim_now = time_to_seconds(sec, nanosec)
-        self._ros_clock.set_ros_time_override(
-            Time(nanoseconds=sec * NS_PER_S + nanosec, clock_type=_ROS_TIME))
+
+    def _sync_clock(self):
+        """Set the node's ROS clock to the latest /clock taken (once per new /clock)."""
+        latest = self._clock_time
+        if latest is not None and latest != self._clock_synced:
+            sec, nanosec = latest
+            self._ros_clock.set_ros_time_override(
+                Time(nanoseconds=sec * NS_PER_S + nanosec, clock_type=_ROS_TIME))
+            self._clock_synced = latest
+
+    def get_clock(self):
+        """
+        Return the node's clock; under ``use_sim_time``, set to the latest /clock first.
+
+        The /clock callback keeps the time only: setting rclpy's clock for every /clock cost
+        more than the rest of that callback, and the node's clock is read here, and by rclpy
+        for the stamp of a parameter event (set in the on-set callback, :meth:`_sync_clock`).
+        """
+        self._sync_clock()
+        return super().get_clock()
 
     def _on_measurement(self, data):
         """Answer one measurement with one command and one status (lockstep)."""
@@ -234,28 +254,18 @@ class ControllerNode(Node):
         if self._use_sim_time:
             now = self._sim_now if self._sim_now is not None \
                 else self.get_clock().now().nanoseconds * 1e-9
-        # Controller.answer: update's step, the output in the controller's buffers (read here,
-        # before the next measurement)
+        # Controller.answer: update's step, its scalars in the status message's order
         y, valid = fields[6:10], fields[10:14]
         try:
-            out = self._controller.answer(step, t, y, valid, now=now)
+            report = self._controller.answer(step, t, y, valid, now=now)
         except ControllerStepError as error:
             self.get_logger().warn(f'{error}: the plant restarted, restarting the controller')
             self._controller = self._build_controller()
             self._switches_logged = 0
-            out = self._controller.answer(step, t, y, valid, now=now)
-        if out.switch_count != self._switches_logged:        # one SwitchRecord per switch
-            switches = self._controller.switches
-            for record in switches[self._switches_logged:]:
-                self.get_logger().info(
-                    f'strategy switch {record.from_strategy} -> {record.to_strategy} applied '
-                    f'at step {record.step} (requested t = {record.t:.6f} s), voltage jump '
-                    f'[{record.voltage_jump[0]:+.2e}, {record.voltage_jump[1]:+.2e}] V '
-                    f'(measurements so far: {out.invalid_measurements} with a channel not '
-                    f'used, {out.stale_measurements} stale; clock '
-                    f'{"none" if now is None else f"{now:.6f} s"}, stamp {t:.6f} s)')
-            self._switches_logged = len(switches)
-        voltage_front, voltage_rear = float(out.voltage[0]), float(out.voltage[1])
+            report = self._controller.answer(step, t, y, valid, now=now)
+        if report.switch_count != self._switches_logged:        # one SwitchRecord per switch
+            self._log_switches(report, now, t)
+        voltage_front, voltage_rear = report.voltage_front, report.voltage_rear
         layout = COMMAND if frame_length == 1 else command_layout(
             frame_id.rstrip(b'\0').decode())
         command = layout.pack(ENCAPSULATION, sec, nanosec, frame_length, frame_id, step,
@@ -264,9 +274,22 @@ class ControllerNode(Node):
         tap = self.tap
         if tap is not None:
             tap.add(0, command)
-        self._status(sec, nanosec, step, out, voltage_front, voltage_rear)
+        self._status(sec, nanosec, step, report)
         if tap is not None:
             tap.end_step()
+
+    def _log_switches(self, report, now, t):
+        """Log each switch applied since the last one logged (one SwitchRecord each)."""
+        switches = self._controller.switches
+        for record in switches[self._switches_logged:]:
+            self.get_logger().info(
+                f'strategy switch {record.from_strategy} -> {record.to_strategy} applied '
+                f'at step {record.step} (requested t = {record.t:.6f} s), voltage jump '
+                f'[{record.voltage_jump[0]:+.2e}, {record.voltage_jump[1]:+.2e}] V '
+                f'(measurements so far: {report.invalid_measurements} with a channel not '
+                f'used, {report.stale_measurements} stale; clock '
+                f'{"none" if now is None else f"{now:.6f} s"}, stamp {t:.6f} s)')
+        self._switches_logged = len(switches)
 
     def flush_batches(self):
         """Publish the statuses of a batch and the record tap not yet full (before a stop)."""
@@ -278,44 +301,43 @@ class ControllerNode(Node):
         if self._batch.pending and time.monotonic() - self._batch.last_fill >= BATCH_IDLE:
             self._batch.flush()
 
-    def _status(self, sec, nanosec, step, out, voltage_front, voltage_rear):
+    def _status(self, sec, nanosec, step, report):
         # The ControllerStatus of this step, packed as CDR (msbs_ros_common.cdr.status_layout;
-        # frame_id empty): the pack values of the strings (strategy, error names and units)
-        # are made only when they change. No NaN leaves the node: a quantity that does not
-        # apply (current demand under feedback_decoupling, errors in the fail-safe) is
-        # published as 0.0.
-        errors = _finite_values(out.errors)
-        labels = (out.strategy, out.previous_strategy, tuple(out.error_names), len(errors),
-                  tuple(out.error_units))
-        if labels != self._labels:
-            self._labels = labels
-            self._label_values = _label_values(*labels)
-        strategy, previous, names, units = self._label_values
-        switch_sec, switch_nanosec = divmod(ns_from_seconds(out.last_switch_time), NS_PER_S)
-        self._batch.publish(
-            labels, sec, nanosec, 1, b'', step, *strategy, *previous, switch_sec,
-            switch_nanosec, out.switch_count, *names, len(errors), *errors, *units,
-            *_finite_values(out.current_demand), voltage_front, voltage_rear,
-            *out.voltage_saturated.tolist(), out.failsafe_active, out.measurement_valid,
-            out.invalid_measurements, out.stale_measurements,
-            *_finite_values(out.state_estimate), _finite(out.z_cm_estimate),
-            _finite(out.pitch_estimate))
+        # frame_id empty) from the controller's report, whose fields after the switch count
+        # are the message's in order. The pack values of the fields before the errors
+        # (strategies, last switch, error names) and of the error units are made only when
+        # a switch changes them. No NaN leaves the node: a quantity that does not apply
+        # (current demand under feedback_decoupling, errors in the fail-safe) is published
+        # as 0.0.
+        switch = report[:4]
+        if switch != self._labels:
+            self._labels = switch
+            self._label_values = _label_values(report)
+        labels, head, units = self._label_values
+        values = report[4:]
+        if not all(map(math.isfinite, values)):
+            values = [value if math.isfinite(value) else 0.0 for value in values]
+        self._batch.publish(labels, sec, nanosec, 1, b'', step, *head, values[0], values[1],
+                            *units, *values[2:])
 
 
-def _finite_values(array) -> list:
-    """Return a float array's values as a list, each not finite as 0.0 (:func:`_finite`)."""
-    values = array.tolist()
-    if all(map(math.isfinite, values)):
-        return values
-    return [value if math.isfinite(value) else 0.0 for value in values]
+def _label_values(report):
+    """
+    Return what a status's strings and last switch give its packing, from a ControlReport.
 
+    The layout's arguments (strategy, previous_strategy, error_names, error count,
+    error_units) (:func:`msbs_ros_common.cdr.status_layout`); the pack values of the fields
+    from the strategy to the error count; and those of the error units.
+    """
+    strategy, previous = report.strategy, report.previous_strategy
+    names, units = ERRORS[strategy]
 
-def _label_values(strategy, previous_strategy, error_names, errors, error_units):
-    """Return the pack values of a status's strings (cdr.status_layout's order)."""
     def sequence(values):
         return (len(values),) + tuple(v for value in values for v in string_values(value))
-    return (string_values(strategy), string_values(previous_strategy), sequence(error_names),
-            sequence(error_units))
+    switch_sec, switch_nanosec = divmod(ns_from_seconds(report.last_switch_time), NS_PER_S)
+    head = (*string_values(strategy), *string_values(previous), switch_sec, switch_nanosec,
+            report.switch_count, *sequence(names), len(names))
+    return (strategy, previous, names, len(names), units), head, sequence(units)
 
 
 def main(args=None):

@@ -92,3 +92,27 @@ def test_use_sim_time_set_false_then_true_keeps_one_clock_subscription(nodes):
     assert len(subscriptions) == 1 and subscriptions[0].raw
     _publish_until_seen(controller, publisher, executor, 3, 500_000)
     assert controller.get_clock().now().nanoseconds == 3_000_500_000
+
+
+def test_a_parameter_event_of_the_controller_is_stamped_with_the_last_clock(nodes):
+    # the /clock callback keeps the time only; the node's clock is set before a change is
+    # accepted, and rclpy stamps the change's event with it
+    from rcl_interfaces.msg import ParameterEvent
+    controller, publisher, executor = nodes
+    events = []
+    controller.create_subscription(ParameterEvent, '/parameter_events', events.append, 10)
+    message = Clock()
+    message.clock.sec, message.clock.nanosec = 7, 250_000_000
+    deadline = time.monotonic() + WAIT
+    while controller._sim_now != 7.25:
+        assert time.monotonic() < deadline, 'the controller never took the /clock'
+        publisher.publish(message)
+        executor.spin_once(timeout_sec=0.05)
+    assert controller.set_parameters([Parameter('setpoint.front', value=1e-4)])[0].successful
+    deadline = time.monotonic() + WAIT
+    while not any(e.node == controller.get_fully_qualified_name() for e in events):
+        assert time.monotonic() < deadline, 'no parameter event of the controller'
+        executor.spin_once(timeout_sec=0.05)
+    event = next(e for e in events if e.node == controller.get_fully_qualified_name())
+    assert (event.stamp.sec, event.stamp.nanosec) == (7, 250_000_000)
+    assert [p.name for p in event.changed_parameters] == ['setpoint.front']     # once

@@ -20,7 +20,7 @@ try:
 except ImportError:    # pragma: no cover - numba is a declared dependency
     numba = None
 
-__all__ = ['ENABLED', 'KERNELS', 'kernel', 'python_source', 'record_type']
+__all__ = ['ENABLED', 'KERNELS', 'bound', 'kernel', 'python_source', 'record_type']
 
 #: The kernels are compiled (numba importable and ``MSBS_JIT`` not ``0``).
 ENABLED = numba is not None and os.environ.get('MSBS_JIT', '1') != '0'
@@ -111,3 +111,34 @@ def record_type(fields, name: str):
     structref.register(RecordType)
     structref.define_proxy(proxy, RecordType, list(fields._fields))
     return proxy
+
+
+def bound(compiled, *args):
+    """
+    Return the machine code of a kernel for the types of ``args``, callable from Python.
+
+    A call of a compiled kernel types every argument first to choose its machine code; a
+    record (:func:`record_type`) is typed in Python, about 0.6 us per call, more than a
+    step of the sensor. ``Dispatcher.compile`` with the argument types returns that machine
+    code's entry point (compiled or loaded from the cache once), which converts the
+    arguments of a call as the kernel's call would, without typing them: call it with
+    arguments of the types of ``args`` (a Python int where a float was given is converted,
+    a sequence of another length raises).
+
+    Parameters
+    ----------
+    compiled : callable
+        A kernel made by :func:`kernel`.
+    *args
+        Arguments of a call (their types choose the machine code).
+
+    Returns
+    -------
+    callable
+        The entry point; ``compiled`` itself when the kernels are not compiled.
+
+    """
+    if not ENABLED:
+        return compiled
+    entry = compiled.compile(tuple(numba.typeof(arg) for arg in args))
+    return entry if callable(entry) else compiled

@@ -26,7 +26,7 @@ import numpy as np
 from .equilibrium import NoEquilibriumError, solve_equilibrium
 from .linearization import analytic_linear_model, LinearModel
 from .params import MsbsParams
-from .jit import kernel, python_source, record_type
+from .jit import bound, kernel, python_source, record_type
 from .physics import (aero_force, fast_model, PlantConfig, nonlinear_integrate, nonlinear_loads,
                       plant_input, rk4, stop_force)
 
@@ -79,8 +79,11 @@ class PlantSample(NamedTuple):
         Current at the +-i_max clamp.
     commands_rejected : int
         Non-finite inputs rejected since start.
-    state : numpy.ndarray, shape (6,)
-        ``[z_o, theta, dz_o/dt, dtheta/dt, I_vf, I_vb]``.
+
+    Notes
+    -----
+    The fields from ``z_cm`` to ``current_limited_rear`` are PlantTruth's after ``variant``,
+    in its order. :attr:`state` is the plant's state vector made of them.
 
     """
 
@@ -113,7 +116,12 @@ class PlantSample(NamedTuple):
     current_limited_front: bool
     current_limited_rear: bool
     commands_rejected: int
-    state: np.ndarray
+
+    @property
+    def state(self) -> np.ndarray:
+        """Return ``[z_o, theta, dz_o/dt, dtheta/dt, I_vf, I_vb]``, shape (6,)."""
+        return np.array((self.z_cm, self.pitch, self.z_cm_rate, self.pitch_rate,
+                         self.current_front, self.current_rear))
 
 
 def _kinematic_rows(a22, a55):
@@ -377,6 +385,8 @@ class Plant:
         self._fm = fast_model(params)
         self._p = self._fm.config
         self._handle = make_plant_handle(self._p)
+        self._step_on = bound(nonlinear_step_on, self._handle, (0.0,) * 6, (0.0,) * 4,
+                              (0.0, 0.0), 0.0, 1)
         self._lin = None
         self._lin_fast = None
         if variant == 'linear':
@@ -539,34 +549,48 @@ class Plant:
             u_b = float(u_b)
         except (TypeError, ValueError):
             u_f = u_b = math.nan
-        if self.variant == 'nonlinear':
-            # input, integration and the new sample's loads in one kernel call; the dynamic
-            # pressure of step k+1 is the schedule's (_apply_schedule below)
-            q_next = self._q
-            if not self._q_stepped and self._schedule_due(self._k + 1):
-                q_next = float(self.params.aero.dynamic_pressure_after)
-            applied, x, loads = nonlinear_step_on(self._handle, tuple(self._x),
-                                                  (u_f, u_b, *self._u), (self._q, q_next),
-                                                  self.dt / self.substeps, self.substeps)
-            u_f, u_b, sat_f, sat_b, accepted = applied
-        else:
-            u_f, u_b, sat_f, sat_b, accepted = plant_input(self._p, u_f, u_b, *self._u)
+        if self.variant != 'nonlinear':
+            return self._linear_step(u_f, u_b)
+        # input, integration and the new sample's loads in one kernel call; the dynamic
+        # pressure of step k+1 is the schedule's
+        q_next = self._q
+        stepped = not self._q_stepped and self._schedule_due(self._k + 1)
+        if stepped:
+            q_next = float(self.params.aero.dynamic_pressure_after)
+        applied, x, loads = self._step_on(self._handle, tuple(self._x),
+                                          (u_f, u_b, *self._u), (self._q, q_next),
+                                          self.dt / self.substeps, self.substeps)
+        u_f, u_b, sat_f, sat_b, accepted = applied
         if accepted:
             self._u = (u_f, u_b)
             self._sat = (sat_f, sat_b)
         else:
             self._rejected += 1
-        if self.variant != 'nonlinear':
-            x = self._lin_fast.integrate(self._x, self._u[0], self._u[1], self._q, self.dt,
-                                         self.substeps)
+        self._advance(x)
+        if stepped:
+            self._q = q_next
+            self._q_stepped = True
+        return self._sample(*x, *loads)
+
+    def _linear_step(self, u_f: float, u_b: float) -> PlantSample:
+        """:meth:`step` of the linear variant."""
+        u_f, u_b, sat_f, sat_b, accepted = plant_input(self._p, u_f, u_b, *self._u)
+        if accepted:
+            self._u = (u_f, u_b)
+            self._sat = (sat_f, sat_b)
+        else:
+            self._rejected += 1
+        self._advance(self._lin_fast.integrate(self._x, self._u[0], self._u[1], self._q,
+                                               self.dt, self.substeps))
+        self._apply_schedule()
+        return self.sample()
+
+    def _advance(self, x):
+        """Take the state ``x`` of the next step (checked finite)."""
         if not all(map(math.isfinite, x)):
             raise PlantDivergedError(f'non-finite plant state {x} at step {self._k + 1}')
         self._x = list(x)
         self._k += 1
-        self._apply_schedule()
-        if self.variant == 'nonlinear':
-            return self._nonlinear_sample(loads)
-        return self.sample()
 
     def _apply_schedule(self):
         """Apply the configured step in dynamic pressure once t >= aero.step_time."""
@@ -623,5 +647,4 @@ class Plant:
             bool(in_f), bool(in_b),
             sat_f, sat_b,
             abs(i_f) >= lim, abs(i_b) >= lim,
-            self._rejected,
-            np.array((z, th, zd, thd, i_f, i_b)))
+            self._rejected)

@@ -46,7 +46,7 @@ from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
 
-from msbs_core.jit import kernel, record_type
+from msbs_core.jit import bound, kernel, record_type
 from msbs_core.sensor_params import (
     CHANNELS, LATENCY_SAMPLES_MAX, SensorParameterError, SensorParams, StuckFault,
     params_from_flat, params_to_flat, STUCK_MODES)
@@ -465,8 +465,6 @@ class SensorBuffers(NamedTuple):
 
     cfg: SensorConfig
     state: SensorState
-    #: The step's clean values [m, m, A, A], (4,); written by the caller.
-    clean: np.ndarray
     #: The 4 standard normal draws of a new sample, (4,); written by the caller when the
     #: step samples (:func:`sensor_due`).
     draws: np.ndarray
@@ -478,17 +476,27 @@ SensorHandle = record_type(SensorBuffers, 'SensorHandle')
 
 
 @kernel
-def make_sensor_handle(cfg, state, clean, draws):
+def make_sensor_handle(cfg, state, draws):
     """Return the :data:`SensorHandle` of these arrays (the arrays themselves, shared)."""
-    return SensorHandle(cfg, state, clean, draws)
+    return SensorHandle(cfg, state, draws)
 
 
 @kernel
-def sensor_answer(handle, step, t, uniform):
-    """:func:`sensor_step` on a :data:`SensorHandle` (``SensorModel.sample``), in place."""
-    clean = handle.clean
-    sensor_step(handle.cfg, handle.state, step, t, (clean[0], clean[1], clean[2], clean[3]),
-                handle.draws, uniform)
+def sensor_answer(handle, step, t, uniform, z_front, z_rear, i_front, i_rear):
+    """
+    :func:`sensor_step` on a :data:`SensorHandle` (``SensorModel.sample``), in place.
+
+    Returns the reading (values [m, m, A, A], then their validity) and the index of the
+    sensor period last sampled (``step // sample_ratio`` once the step sampled): one tuple
+    of 9, so that the caller reads no array.
+    """
+    state = handle.state
+    sensor_step(handle.cfg, state, step, t, (z_front, z_rear, i_front, i_rear), handle.draws,
+                uniform)
+    values = state.values
+    valid = state.valid
+    return (values[0], values[1], values[2], values[3], valid[0], valid[1], valid[2],
+            valid[3], state.counters.period)
 
 
 @kernel
@@ -569,8 +577,7 @@ class SensorModel:
         self._params = params
         self._cfg = sensor_config(params, ratio)
         self._control_period = float(control_period)
-        # the buffers of a step (SensorBuffers), and their handle, made when first used
-        self._clean = np.empty(N_CHANNELS)
+        # the draws of a step (SensorBuffers), and the handle, made when first used
         self._draws = np.zeros(N_CHANNELS)
         self._handle = None
         self.reset()
@@ -597,6 +604,8 @@ class SensorModel:
         self._handle = None
         self._last_step = None
         self._last_reading = None
+        # the sensor period last sampled (state.counters.period, as the kernel returns it)
+        self._period = -1
 
     def update_params(self, params: SensorParams):
         """
@@ -621,7 +630,7 @@ class SensorModel:
         if params.seed != old.seed:
             self._noise_rng, self._dropout_rng = _streams(params.seed)
         if params.sample_period != old.sample_period:
-            self._state.counters.period = -1
+            self._state.counters.period = self._period = -1
         for index, (new_fault, old_fault) in enumerate(zip(params.stuck_at, old.stuck_at)):
             if new_fault != old_fault:
                 self._state.holding[index] = False
@@ -660,16 +669,16 @@ class SensorModel:
                 raise SensorStepError('step %d after step %d: steps must not go backwards'
                                       % (step, self._last_step))
         t = float(t)
-        state = self._state
         handle = self._handle
         if handle is None:
-            handle = self._handle = make_sensor_handle(self._cfg, state, self._clean,
-                                                       self._draws)
-        if step // self._cfg.sample_ratio != state.counters['period']:     # sensor_due
+            handle = self._handle = make_sensor_handle(self._cfg, self._state, self._draws)
+            self._answer = bound(sensor_answer, handle, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        if step // self._cfg.sample_ratio != self._period:          # sensor_due
             self._noise_rng.standard_normal(out=self._draws)
-        self._clean[:] = (float(z_front), float(z_rear), float(i_front), float(i_rear))
-        sensor_answer(handle, step, t, self._dropout_rng.random())
-        reading = SensorReading(*state.values.tolist(), *state.valid.tolist(), step, t)
+        answer = self._answer(handle, step, t, self._dropout_rng.random(), float(z_front),
+                              float(z_rear), float(i_front), float(i_rear))
+        self._period = answer[8]
+        reading = SensorReading(*answer[:8], step, t)
         self._last_step = step
         self._last_reading = reading
         return reading

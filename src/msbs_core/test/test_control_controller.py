@@ -7,7 +7,7 @@ import pytest
 
 from msbs_core.control import STRATEGIES
 from msbs_core.control.controller import (
-    ControlOutput, Controller, controller_step, EstimatorSettings, Measurement, step_output,
+    Controller, controller_step, EstimatorSettings, Measurement, step_output,
     StepOutput, UnknownStrategyError)
 from msbs_core.control.estimator import SteadyStateKalman
 from msbs_core.control.gains import GainError
@@ -241,6 +241,16 @@ _OUTPUT_FIELDS = dict(voltage='voltage', demand='current_demand', saturated='vol
                       errors='errors', used='channels_used')
 
 
+#: The ControlReport fields of each StepOutput array (all but the channels used).
+_REPORT_FIELDS = dict(voltage=('voltage_front', 'voltage_rear'),
+                      demand=('current_demand_front', 'current_demand_rear'),
+                      saturated=('voltage_saturated_front', 'voltage_saturated_rear'),
+                      errors=('error_0', 'error_1'))
+#: The scalars a ControlReport and a ControlOutput both have.
+_SCALARS = ('failsafe_active', 'invalid_measurements', 'stale_measurements', 'z_cm_estimate',
+            'pitch_estimate', 'previous_strategy', 'last_switch_time', 'switch_count')
+
+
 def _kernel_step(ctrl, t, y, valid, out):
     """One step of controller_step on the controller's arrays, as a tuple, taken afresh."""
     controller_step(*ctrl.arrays, Measurement(t, math.nan, np.array(y, dtype=float),
@@ -279,16 +289,20 @@ def test_answer_and_update_give_the_kernel_step_on_the_arrays_of_the_moment_bit_
         a = lean.answer(k, t, y, valid)
         b = public.update(k, t, y[:2], y[2:], valid)
         x_hat = _kernel_step(reference, t, y, valid, out)
-        for o in (a, b):
-            for name, expected in zip(StepOutput._fields, out):
-                assert np.array_equal(getattr(o, _OUTPUT_FIELDS[name]), expected,
-                                      equal_nan=True), (k, name)
-            assert np.array_equal(o.state_estimate, x_hat), k
-            assert o.strategy == reference._strategy, k
-        for name, u, v in zip(ControlOutput._fields, a, b):
-            assert (np.array_equal(u, v, equal_nan=u.dtype.kind == 'f')
-                    if isinstance(u, np.ndarray) else u == v), (k, name)
-        sample = plant.step(a.voltage)
+        for name, expected in zip(StepOutput._fields, out):
+            assert np.array_equal(getattr(b, _OUTPUT_FIELDS[name]), expected,
+                                  equal_nan=True), (k, name)
+            if name in _REPORT_FIELDS:
+                assert np.array_equal([getattr(a, field) for field in _REPORT_FIELDS[name]],
+                                      expected, equal_nan=True), (k, name)
+        assert a.measurement_valid == bool(out.used.all()) == b.measurement_valid, k
+        assert np.array_equal(b.state_estimate, x_hat), k
+        assert np.array_equal([a.x_1, a.x_2, a.x_3, a.x_4, a.x_5, a.x_6], x_hat), k
+        assert a.strategy == b.strategy == reference._strategy, k
+        for name in _SCALARS:
+            u, v = getattr(a, name), getattr(b, name)
+            assert u == v or (math.isnan(u) and math.isnan(v)), (k, name)
+        sample = plant.step((a.voltage_front, a.voltage_rear))
         if reference._field('switch_count') > len(switched):
             switched.append((k, reference._strategy))
     for ctrl in (lean, public):
@@ -297,11 +311,20 @@ def test_answer_and_update_give_the_kernel_step_on_the_arrays_of_the_moment_bit_
     assert a.stale_measurements > 0 and a.invalid_measurements > 0    # fail-safe, dropouts
 
 
-def test_answer_reuses_its_arrays_and_update_gives_new_ones():
-    lean, public = _controller(strategy='geometric'), _controller(strategy='geometric')
-    y, valid = (1e-4, -1e-4, *lean.bias), ALL_VALID
-    first, second = lean.answer(0, 0.0, y, valid), lean.answer(1, lean.dt, y, valid)
-    assert first.voltage is second.voltage and first.state_estimate is second.state_estimate
+def test_update_gives_new_arrays_each_step():
+    public = _controller(strategy='geometric')
+    y, valid = (1e-4, -1e-4, *public.bias), ALL_VALID
     first, second = (public.update(k, k * public.dt, y[:2], y[2:], valid) for k in (0, 1))
     assert first.voltage is not second.voltage
     assert first.state_estimate is not second.state_estimate
+
+
+def test_answer_repeats_its_report_for_the_same_step_without_stepping():
+    lean = _controller(strategy='geometric')
+    y, valid = (1e-4, -1e-4, *lean.bias), ALL_VALID
+    first = lean.answer(0, 0.0, y, valid)
+    again = lean.answer(0, 0.0, (0.0, 0.0, 0.0, 0.0), valid)      # other readings: ignored
+    assert again == first
+    reference = _controller(strategy='geometric')
+    reference.answer(0, 0.0, y, valid)
+    assert lean.answer(1, lean.dt, y, valid) == reference.answer(1, reference.dt, y, valid)

@@ -5,7 +5,10 @@ import inspect
 import pathlib
 import pkgutil
 import re
+from typing import NamedTuple
 
+import numba
+import numpy as np
 import pytest
 
 import msbs_core
@@ -71,3 +74,35 @@ def test_no_positional_index_constants_in_the_core():
         if hits:
             found[str(path.relative_to(PACKAGE))] = hits
     assert found == {}
+
+
+def _scaled_sum(record, factor, values):
+    return factor * (record.x[0] + values[0] + values[1])
+
+
+class _Scaled(NamedTuple):
+    x: np.ndarray
+
+
+_ScaledRecord = jit.record_type(_Scaled, '_ScaledRecord')
+
+
+@pytest.mark.skipif(not jit.ENABLED, reason='kernels not compiled (MSBS_JIT=0)')
+def test_a_bound_kernel_gives_the_dispatchers_result_and_converts_as_its_call_would():
+    compiled = numba.njit(_scaled_sum)
+    make = numba.njit(lambda x: _ScaledRecord(x))
+    x = np.array([1.5])
+    record = make(x)
+    entry = jit.bound(compiled, record, 2.0, (0.0, 0.0))
+    assert entry is not compiled and callable(entry)
+    assert entry(record, 2.0, (0.25, 0.5)) == compiled(record, 2.0, (0.25, 0.5)) == 4.5
+    assert entry(record, 3, (1, 2)) == 13.5          # ints where floats were given
+    with pytest.raises((TypeError, ValueError)):
+        entry(record, 2.0, (0.25, 0.5, 1.0))         # a tuple of another length
+    x[0] = 10.0                                      # the record's arrays are shared
+    assert entry(record, 1.0, (0.0, 0.0)) == 10.0
+
+
+def test_without_compilation_bound_returns_the_kernel_itself(monkeypatch):
+    monkeypatch.setattr(jit, 'ENABLED', False)
+    assert jit.bound(_scaled_sum, None, 1.0, (0.0, 0.0)) is _scaled_sum

@@ -49,12 +49,11 @@ Names, types, ranges and descriptions of the parameters:
 """
 
 import math
-import operator
 import time
 
 from msbs_core.node_parameters import PLANT_NODE_PARAMETERS
 from msbs_core.params import default_params_path, load_params
-from msbs_core.plant import Plant
+from msbs_core.plant import Plant, PlantSample
 from msbs_interfaces.msg import Measurement, PlantTruth, PlantTruthBatch, VoltageCommand
 from msbs_ros_common.affinity import declare_cpu_affinity
 from msbs_ros_common.batch import BatchPublisher
@@ -85,8 +84,11 @@ TRUTH_FLOATS = ('z_cm', 'pitch', 'z_cm_rate', 'pitch_rate', 'z_front', 'z_rear',
                 'aero_pitching_moment', 'dynamic_pressure')
 TRUTH_FLAGS = ('contact_front', 'contact_rear', 'voltage_saturated_front',
                'voltage_saturated_rear', 'current_limited_front', 'current_limited_rear')
-_truth_floats = operator.attrgetter(*TRUTH_FLOATS)
-_truth_flags = operator.attrgetter(*TRUTH_FLAGS)
+#: Where those fields are in a PlantSample: one run of fields, in PlantTruth's order.
+TRUTH_FIELDS = slice(PlantSample._fields.index(TRUTH_FLOATS[0]),
+                     PlantSample._fields.index(TRUTH_FLAGS[-1]) + 1)
+if PlantSample._fields[TRUTH_FIELDS] != TRUTH_FLOATS + TRUTH_FLAGS:    # pragma: no cover
+    raise ImportError('PlantSample no longer holds the PlantTruth fields in their order')
 #: The plant's recorded topics, in the order of their index in its record tap.
 TAPPED_TOPICS = ('/clock', 'msbs/plant/measurement', 'msbs/plant/truth')
 _CLOCK, _MEASUREMENT, _TRUTH = range(3)
@@ -274,8 +276,8 @@ class PlantNode(Node):
         if variant_values is None:
             variant_values = self._variant_values[variant] = string_values(variant)
         self._batch.publish(
-            (variant,), sec, nanosec, 1, b'', step, *variant_values, *_truth_floats(s),
-            *_truth_flags(s), self.commands_missed,
+            (variant,), sec, nanosec, 1, b'', step, *variant_values, *s[TRUTH_FIELDS],
+            self.commands_missed,
             self.commands_rejected + s.commands_rejected, self.failsafe_active,
             self._command_step, self._command_latency,
             self.loop_tick.late_ticks if self.loop_tick is not None else 0)

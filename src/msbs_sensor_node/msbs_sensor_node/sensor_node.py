@@ -114,10 +114,9 @@ class SensorNode(Node):
             current_front if current_front_valid else math.nan,
             current_rear if current_rear_valid else math.nan)
         layout = MEASUREMENT if frame_length == 1 else self._layout(frame_id)
-        measurement = layout.pack(
-            ENCAPSULATION, sec, nanosec, frame_length, frame_id, step, reading.z_front,
-            reading.z_rear, reading.current_front, reading.current_rear, reading.z_front_valid,
-            reading.z_rear_valid, reading.current_front_valid, reading.current_rear_valid)
+        # the reading's first 8 fields are the message's values and flags, in its order
+        measurement = layout.pack(ENCAPSULATION, sec, nanosec, frame_length, frame_id, step,
+                                  *reading[:8])
         self._publisher.publish(measurement)
         tap = self.tap
         if tap is not None:

@@ -25,13 +25,12 @@ strategy restarts bumplessly from that voltage. A non-finite voltage is never ou
 """
 
 import math
-import operator
 from typing import NamedTuple, Optional, Tuple
 
 import numpy as np
 
 from ..equilibrium import NoEquilibriumError
-from ..jit import kernel, record_type
+from ..jit import bound, kernel, record_type
 from ..linearization import analytic_linear_model
 from ..params import MsbsParams
 from ..physics import pitch_from_ends
@@ -49,6 +48,8 @@ from .pid import OUT_VOLTAGE, Pid, pid_preview, pid_start, pid_step
 
 __all__ = [
     'ControlOutput',
+    'ControlReport',
+    'ERRORS',
     'Controller',
     'ControllerArrays',
     'ControllerBuffers',
@@ -845,23 +846,39 @@ def make_controller_handle(cfg, state, parts, y, valid, out, estimate):
 
 
 @kernel
-def controller_answer(handle, t, now, gap):
+def controller_answer(handle, t, now, gap, y, valid):
     """
     One step of :func:`controller_step` on a :data:`ControllerHandle`, in place.
 
-    The measurement is ``handle.y`` / ``handle.valid``, stamped ``t`` [s], with the caller's
-    clock ``now`` [s] (NaN for none), ``gap`` control periods after the previous step. Written:
-    ``handle.out`` and ``handle.estimate`` (what :meth:`Controller.update` reports).
+    The measurement is ``y`` [m, m, A, A] with validity ``valid`` (two 4-tuples, copied to
+    ``handle.y`` / ``handle.valid``), stamped ``t`` [s], with the caller's clock ``now`` [s]
+    (NaN for none), ``gap`` control periods after the previous step. Written: ``handle.out``
+    and ``handle.estimate``. Returns the step's scalars in the order of
+    :class:`ControlReport`'s fields (what :meth:`Controller.answer` reports).
     """
+    meas_y = handle.y
+    meas_valid = handle.valid
+    for c in range(4):
+        meas_y[c] = y[c]
+        meas_valid[c] = valid[c]
     parts = handle.parts
-    controller_step(handle.cfg, handle.state, parts,
-                    Measurement(t, now, handle.y, handle.valid, gap), handle.out)
+    state = handle.state
+    out = handle.out
+    controller_step(handle.cfg, state, parts, Measurement(t, now, meas_y, meas_valid, gap),
+                    out)
     estimator = parts.estimator
     estimate = handle.estimate
     for c in range(6):
         estimate[c] = estimator.x_op[c] + estimator.x[c]
     estimate[6], estimate[7] = features_from_ends(estimate[0], estimate[3],
                                                   parts.geometric.length)
+    used = out.used
+    return (state.strategy, state.previous, state.switch_time, state.switch_count,
+            out.errors[0], out.errors[1], out.demand[0], out.demand[1], out.voltage[0],
+            out.voltage[1], out.saturated[0], out.saturated[1], state.failsafe,
+            used[0] and used[1] and used[2] and used[3], state.invalid, state.stale,
+            estimate[0], estimate[1], estimate[2], estimate[3], estimate[4], estimate[5],
+            estimate[6], estimate[7])
 
 
 class UnknownStrategyError(ValueError):
@@ -935,12 +952,64 @@ class ControlOutput(NamedTuple):
     switch_count: int
 
 
-#: The state fields a step reports, from the state's ``item()`` (Python values): strategy,
-#: previous, switch_count, switch_time, failsafe, invalid, stale.
-_REPORTED_STATE = operator.itemgetter(*(CONTROLLER_STATE.names.index(name) for name in (
-    'strategy', 'previous', 'switch_count', 'switch_time', 'failsafe', 'invalid', 'stale')))
+class ControlReport(NamedTuple):
+    """
+    The scalars of one control step (:meth:`Controller.answer`), in the status message's order.
 
-_ERRORS = {
+    What :func:`controller_answer` returns; :class:`ControlOutput` holds the same values, with
+    arrays and names.
+    """
+
+    #: Active strategy after the step (index in :data:`STRATEGIES`; :attr:`strategy`).
+    strategy_code: int
+    #: The last switch's outgoing strategy (:data:`NO_STRATEGY` before the first).
+    previous_code: int
+    #: Time of the last switch request [s] (0 if none).
+    last_switch_time: float
+    switch_count: int
+    #: Errors in the strategy's coordinates (:attr:`ControlOutput.error_names`).
+    error_0: float
+    error_1: float
+    #: Total current demands [A]; NaN under feedback_decoupling and voltage-output pid.
+    current_demand_front: float
+    current_demand_rear: float
+    #: Coil-pair voltages after limits [V], always finite.
+    voltage_front: float
+    voltage_rear: float
+    voltage_saturated_front: bool
+    voltage_saturated_rear: bool
+    failsafe_active: bool
+    #: Every channel of this step's measurement was valid and used.
+    measurement_valid: bool
+    invalid_measurements: int
+    stale_measurements: int
+    #: Estimated X_v (Eq. 17): z_e1 [m], its rate [m/s], I_vf [A], z_e5, its rate, I_vb.
+    x_1: float
+    x_2: float
+    x_3: float
+    x_4: float
+    x_5: float
+    x_6: float
+    #: z_c [m] and theta [rad] of the estimate (Eq. 32/33).
+    z_cm_estimate: float
+    pitch_estimate: float
+
+    @property
+    def strategy(self) -> str:
+        """Return the name of the active strategy."""
+        return STRATEGIES[self.strategy_code]
+
+    @property
+    def previous_strategy(self) -> str:
+        """Return the name of the last switch's outgoing strategy ('' before the first)."""
+        return '' if self.previous_code == NO_STRATEGY else STRATEGIES[self.previous_code]
+
+
+#: A ControlReport of the kernel's tuple (no per-field arguments).
+_make_report = ControlReport._make
+
+#: Error names and units of each strategy (ControlOutput.error_names, error_units).
+ERRORS = {
     'pid': (('e_front', 'e_rear'), ('m', 'm')),
     'geometric': (('e_zc', 'e_theta'), ('m', 'rad')),
     'feedback_decoupling': (('e_front', 'e_rear'), ('m', 'm')),
@@ -1007,6 +1076,8 @@ class Controller:
         self._fields['strategy'] = STRATEGIES.index(strategy)
         self._switches = []
         self._last_step = None
+        self._last_t = None
+        self._last_report = None
         self._last_output = None
         # the buffers of the step (ControllerBuffers), and their handle, made when first used
         self._y = np.empty(4)
@@ -1246,23 +1317,22 @@ class Controller:
 
         """
         step = self._check_step(step)
-        if step == self._last_step:
-            return self._last_output
-        self._y[:2] = np.asarray(z, dtype=float).reshape(2)
-        self._y[2:] = np.asarray(i, dtype=float).reshape(2)
-        self._valid[:] = np.asarray(valid, dtype=bool).reshape(4)
-        return self._step(step, float(t), now, copy=True)
+        if step != self._last_step:
+            y = np.concatenate((np.asarray(z, dtype=float).reshape(2),
+                                np.asarray(i, dtype=float).reshape(2)))
+            valid = np.asarray(valid, dtype=bool).reshape(4)
+            self._advance(step, float(t), now, tuple(y.tolist()), tuple(valid.tolist()))
+        if self._last_output is None:
+            self._last_output = self._output()
+        return self._last_output
 
     def answer(self, step: int, t: float, y, valid, *, now: Optional[float] = None
-               ) -> ControlOutput:
+               ) -> ControlReport:
         """
-        :meth:`update` for a caller that reads the output before the next step (the node).
+        :meth:`update` for a caller that wants the step's scalars only (the node).
 
-        The same step, state and output as :meth:`update`, with less done around the
-        kernels: the readings come as one sequence, and the output's arrays
-        (``voltage``, ``current_demand``, ``voltage_saturated``, ``errors``,
-        ``channels_used``, ``state_estimate``) are the controller's own buffers, which the
-        next step overwrites (copy what must outlive it).
+        The same step, state and values as :meth:`update`, with less done around the
+        kernel: no array is copied and no name looked up.
 
         Parameters
         ----------
@@ -1270,17 +1340,16 @@ class Controller:
             Control step k of the measurement (as in :meth:`update`).
         t : float
             Stamp of the measurement [s].
-        y : sequence of 4 float
+        y : tuple of 4 float
             Measured [z_front, z_rear, I_front, I_rear] [m, m, A, A].
-        valid : sequence of 4 bool
+        valid : tuple of 4 bool
             Their validity.
         now : float, optional
             The caller's clock [s] (as in :meth:`update`).
 
         Returns
         -------
-        ControlOutput
-            What :meth:`update` returns, its arrays the controller's buffers.
+        ControlReport
 
         Raises
         ------
@@ -1290,10 +1359,8 @@ class Controller:
         """
         step = self._check_step(step)
         if step == self._last_step:
-            return self._last_output
-        self._y[:] = y
-        self._valid[:] = valid
-        return self._step(step, float(t), now, copy=False)
+            return self._last_report
+        return self._advance(step, float(t), now, y, valid)
 
     def _check_step(self, step) -> int:
         """Return ``step`` as an int; raise ControllerStepError when it went backwards."""
@@ -1302,38 +1369,40 @@ class Controller:
             raise ControllerStepError(f'step {step} after step {self._last_step}')
         return step
 
-    def _step(self, step: int, t: float, now, *, copy: bool) -> ControlOutput:
-        """Run the step on the buffers (readings written); return its output."""
+    def _advance(self, step: int, t: float, now, y, valid) -> ControlReport:
+        """Run the step (:func:`controller_answer`), record a switch, return the report."""
         handle = self._handle
         if handle is None:
             handle = self._handle = make_controller_handle(
                 self._cfg, self._state, self.arrays.parts, self._y, self._valid, self._out,
                 self._estimate)
+            self._answer = bound(controller_answer, handle, 0.0, 0.0, 1, (0.0,) * 4,
+                                 (True,) * 4)
         gap = 1 if self._last_step is None else step - self._last_step
-        switches = self._field('switch_count')
-        controller_answer(handle, t, math.nan if now is None else float(now), gap)
-        (code, previous, switch_count, switch_time, failsafe, invalid,
-         stale) = _REPORTED_STATE(self._fields.item())
-        strategy = STRATEGIES[code]
-        previous = '' if previous == NO_STRATEGY else STRATEGIES[previous]
-        if switch_count != switches:
-            self._switches.append(SwitchRecord(switch_time, previous, strategy, step,
-                                               self._fields['jump'][0].copy()))
-        voltage, demand, saturated, errors, used = self._out
-        x_hat = self._state_estimate
-        if copy:
-            voltage, demand, saturated, errors, used, x_hat = (
-                voltage.copy(), demand.copy(), saturated.copy(), errors.copy(), used.copy(),
-                x_hat.copy())
-        names, units = _ERRORS[strategy]
-        estimate = self._estimate
-        output = ControlOutput(
-            step, t, strategy, voltage, demand, saturated, failsafe, False not in used.tolist(),
-            used, invalid, stale, names, errors, units, x_hat, float(estimate[6]),
-            float(estimate[7]), previous, switch_time, switch_count)
+        report = _make_report(self._answer(
+            handle, t, math.nan if now is None else float(now), gap, y, valid))
+        if report.switch_count != len(self._switches):
+            self._switches.append(SwitchRecord(
+                report.last_switch_time, report.previous_strategy, report.strategy, step,
+                self._fields['jump'][0].copy()))
         self._last_step = step
-        self._last_output = output
-        return output
+        self._last_t = t
+        self._last_report = report
+        self._last_output = None            # made by update() when asked
+        return report
+
+    def _output(self) -> ControlOutput:
+        """Return the :class:`ControlOutput` of the last step (copies of the buffers)."""
+        report = self._last_report
+        voltage, demand, saturated, errors, used = (array.copy() for array in self._out)
+        strategy = report.strategy
+        names, units = ERRORS[strategy]
+        return ControlOutput(
+            self._last_step, self._last_t, strategy, voltage, demand, saturated,
+            report.failsafe_active, report.measurement_valid, used,
+            report.invalid_measurements, report.stale_measurements, names, errors, units,
+            self._state_estimate.copy(), report.z_cm_estimate, report.pitch_estimate,
+            report.previous_strategy, report.last_switch_time, report.switch_count)
 
     @property
     def previous_strategy(self) -> str:
