@@ -14,7 +14,7 @@ import heapq
 import json
 from pathlib import Path
 import struct
-from typing import Dict, List, Mapping, NamedTuple, Optional, Sequence, Tuple
+from typing import Dict, Iterable, List, Mapping, NamedTuple, Optional, Sequence, Tuple
 
 from msbs_ros_common.stamps import time_to_ns
 from rosbags.interfaces import (
@@ -300,10 +300,16 @@ def stamp_ns_from_cdr(data: bytes) -> int:
         Buffer too short or unknown encapsulation.
 
     """
-    buf = memoryview(data)
-    if len(buf) < 12:
-        raise BagIoError(f'CDR buffer of {len(buf)} bytes is too short for a stamp')
-    return time_to_ns(*struct.unpack_from(_byte_order(buf) + 'iI', buf, 4))
+    if len(data) < 12:
+        raise BagIoError(f'CDR buffer of {len(data)} bytes is too short for a stamp')
+    layout = _STAMPS.get(data[1])
+    if layout is None:
+        _byte_order(data)                           # raises: unknown encapsulation
+    return time_to_ns(*layout.unpack_from(data, 4))
+
+
+#: The leading Time (int32 sec, uint32 nanosec) of a CDR message by its encapsulation kind.
+_STAMPS = {0x01: struct.Struct('<iI'), 0x00: struct.Struct('>iI')}
 
 
 def _byte_order(buf) -> str:
@@ -454,22 +460,51 @@ class BagRecorder:
             CDR bytes as received.
 
         """
-        if topic not in self._connections:
-            raise BagIoError(f'topic {topic!r} is not recorded')
-        self.received[topic] += 1
-        heapq.heappush(self._heap, (int(timestamp_ns), self._seq, topic, bytes(data)))
-        self._seq += 1
-        self._newest = max(self._newest, int(timestamp_ns))
-        self._flush(self._newest - self._window)
+        self.add_many(((topic, timestamp_ns, data),))
+
+    def add_many(self, messages: Iterable[Tuple[str, int, bytes]]) -> None:
+        """
+        Queue several serialized messages, as :meth:`add` each, then write what is due once.
+
+        Parameters
+        ----------
+        messages : iterable of (str, int, bytes)
+            Topic, bag timestamp [ns] and CDR bytes of each message, in arrival order.
+
+        Raises
+        ------
+        BagIoError
+            A topic that is not recorded (the messages before it are queued).
+
+        """
+        connections, received, heap = self._connections, self.received, self._heap
+        seq, newest = self._seq, self._newest
+        try:
+            for topic, timestamp_ns, data in messages:
+                if topic not in connections:
+                    raise BagIoError(f'topic {topic!r} is not recorded')
+                received[topic] += 1
+                stamp = int(timestamp_ns)
+                heapq.heappush(heap, (stamp, seq, topic, bytes(data)))
+                seq += 1
+                if stamp > newest:
+                    newest = stamp
+        finally:
+            self._seq, self._newest = seq, newest
+        self._flush(newest - self._window)
 
     def _flush(self, upto_ns: Optional[int]) -> None:
-        while self._heap and (upto_ns is None or self._heap[0][0] <= upto_ns):
-            stamp, _, topic, data = heapq.heappop(self._heap)
-            if stamp < self._last_written:
+        heap, write, connections = self._heap, self._writer.write, self._connections
+        last = self._last_written
+        while heap and (upto_ns is None or heap[0][0] <= upto_ns):
+            stamp, _, topic, data = heapq.heappop(heap)
+            if stamp < last:
                 self.late_messages += 1
-            self._last_written = max(self._last_written, stamp)
-            self._writer.write(self._connections[topic], stamp, data)
-        if self._sync_interval and self._last_written - self._last_sync >= self._sync_interval:
+            else:
+                last = stamp
+            write(connections[topic], stamp, data)
+        self._last_written = last
+        if self._sync_interval and last - self._last_sync >= self._sync_interval:
             self._sync()
 
     def _sync(self) -> None:

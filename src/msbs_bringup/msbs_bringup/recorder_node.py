@@ -206,36 +206,51 @@ class RecorderNode(Node):
             self._bag.set_custom_data('segments', segments)
         self._bag.set_custom_data('recorder_started', datetime.now().isoformat())
 
-    def _take(self, topic, spec, data):
-        """Write one message taken from ``topic`` (or from a tap, for that topic)."""
+    def _entry(self, topic, spec, data):
+        """
+        Return (topic, bag stamp, data) of one message taken, None for a repeat.
+
+        Taken from ``topic`` (or from a tap, for that topic); a status updates the timeline.
+        """
         if self._is_repeat(topic, data):
-            return
-        if spec.stamp == 'receive':
+            return None
+        kind = spec.stamp
+        if kind == 'receive':
             stamp = self._sim_now_ns
         else:
             stamp = stamp_ns_from_cdr(data)
-        if spec.stamp == 'clock':
-            self._sim_now_ns = max(self._sim_now_ns, stamp)
-        self._bag.add(topic, stamp, data)
+            if kind == 'clock' and stamp > self._sim_now_ns:
+                self._sim_now_ns = stamp
         if spec.msgtype == _STATUS_TYPE:
             self._take_status(data)
+        return topic, stamp, data
 
     def _make_callback(self, topic, spec):
         def callback(data):
-            self._take(topic, spec, data)
+            entry = self._entry(topic, spec, data)
+            if entry is not None:
+                self._bag.add(*entry)
             self._check_complete()
         return callback
 
     def _make_tap_callback(self, topics):
+        specs_of = {}               # a tap's topic names -> (name, spec or None) per index
+
         def callback(data):
             names, messages = read_record_batch(data)
+            specs = specs_of.get(names)
+            if specs is None:
+                specs = specs_of[names] = tuple((name, topics.get(name)) for name in names)
+            entries = []
             for index, raw in messages:
-                topic = names[index]
-                spec = topics.get(topic)
+                topic, spec = specs[index]
                 if spec is None:
                     self._unknown(topic)
                     continue
-                self._take(topic, spec, bytes(raw))
+                entry = self._entry(topic, spec, bytes(raw))
+                if entry is not None:
+                    entries.append(entry)
+            self._bag.add_many(entries)     # one look at the reorder window per batch
             self._check_complete()
         return callback
 

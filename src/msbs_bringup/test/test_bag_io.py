@@ -141,6 +141,53 @@ def test_message_later_than_the_window_is_kept_and_counted(tmp_path, store):
     assert bag.counts() == {topic: 3}
 
 
+def test_messages_queued_together_are_the_same_messages_in_time_order(tmp_path, store):
+    # the recorder queues the messages of a record tap together: the same messages and
+    # counts as one add per message, and the window is looked at once, after the whole batch
+    # is queued, so a message of the batch that one add at a time finds beyond the window
+    # is still written in time order
+    topics = {'/' + s.name: s for s in TOPICS if s.name.startswith('msbs/')}
+    arrival = [('/msbs/plant/measurement', k) for k in (0, 1, 2)] + \
+        [('/msbs/sensor/measurement', k) for k in (0, 1, 2)] + \
+        [('/msbs/plant/measurement', 9), ('/msbs/sensor/measurement', 4),
+         ('/msbs/sensor/measurement', 3)]
+    messages = [(topic, k * 1_000_000, _measurement(store, 0, k * 1_000_000, k))
+                for topic, k in arrival]
+    written = {}
+    for name, batches in (('single', [[m] for m in messages]),
+                          ('together', [messages[:6], messages[6:]])):
+        bag = BagRecorder(tmp_path / name, store, topics, reorder_window_ns=2_000_000)
+        for batch in batches:
+            bag.add_many(batch)
+        bag.close()
+        with Reader(tmp_path / name) as reader:
+            written[name] = ([(c.topic, t) for c, t, _ in reader.messages()],
+                             bag.counts(), bag.late_messages)
+    single, together = written['single'], written['together']
+    # one by one, step 9 of the plant moves the window past step 3 of the sensor
+    assert single[2] == 1 and together[2] == 0
+    assert [t for _, t in together[0]] == sorted(t for _, t in together[0])
+    assert sorted(together[0]) == sorted(single[0]) == sorted(
+        (topic, k * 1_000_000) for topic, k in arrival)
+    counts = {topic: count for topic, count in together[1].items() if count}
+    assert together[1] == single[1]
+    assert counts == {'/msbs/plant/measurement': 4, '/msbs/sensor/measurement': 5}
+
+
+def test_a_topic_not_recorded_is_refused_after_the_messages_before_it(tmp_path, store):
+    topic = '/msbs/sensor/measurement'
+    spec = next(s for s in TOPICS if s.name == 'msbs/sensor/measurement')
+    bag = BagRecorder(tmp_path / 'bag', store, {topic: spec}, reorder_window_ns=0)
+    with pytest.raises(BagIoError, match='not recorded'):
+        bag.add_many([(topic, 0, _measurement(store, 0, 0, 0)),
+                      ('/elsewhere', 1, b'\x00\x01\x00\x00')])
+    bag.add(topic, 1_000_000, _measurement(store, 0, 1_000_000, 1))
+    bag.close()
+    assert bag.counts() == {topic: 2}
+    with Reader(tmp_path / 'bag') as reader:
+        assert [t for _, t, _ in reader.messages()] == [0, 1_000_000]
+
+
 def test_timeline_records_initial_strategy_and_each_switch():
     timeline = StrategyTimeline()
     changes = [timeline.update(stamp_ns=k, step=k, strategy=s, previous_strategy=p,
