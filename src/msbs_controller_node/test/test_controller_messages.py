@@ -10,13 +10,11 @@ same instant, is the reference: every field of every command and status must be 
 """
 
 import math
-import os
 
 import numpy as np
 import pytest
 
 try:
-    import rclpy
     from rclpy.parameter import Parameter
     from rclpy.serialization import deserialize_message, serialize_message
 except ImportError as exc:  # pragma: no cover - environment without ROS
@@ -41,18 +39,14 @@ LOST = range(70, 74)
 
 
 @pytest.fixture
-def controller():
+def controller(ros_context):
     """Yield a controller node (pid, no sim time) in a context of its own."""
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID)
-    node = ControllerNode(context=context,
+    node = ControllerNode(context=ros_context,
                           parameter_overrides=[Parameter('strategy', value='pid')])
     try:
         yield node
     finally:
         node.destroy_node()
-        rclpy.try_shutdown(context=context)
 
 
 def _measurement(step, reading, lost):

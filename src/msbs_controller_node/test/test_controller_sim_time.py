@@ -7,7 +7,6 @@ subscription on /clock (its own raw one, not rclpy's TimeSource's as well), and 
 ``use_sim_time`` false and true again removes and restores that single subscription.
 """
 
-import os
 import time
 
 import pytest
@@ -28,11 +27,9 @@ WAIT = 20.0
 
 
 @pytest.fixture
-def nodes():
+def nodes(ros_context):
     """Yield (controller, /clock publisher, executor) in a context of their own."""
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID)
+    context = ros_context
     controller = ControllerNode(context=context,
                                 parameter_overrides=[Parameter('use_sim_time', value=True)])
     source = rclpy.create_node('clock_source', context=context)
@@ -47,7 +44,6 @@ def nodes():
         executor.shutdown()
         source.destroy_node()
         controller.destroy_node()
-        rclpy.try_shutdown(context=context)
 
 
 def _clock_subscriptions(node):
