@@ -10,11 +10,13 @@ same instant, is the reference: every field of every command and status must be 
 """
 
 import math
+import os
 
 import numpy as np
 import pytest
 
 try:
+    import rclpy
     from rclpy.parameter import Parameter
     from rclpy.serialization import deserialize_message, serialize_message
 except ImportError as exc:  # pragma: no cover - environment without ROS
@@ -39,14 +41,18 @@ LOST = range(70, 74)
 
 
 @pytest.fixture
-def controller(ros_context):
+def controller():
     """Yield a controller node (pid, no sim time) in a context of its own."""
-    node = ControllerNode(context=ros_context,
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=DOMAIN_ID)
+    node = ControllerNode(context=context,
                           parameter_overrides=[Parameter('strategy', value='pid')])
     try:
         yield node
     finally:
         node.destroy_node()
+        rclpy.try_shutdown(context=context)
 
 
 def _measurement(step, reading, lost):

@@ -7,6 +7,7 @@ subscription on /clock (its own raw one, not rclpy's TimeSource's as well), and 
 ``use_sim_time`` false and true again removes and restores that single subscription.
 """
 
+import os
 import time
 
 import pytest
@@ -27,9 +28,11 @@ WAIT = 20.0
 
 
 @pytest.fixture
-def nodes(ros_context):
+def nodes():
     """Yield (controller, /clock publisher, executor) in a context of their own."""
-    context = ros_context
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=DOMAIN_ID)
     controller = ControllerNode(context=context,
                                 parameter_overrides=[Parameter('use_sim_time', value=True)])
     source = rclpy.create_node('clock_source', context=context)
@@ -44,6 +47,7 @@ def nodes(ros_context):
         executor.shutdown()
         source.destroy_node()
         controller.destroy_node()
+        rclpy.try_shutdown(context=context)
 
 
 def _clock_subscriptions(node):
