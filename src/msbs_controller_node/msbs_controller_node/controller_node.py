@@ -92,7 +92,7 @@ class ControllerNode(Node):
             # a batch not yet full goes out once no measurement came for BATCH_IDLE (a pause)
             self.create_timer(BATCH_IDLE, self._flush_idle_batch, clock=steady_clock())
         self._reader = ReaderGate(self, (self.command_pub, self.status_pub), tap=self.tap)
-        self._labels = None                 # the last status's strategies and switch, and
+        self._switch = None                 # the last status's strategies and switch, and
         self._label_values = ()             # what they give its packing (_label_values)
         self._sim_now = None
         self._clock_time = self._clock_synced = None    # (sec, nanosec) of /clock
@@ -310,8 +310,8 @@ class ControllerNode(Node):
         # (current demand under feedback_decoupling, errors in the fail-safe) is published
         # as 0.0.
         switch = report[:4]
-        if switch != self._labels:
-            self._labels = switch
+        if switch != self._switch:
+            self._switch = switch
             self._label_values = _label_values(report)
         labels, head, units = self._label_values
         values = report[4:]

@@ -1002,7 +1002,12 @@ class ControlReport(NamedTuple):
     @property
     def previous_strategy(self) -> str:
         """Return the name of the last switch's outgoing strategy ('' before the first)."""
-        return '' if self.previous_code == NO_STRATEGY else STRATEGIES[self.previous_code]
+        return _previous_name(self.previous_code)
+
+
+def _previous_name(code: int) -> str:
+    """Return the name of a last switch's outgoing strategy code ('' for NO_STRATEGY)."""
+    return '' if code == NO_STRATEGY else STRATEGIES[code]
 
 
 #: A ControlReport of the kernel's tuple (no per-field arguments).
@@ -1407,8 +1412,7 @@ class Controller:
     @property
     def previous_strategy(self) -> str:
         """Return the outgoing strategy of the last switch ('' before the first)."""
-        previous = self._field('previous')
-        return '' if previous == NO_STRATEGY else STRATEGIES[previous]
+        return _previous_name(self._field('previous'))
 
     def load_estimate(self) -> np.ndarray:
         """
