@@ -29,10 +29,11 @@ Invalid values are NaN.
 Kernels (:mod:`msbs_core.jit`): the chain is written once, as the kernels
 :func:`process_sample` (step 2 without the draws), :func:`sensor_due` (step 1),
 :func:`sensor_step` (steps 1-5 given the draws) and :func:`sensor_step_drawn` (the same,
-taking the draws from pre-drawn arrays). :class:`SensorModel` calls :func:`sensor_due` and
-:func:`sensor_step` once per step, drawing the random numbers itself; :func:`simulate_sensor`
-and a compiled closed loop call :func:`sensor_step_drawn` with the draws of
-:func:`sensor_arrays`, which are the numbers :class:`SensorModel` would draw, in its order.
+taking the draws from pre-drawn arrays). :class:`SensorModel` calls :func:`sensor_step_drawn`
+once per step on blocks of :data:`DRAW_BLOCK` draws of each stream, which it draws again
+once used up; :func:`simulate_sensor` and a compiled closed loop call it with the draws of
+:func:`sensor_arrays`, a whole run's. Both take the streams' numbers in the same order, so
+they give the same readings.
 
 Records (:class:`SensorConfig`, :class:`SensorState`, :class:`SensorDraws`, made by
 :func:`sensor_config`, :func:`sensor_state` and :func:`sensor_arrays`): the configuration is an
@@ -53,6 +54,7 @@ from msbs_core.sensor_params import (
 
 __all__ = [
     'CHANNELS',
+    'DRAW_BLOCK',
     'STUCK_MODES',
     'SensorArrays',
     'SensorBuffers',
@@ -96,6 +98,10 @@ HISTORY_SIZE = LATENCY_SAMPLES_MAX + 1
 STUCK_OFF = STUCK_MODES.index('off')
 STUCK_HOLD = STUCK_MODES.index('hold')
 STUCK_FIXED = STUCK_MODES.index('fixed')
+
+#: Rows of each random stream :class:`SensorModel` draws at once (its ``SensorDraws`` block):
+#: one numpy call per block instead of one or two per step.
+DRAW_BLOCK = 512
 
 #: Integer counters of :attr:`SensorState.counters` (a structured record).
 COUNTERS = np.dtype([
@@ -465,9 +471,9 @@ class SensorBuffers(NamedTuple):
 
     cfg: SensorConfig
     state: SensorState
-    #: The 4 standard normal draws of a new sample, (4,); written by the caller when the
-    #: step samples (:func:`sensor_due`).
-    draws: np.ndarray
+    #: A block of the random streams' next draws (:data:`DRAW_BLOCK` rows each), taken in
+    #: order as :func:`sensor_step_drawn` does; drawn again by the caller once used up.
+    draws: SensorDraws
 
 
 #: The record of :class:`SensorBuffers` that :func:`sensor_answer` takes
@@ -482,21 +488,22 @@ def make_sensor_handle(cfg, state, draws):
 
 
 @kernel
-def sensor_answer(handle, step, t, uniform, z_front, z_rear, i_front, i_rear):
+def sensor_answer(handle, step, t, z_front, z_rear, i_front, i_rear):
     """
-    :func:`sensor_step` on a :data:`SensorHandle` (``SensorModel.sample``), in place.
+    :func:`sensor_step_drawn` on a :data:`SensorHandle` (``SensorModel.sample``), in place.
 
-    Returns the reading (values [m, m, A, A], then their validity) and the index of the
-    sensor period last sampled (``step // sample_ratio`` once the step sampled): one tuple
-    of 9, so that the caller reads no array.
+    Returns the reading (values [m, m, A, A], then their validity) and the rows of
+    ``handle.draws`` used so far (normals, uniforms): one tuple of 10, so that the caller
+    reads no array.
     """
     state = handle.state
-    sensor_step(handle.cfg, state, step, t, (z_front, z_rear, i_front, i_rear), handle.draws,
-                uniform)
+    sensor_step_drawn(handle.cfg, state, handle.draws, step, t,
+                      (z_front, z_rear, i_front, i_rear))
     values = state.values
     valid = state.valid
+    counters = state.counters
     return (values[0], values[1], values[2], values[3], valid[0], valid[1], valid[2],
-            valid[3], state.counters.period)
+            valid[3], counters.normals_used, counters.uniforms_used)
 
 
 @kernel
@@ -577,8 +584,8 @@ class SensorModel:
         self._params = params
         self._cfg = sensor_config(params, ratio)
         self._control_period = float(control_period)
-        # the draws of a step (SensorBuffers), and the handle, made when first used
-        self._draws = np.zeros(N_CHANNELS)
+        # the streams' next draws (SensorBuffers), and the handle, made when first used
+        self._draws = SensorDraws(np.empty((DRAW_BLOCK, N_CHANNELS)), np.empty(DRAW_BLOCK))
         self._handle = None
         self.reset()
 
@@ -599,13 +606,11 @@ class SensorModel:
 
     def reset(self):
         """Restart the sensor: re-seed the streams, empty the history, clear held faults."""
-        self._noise_rng, self._dropout_rng = _streams(self._params.seed)
         self._state = sensor_state()
+        self._reseed(self._params.seed)
         self._handle = None
         self._last_step = None
         self._last_reading = None
-        # the sensor period last sampled (state.counters.period, as the kernel returns it)
-        self._period = -1
 
     def update_params(self, params: SensorParams):
         """
@@ -628,12 +633,33 @@ class SensorModel:
         self._cfg = sensor_config(params, ratio)
         self._handle = None
         if params.seed != old.seed:
-            self._noise_rng, self._dropout_rng = _streams(params.seed)
+            self._reseed(params.seed)
         if params.sample_period != old.sample_period:
-            self._state.counters.period = self._period = -1
+            self._state.counters.period = -1
         for index, (new_fault, old_fault) in enumerate(zip(params.stuck_at, old.stuck_at)):
             if new_fault != old_fault:
                 self._state.holding[index] = False
+
+    def _reseed(self, seed):
+        """Start the two random streams of ``seed`` and draw their first blocks."""
+        self._noise_rng, self._dropout_rng = _streams(seed)
+        self._draw_blocks(normals=True, uniforms=True)
+
+    def _draw_blocks(self, *, normals: bool, uniforms: bool):
+        """
+        Draw the streams' next :data:`DRAW_BLOCK` rows into the used-up blocks.
+
+        The streams give the same numbers in blocks as one sample's or one step's at a time
+        (numpy's ``Generator`` fills an array element after element), so the readings are
+        those of a draw per step: what :func:`simulate_sensor` pre-draws for a whole run.
+        """
+        counters = self._state.counters
+        if normals:
+            self._noise_rng.standard_normal(out=self._draws.normals)
+            counters.normals_used = 0
+        if uniforms:
+            self._dropout_rng.random(out=self._draws.uniforms)
+            counters.uniforms_used = 0
 
     def sample(self, step: int, t: float, z_front: float, z_rear: float,
                i_front: float, i_rear: float) -> SensorReading:
@@ -672,12 +698,12 @@ class SensorModel:
         handle = self._handle
         if handle is None:
             handle = self._handle = make_sensor_handle(self._cfg, self._state, self._draws)
-            self._answer = bound(sensor_answer, handle, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        if step // self._cfg.sample_ratio != self._period:          # sensor_due
-            self._noise_rng.standard_normal(out=self._draws)
-        answer = self._answer(handle, step, t, self._dropout_rng.random(), float(z_front),
-                              float(z_rear), float(i_front), float(i_rear))
-        self._period = answer[8]
+            self._answer = bound(sensor_answer, handle, 0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        answer = self._answer(handle, step, t, float(z_front), float(z_rear), float(i_front),
+                              float(i_rear))
+        if answer[8] == DRAW_BLOCK or answer[9] == DRAW_BLOCK:
+            self._draw_blocks(normals=answer[8] == DRAW_BLOCK,
+                              uniforms=answer[9] == DRAW_BLOCK)
         reading = SensorReading(*answer[:8], step, t)
         self._last_step = step
         self._last_reading = reading

@@ -12,7 +12,7 @@ import pytest
 import msbs_core
 from msbs_core import jit
 from msbs_core.sensor import (
-    HISTORY_SIZE, N_CHANNELS, process_sample, sensor_arrays, sensor_due, sensor_run,
+    DRAW_BLOCK, HISTORY_SIZE, N_CHANNELS, process_sample, sensor_arrays, sensor_due, sensor_run,
     sensor_step, sensor_step_drawn, SensorModel, SensorParameterError, SensorParams,
     SensorStepError, StuckFault, quantize, simulate_sensor)
 
@@ -324,6 +324,32 @@ def test_parameter_update_keeps_the_random_stream_and_a_new_seed_reseeds_it():
     after = [model.sample(k, k * DT, *truth[k - 200]).z_front for k in range(200, 210)]
     fresh = simulate_sensor(params.replace(seed=8), truth[:10], control_period=DT)
     assert_array_equal(after, fresh.values[:, 0])
+
+
+def test_updates_and_a_new_seed_in_the_middle_of_a_draw_block_keep_the_streams_order():
+    # SensorModel draws DRAW_BLOCK numbers of each stream at once; across blocks, a noise
+    # update and a reseed in the middle of one, it gives a draw per step's sequence
+    updated, reseeded, end = DRAW_BLOCK + 190, 2 * DRAW_BLOCK + 77, 3 * DRAW_BLOCK + 300
+    truth = np.zeros((end, 4))
+    base = dict(pixel_size=0.0, latency_samples=0, dropout_probability=0.2)
+    unit = simulate_sensor(SensorParams(position_noise_std=1e-2, field_of_view=(-1.0, 1.0),
+                                        seed=3, **base), truth, control_period=DT)
+    params = SensorParams(position_noise_std=1e-6, seed=3, **base)
+    model = SensorModel(params, control_period=DT)
+    out = [model.sample(k, k * DT, *truth[k]) for k in range(updated)]
+    model.update_params(params.replace(position_noise_std=3e-6))
+    out += [model.sample(k, k * DT, *truth[k]) for k in range(updated, reseeded)]
+    scale = np.where(np.arange(reseeded) < updated, 1e-6, 3e-6)
+    expected = unit.values[:reseeded, 0] / 1e-2 * scale
+    got = np.array([r.z_front for r in out])
+    assert_array_equal(np.isnan(got), ~unit.valid[:reseeded, 0])
+    assert got[~np.isnan(got)] == pytest.approx(expected[~np.isnan(got)], rel=1e-12, abs=0.0)
+    model.update_params(params.replace(position_noise_std=3e-6, seed=8))
+    after = [model.sample(k, k * DT, *truth[k]) for k in range(reseeded, end)]
+    fresh = simulate_sensor(params.replace(position_noise_std=3e-6, seed=8),
+                            truth[:end - reseeded], control_period=DT)
+    assert_array_equal(np.array([r[:4] for r in after]), fresh.values)
+    assert_array_equal(np.array([r[4:8] for r in after], dtype=bool), fresh.valid)
 
 
 def test_invalid_step_index_is_rejected():
