@@ -36,15 +36,15 @@ from ..params import MsbsParams
 from ..physics import pitch_from_ends
 from . import STRATEGIES
 from .current_loop import CurrentLoop
-from .estimator import (kalman_clear_load, kalman_push_input, kalman_update, load_augmented,
-                        LOAD_STATES, SteadyStateKalman)
+from .estimator import (estimator_record, kalman_clear_load, kalman_push_input, kalman_update,
+                        load_augmented, LOAD_STATES, SteadyStateKalman)
 from .feedback_decoupling import (decoupling_absorb, decoupling_absorb_transient,
-                                  decoupling_output, decoupling_start, decoupling_step,
-                                  FeedbackDecouplingController)
+                                  decoupling_output, decoupling_record, decoupling_start,
+                                  decoupling_step, FeedbackDecouplingController)
 from .gains import ControllerGains, default_gains, DecouplingGains, GainError
-from .geometric import (feature_rates, features_from_ends, geometric_preview, geometric_start,
-                        geometric_step, GeometricController)
-from .pid import OUT_VOLTAGE, Pid, pid_preview, pid_start, pid_step
+from .geometric import (feature_rates, features_from_ends, geometric_preview, geometric_record,
+                        geometric_start, geometric_step, GeometricController)
+from .pid import OUT_VOLTAGE, Pid, pid_preview, pid_record, pid_start, pid_step
 
 __all__ = [
     'ControlOutput',
@@ -55,7 +55,9 @@ __all__ = [
     'ControllerBuffers',
     'ControllerHandle',
     'ControllerConfig',
+    'ControllerConfigRecord',
     'ControllerParts',
+    'ControllerPartsRecord',
     'ControllerStepError',
     'CONTROLLER_STATE',
     'EstimatorSettings',
@@ -64,6 +66,7 @@ __all__ = [
     'NO_STRATEGY',
     'SetpointError',
     'StepOutput',
+    'StepOutputRecord',
     'SwitchRecord',
     'Transfer',
     'CAPTURE_BAND',
@@ -815,7 +818,8 @@ class ControllerBuffers(NamedTuple):
     What :func:`controller_answer` works on: the kernels' arrays and the step's buffers.
 
     The fields of :class:`ControllerHandle` (the record :meth:`Controller.update` passes as
-    one argument).
+    one argument). In the handle, the configuration, the parts (each component's arrays)
+    and the outputs are records too (:func:`make_controller_handle`).
     """
 
     cfg: ControllerConfig
@@ -839,10 +843,30 @@ class ControllerBuffers(NamedTuple):
 ControllerHandle = record_type(ControllerBuffers, 'ControllerHandle')
 
 
+#: The records (:func:`msbs_core.jit.record_type`) of a :class:`ControllerConfig`, of the
+#: :class:`ControllerParts` and of a :class:`StepOutput`, which the handle holds.
+ControllerConfigRecord = record_type(ControllerConfig, 'ControllerConfigRecord')
+ControllerPartsRecord = record_type(ControllerParts, 'ControllerPartsRecord')
+StepOutputRecord = record_type(StepOutput, 'StepOutputRecord')
+
+
 @kernel
 def make_controller_handle(cfg, state, parts, y, valid, out, estimate):
-    """Return the :data:`ControllerHandle` of these arrays (the arrays themselves, shared)."""
-    return ControllerHandle(cfg, state, parts, y, valid, out, estimate)
+    """
+    Return the :data:`ControllerHandle` of these arrays (the arrays themselves, shared).
+
+    The configuration, the parts (and each component's arrays in them) and the outputs go
+    in as records, not as tuples: a tuple of arrays passed from kernel to kernel, or read
+    from a record, takes and releases a reference to each of its arrays, a record one (the
+    step's cost with either: ``benchmarks/kernel_cost.py``, docs/performance.md). The
+    kernels read a record's fields by name as a tuple's, so they are the same code.
+    """
+    records = ControllerPartsRecord(
+        estimator_record(parts.estimator), pid_record(parts.pid),
+        geometric_record(parts.geometric), pid_record(parts.current_loop),
+        decoupling_record(parts.decoupling))
+    return ControllerHandle(ControllerConfigRecord(*cfg), state, records, y, valid,
+                            StepOutputRecord(*out), estimate)
 
 
 @kernel

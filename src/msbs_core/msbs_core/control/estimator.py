@@ -30,11 +30,11 @@ from typing import NamedTuple, Optional
 import numpy as np
 import scipy.linalg
 
-from ..jit import kernel
+from ..jit import kernel, record_type
 
-__all__ = ['EstimatorArrays', 'EstimatorOutput', 'LOAD_STATES', 'MAX_GAP_STEPS',
-           'SteadyStateKalman', 'discretise', 'kalman_clear_load', 'kalman_predict_forward',
-           'kalman_push_input',
+__all__ = ['EstimatorArrays', 'EstimatorOutput', 'EstimatorRecord', 'LOAD_STATES',
+           'MAX_GAP_STEPS', 'SteadyStateKalman', 'discretise', 'estimator_record',
+           'kalman_clear_load', 'kalman_predict_forward', 'kalman_push_input',
            'kalman_update', 'load_augmented', 'measurement_matrix']
 
 #: X_v indices of the sensor channels [z_front, z_rear, current_front, current_rear].
@@ -159,6 +159,17 @@ class EstimatorArrays(NamedTuple):
     ring: np.ndarray
     #: The estimate holds measured values, bool (1,); set at the first valid positions.
     initialised: np.ndarray
+
+
+#: The record of :class:`EstimatorArrays` (:func:`msbs_core.jit.record_type`) that the
+#: controller's handle holds (:func:`estimator_record`).
+EstimatorRecord = record_type(EstimatorArrays, 'EstimatorRecord')
+
+
+@kernel
+def estimator_record(est):
+    """Return the :data:`EstimatorRecord` of ``est`` (the same arrays)."""
+    return EstimatorRecord(*est)
 
 
 @kernel

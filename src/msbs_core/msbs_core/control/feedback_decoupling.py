@@ -21,12 +21,13 @@ from typing import NamedTuple, Tuple
 
 import numpy as np
 
-from ..jit import kernel
+from ..jit import kernel, record_type
 from .gains import DecouplingGains
 
 __all__ = [
     'DecouplingArrays',
     'DecouplingLaw',
+    'DecouplingRecord',
     'FeedbackDecouplingController',
     'FeedbackDecouplingOutput',
     'SingularDecouplingError',
@@ -34,6 +35,7 @@ __all__ = [
     'decoupling_absorb_transient',
     'decoupling_law',
     'decoupling_output',
+    'decoupling_record',
     'decoupling_start',
     'decoupling_step',
     'relative_degrees',
@@ -191,6 +193,17 @@ class DecouplingArrays(NamedTuple):
     gains: np.ndarray
     #: Integral of e per channel [m s], (p,); updated.
     integral: np.ndarray
+
+
+#: The record of :class:`DecouplingArrays` (:func:`msbs_core.jit.record_type`) that the
+#: controller's handle holds (:func:`decoupling_record`).
+DecouplingRecord = record_type(DecouplingArrays, 'DecouplingRecord')
+
+
+@kernel
+def decoupling_record(law):
+    """Return the :data:`DecouplingRecord` of ``law`` (the same arrays)."""
+    return DecouplingRecord(*law)
 
 
 @kernel

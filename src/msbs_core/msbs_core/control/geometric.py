@@ -16,20 +16,22 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..jit import kernel, python_source
+from ..jit import kernel, python_source, record_type
 from ..physics import pitch_from_ends, pitch_from_ends_array
 from .gains import GeometricGains
-from .pid import Pid, PidArrays, pid_preview, pid_start, pid_step
+from .pid import Pid, PidArrays, pid_preview, pid_record, pid_start, pid_step
 
 __all__ = [
     'GeometricController',
     'GeometricArrays',
     'GeometricOutput',
+    'GeometricRecord',
     'centre_height',
     'feature_matrix',
     'features_from_ends',
     'geometric_features',
     'geometric_preview',
+    'geometric_record',
     'geometric_start',
     'geometric_step',
 ]
@@ -166,6 +168,17 @@ class GeometricArrays(NamedTuple):
     alloc_limits: np.ndarray
     #: L_per [m].
     length: float
+
+
+#: The record of :class:`GeometricArrays` (:func:`msbs_core.jit.record_type`) that the
+#: controller's handle holds (:func:`geometric_record`).
+GeometricRecord = record_type(GeometricArrays, 'GeometricRecord')
+
+
+@kernel
+def geometric_record(geo):
+    """Return the :data:`GeometricRecord` of ``geo`` (the same arrays; its PID a record)."""
+    return GeometricRecord(pid_record(geo.pid), geo.alloc_limits, geo.length)
 
 
 class GeometricOutput(NamedTuple):

@@ -26,11 +26,12 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from ..jit import kernel
+from ..jit import kernel, record_type
 from .gains import ANTI_WINDUP_STRATEGIES, PID_OUTPUTS, PidGains
 
-__all__ = ['OUT_VOLTAGE', 'Pid', 'PidArrays', 'PidConfig', 'PidOutput', 'PidState',
-           'pid_derivative', 'pid_preview', 'pid_start', 'pid_step']
+__all__ = ['OUT_VOLTAGE', 'Pid', 'PidArrays', 'PidConfig', 'PidConfigRecord', 'PidOutput',
+           'PidRecord', 'PidState', 'PidStateRecord', 'pid_derivative', 'pid_preview',
+           'pid_record', 'pid_start', 'pid_step']
 
 #: Output code of :attr:`PidConfig.output` for a coil-voltage output.
 OUT_VOLTAGE = PID_OUTPUTS.index('voltage')
@@ -82,6 +83,19 @@ class PidArrays(NamedTuple):
 
     cfg: PidConfig
     state: PidState
+
+
+#: The records (:func:`msbs_core.jit.record_type`) of a PID's configuration and state, and of
+#: both: what the controller's handle holds (:func:`pid_record`).
+PidConfigRecord = record_type(PidConfig, 'PidConfigRecord')
+PidStateRecord = record_type(PidState, 'PidStateRecord')
+PidRecord = record_type(PidArrays, 'PidRecord')
+
+
+@kernel
+def pid_record(pid):
+    """Return the :data:`PidRecord` of the :class:`PidArrays` ``pid`` (the same arrays)."""
+    return PidRecord(PidConfigRecord(*pid.cfg), PidStateRecord(*pid.state))
 
 
 class PidOutput(NamedTuple):
