@@ -4,7 +4,7 @@ Every performance figure of msbs in one command (``make bench``; docs/performanc
 Run from the repository root in the workspace shell (``source scripts/env.sh``)::
 
     python benchmarks/run_all.py --quick            # about 3 minutes
-    python benchmarks/run_all.py                    # full mode, 45-60 minutes
+    python benchmarks/run_all.py                    # full mode, about 10 minutes
     python benchmarks/run_all.py --only offline analysis --json results/perf.json
 
 It prints the full table, writes every raw figure to ``--json`` (default
