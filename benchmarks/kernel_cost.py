@@ -43,10 +43,11 @@ def main(argv=None) -> int:
     parser.add_argument('--calls', type=int, default=20000)
     parser.add_argument('--repeats', type=int, default=5)
     args = parser.parse_args(argv)
+    import numpy as np
     from numba import njit
     from msbs_core import jit
     from msbs_core.control.controller import (
-        Controller, ControllerHandle, controller_answer)
+        Controller, ControllerHandle, controller_answer, make_controller_handle, step_output)
     from msbs_core.params import load_params
     from msbs_core.plant import Plant
     from msbs_core.sensor import SensorModel, SensorParams
@@ -85,11 +86,11 @@ def main(argv=None) -> int:
         controller = Controller(params, strategy=strategy)
         show(f'Controller.answer ({strategy})', best_per_call(
             lambda i: controller.answer(i, i * 5e-4, y, valid), calls, repeats))
-        handle = controller._handle
-        cfg, state, parts = controller.arrays
-        tuples = tuple_handle(cfg, state, parts, controller._y, controller._valid,
-                              controller._out, controller._estimate)
-        for label, record in (('records', handle), ('tuples', tuples)):
+        # both handles on the controller's arrays and one set of step buffers
+        buffers = (np.zeros(4), np.ones(4, dtype=bool), step_output(), np.empty(8))
+        records = make_controller_handle(*controller.arrays, *buffers)
+        tuples = tuple_handle(*controller.arrays, *buffers)
+        for label, record in (('records', records), ('tuples', tuples)):
             answers(record, 10, y, valid)
             show(f'  controller_answer in compiled code, handle of {label}',
                  best_per_call(lambda i: answers(record, 100, y, valid), calls // 100,

@@ -701,9 +701,9 @@ class SensorModel:
             self._answer = bound(sensor_answer, handle, 0, 0.0, 0.0, 0.0, 0.0, 0.0)
         answer = self._answer(handle, step, t, float(z_front), float(z_rear), float(i_front),
                               float(i_rear))
-        if answer[8] == DRAW_BLOCK or answer[9] == DRAW_BLOCK:
-            self._draw_blocks(normals=answer[8] == DRAW_BLOCK,
-                              uniforms=answer[9] == DRAW_BLOCK)
+        normals_used_up, uniforms_used_up = answer[8] == DRAW_BLOCK, answer[9] == DRAW_BLOCK
+        if normals_used_up or uniforms_used_up:
+            self._draw_blocks(normals=normals_used_up, uniforms=uniforms_used_up)
         reading = SensorReading(*answer[:8], step, t)
         self._last_step = step
         self._last_reading = reading
