@@ -315,7 +315,7 @@ class ControllerNode(Node):
             self._label_values = _label_values(report)
         labels, head, units = self._label_values
         values = report[4:]
-        if not all(map(math.isfinite, values)):
+        if not math.isfinite(sum(values)):     # finite sum: every value finite
             values = [value if math.isfinite(value) else 0.0 for value in values]
         self._batch.publish(labels, sec, nanosec, 1, b'', step, *head, values[0], values[1],
                             *units, *values[2:])

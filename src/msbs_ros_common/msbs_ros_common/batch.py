@@ -55,9 +55,9 @@ class BatchPublisher:
         self._flushes = step_flushes(getattr(node, 'context', None))
         self._packed = SampleBatch(layout, single=self.steps == 1)
         self._tap, self._tap_index = tap, int(tap_index)
-        # the per-step message of each sample for the tap (the published one with steps 1)
-        self._single = SampleBatch(layout, single=True) \
-            if tap is not None and self.steps > 1 else None
+        # the per-step message of each sample also goes to the tap (with steps 1 it is the
+        # published one)
+        self._tap_each = tap is not None and self.steps > 1
         self.last_fill = 0.0
         if self.steps == 1:
             self.publisher = node.create_publisher(sample_type, topic, PUBLISHER_QOS)
@@ -78,15 +78,13 @@ class BatchPublisher:
         packed = self._packed
         packed.add(strings, *values)
         self.last_fill = time.monotonic()
-        if self._single is not None:
-            self._single.add(strings, *values)
-            self._tap.add(self._tap_index, self._single.payload())
-            self._single.clear()
+        if self._tap_each:
+            self._tap.add(self._tap_index, packed.message(strings, *values))
         if packed.count >= self.steps:
             if 1 < self.steps and packed.count < 2 * self.steps and self._flushes.defer(self):
                 return                  # published at the end of the real-time step
             payload = self._publish_packed()
-            if self._tap is not None and self._single is None:
+            if self._tap is not None and not self._tap_each:
                 self._tap.add(self._tap_index, payload)
 
     def flush(self):

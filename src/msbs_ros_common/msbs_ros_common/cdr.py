@@ -241,6 +241,19 @@ class SampleBatch:
         self._offset += len(part)
         self.count += 1
 
+    def message(self, strings: tuple, *values) -> bytes:
+        """
+        Return one sample as a whole per-step message, without packing it into the batch.
+
+        The bytes are those of a ``single`` batch of that sample alone (the layout at offset
+        0 after the encapsulation), from the same cache of layouts.
+        """
+        key = (0,) + strings
+        layout = self._cache.get(key)
+        if layout is None:
+            layout = self._cache[key] = self._layout(0, *strings)
+        return ENCAPSULATION + layout.pack(*values)
+
     def payload(self) -> bytes:
         """Return the message: encapsulation, count (not ``single``), the samples."""
         if self.single:

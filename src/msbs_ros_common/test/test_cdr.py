@@ -192,6 +192,22 @@ def test_a_status_batch_across_strategy_switches_is_the_batch_rclpy_serializes()
     _same_as_rclpy(single.payload(), samples[1])
 
 
+def test_a_sample_as_a_message_between_batched_ones_is_what_rclpy_serializes():
+    # taken between samples of a batch, at every alignment the batch's samples start at
+    truths = [_truth(k, 'nonlinear' if k % 2 else 'linear') for k in range(4)]
+    statuses = [_status(0, 'pid', ['e_front', 'e_rear'], ['m', 'm']),
+                _status(1, 'geometric', ['e_zc', 'e_theta'], ['m', 'rad'], previous='pid'),
+                _status(2, 'feedback_decoupling', ['e'], ['m'], previous='geometric')]
+    for layout, samples, values_of, batch_type in (
+            (cdr.truth_layout, truths, _truth_values, PlantTruthBatch),
+            (cdr.status_layout, statuses, _status_values, ControllerStatusBatch)):
+        packed = cdr.SampleBatch(layout)
+        for sample in samples:
+            packed.add(*values_of(sample))
+            _same_as_rclpy(packed.message(*values_of(sample)), sample)
+        _same_as_rclpy(packed.payload(), batch_type(samples=samples))
+
+
 def _record_batch(topics, messages):
     names = cdr.record_batch_names(topics)
     index = bytes(i for i, _ in messages)
