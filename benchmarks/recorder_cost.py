@@ -1,0 +1,193 @@
+"""
+What the recorder spends per message it writes, from the record taps to the bag (no DDS).
+
+Run from the repository root in the workspace shell, on a bag the project recorded (default:
+the newest bag under ``results/bags``, which ``make demo`` writes):
+
+    source scripts/env.sh && python benchmarks/recorder_cost.py [--bag DIR] [--steps 20000]
+
+The per-step messages of the bag's first ``--steps`` steps are packed into the RecordBatches
+the loop nodes' record taps publish (``msbs_ros_common.record_tap``: 20 steps per batch, one
+batch per node and 20 steps, in the order plant, sensor, controller). Printed, per message
+written, the best of ``--repeats``:
+
+* the recorder's path: a ``RecorderNode`` with ``record_taps`` (constructed in this process,
+  not spun) given each batch through its tap subscription's callback, then closing its bag:
+  reading the batch, the repeat filter, the stamps, the strategy timeline, the reorder window
+  and the bag;
+* ``BagRecorder.add_many`` alone, on the same messages (topic, stamp, bytes) per batch: the
+  reorder window and the bag;
+* rosbags' ``Writer.write`` alone, one call per message in time order: the bag.
+
+The recorder's process also takes each batch from DDS (not measured here).
+"""
+
+import argparse
+import collections
+import contextlib
+import io
+import os
+from pathlib import Path
+import shutil
+import sys
+import tempfile
+import time
+
+#: The per-step topics of each loop node's record tap, as the recorder resolves them.
+NODE_TOPICS = {'plant_node': ('/clock', '/msbs/plant/measurement', '/msbs/plant/truth'),
+               'sensor_node': ('/msbs/sensor/measurement',),
+               'controller_node': ('/msbs/controller/command', '/msbs/controller/status')}
+#: Steps per RecordBatch (the nodes' record_batch_steps in benchmarks/run_all.py).
+BATCH_STEPS = 20
+
+
+def newest_bag(root: Path) -> Path:
+    """Return the newest bag directory (holding ``metadata.yaml``) under ``root``."""
+    bags = [path.parent for path in root.glob('**/metadata.yaml')]
+    if not bags:
+        raise SystemExit(f'no bag under {root}: run make demo first, or pass --bag')
+    return max(bags, key=lambda path: path.stat().st_mtime)
+
+
+def read_steps(bag: Path, steps: int) -> dict:
+    """Return topic -> list of CDR bytes of the bag's per-step topics, ``steps`` each at most."""
+    from rosbags.rosbag2 import Reader
+    wanted = {topic for topics in NODE_TOPICS.values() for topic in topics}
+    messages = collections.defaultdict(list)
+    with Reader(bag) as reader:
+        connections = [c for c in reader.connections if c.topic in wanted]
+        for connection, _, data in reader.messages(connections=connections):
+            if len(messages[connection.topic]) < steps:
+                messages[connection.topic].append(bytes(data))
+    missing = wanted - set(messages)
+    if missing:
+        raise SystemExit(f'{bag}: no messages on {sorted(missing)}')
+    return messages
+
+
+def record_batches(messages: dict) -> list:
+    """Return the RecordBatches of the loop nodes' taps over the steps all topics have."""
+    from array import array
+    from msbs_ros_common.cdr import pack_record_batch, record_batch_names
+    steps = min(len(values) for values in messages.values())
+    steps -= steps % BATCH_STEPS
+    batches = []
+    for first in range(0, steps, BATCH_STEPS):
+        for topics in NODE_TOPICS.values():
+            index, ends, data = bytearray(), array('I'), bytearray()
+            for step in range(first, first + BATCH_STEPS):
+                for position, topic in enumerate(topics):
+                    index.append(position)
+                    data += messages[topic][step]
+                    ends.append(len(data))
+            batches.append(pack_record_batch(record_batch_names(topics), bytes(index), ends,
+                                             bytes(data)))
+    return batches
+
+
+def recorder_path(batches, out: Path) -> float:
+    """Return the wall time [s] of a RecorderNode taking ``batches`` and closing its bag."""
+    import rclpy
+    from msbs_bringup.bag_io import TAP_TOPICS
+    from msbs_bringup.recorder_node import RecorderNode
+    context = rclpy.Context()
+    rclpy.init(context=context, args=['--ros-args', '-p', f'output_dir:={out}',
+                                      '-p', 'record_taps:=true'])
+    try:
+        node = RecorderNode(context=context)
+        taps = {node.resolve_topic_name(name) for name in TAP_TOPICS}
+        take = next(s.callback for s in node.subscriptions if s.topic_name in taps)
+        start = time.perf_counter()
+        with contextlib.redirect_stdout(io.StringIO()):     # the bag's closing lines
+            for batch in batches:
+                take(batch)
+            node.close_bag()
+        elapsed = time.perf_counter() - start
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    return elapsed
+
+
+def entries_of(batches) -> list:
+    """Return, per batch, its messages as (topic, stamp [ns], bytes) in order."""
+    from msbs_bringup.bag_io import stamp_ns_from_cdr
+    from msbs_ros_common.cdr import read_record_batch
+    out = []
+    for batch in batches:
+        names, messages = read_record_batch(batch)
+        out.append([(names[index], stamp_ns_from_cdr(raw), bytes(raw))
+                    for index, raw in messages])
+    return out
+
+
+def bag_recorder_path(entries, out: Path) -> float:
+    """Return the wall time [s] of BagRecorder.add_many per batch and its close."""
+    from msbs_bringup.bag_io import BagRecorder, project_typestore, TOPICS
+    topics = {spec.name if spec.name.startswith('/') else '/' + spec.name: spec
+              for spec in TOPICS}
+    bag = BagRecorder(out, project_typestore(), topics)
+    start = time.perf_counter()
+    for batch in entries:
+        bag.add_many(batch)
+    bag.close()
+    return time.perf_counter() - start
+
+
+def writer_path(entries, out: Path) -> float:
+    """Return the wall time [s] of rosbags' Writer.write per message, in time order."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from msbs_bringup.bag_io import BAG_VERSION, project_typestore, TOPICS
+    store = project_typestore()
+    ordered = sorted((stamp, seq, topic, data) for seq, (topic, stamp, data)
+                     in enumerate(entry for batch in entries for entry in batch))
+    writer = Writer(out, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    types = {spec.name if spec.name.startswith('/') else '/' + spec.name: spec.msgtype
+             for spec in TOPICS}
+    connections = {topic: writer.add_connection(topic, types[topic], typestore=store)
+                   for topic in {entry[2] for entry in ordered}}
+    start = time.perf_counter()
+    for stamp, _, topic, data in ordered:
+        writer.write(connections[topic], stamp, data)
+    writer.close()
+    return time.perf_counter() - start
+
+
+def main(argv=None) -> int:
+    """Print the recorder's cost per message written, and of its two inner parts."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--bag', type=Path, default=None,
+                        help='a bag of the project (default: newest under results/bags)')
+    parser.add_argument('--steps', type=int, default=20000)
+    parser.add_argument('--repeats', type=int, default=3)
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help='ROS domain (default: MSBS_ROS_DOMAIN_ID, else a free private one)')
+    args = parser.parse_args(argv)
+    from msbs_bringup.domain import choose_domain, requested_domain
+    from msbs_ros_common.environment import apply_ros_defaults
+    apply_ros_defaults(os.environ, choose_domain(requested_domain(args.domain_id)))
+    bag = args.bag or newest_bag(Path('results') / 'bags')
+    batches = record_batches(read_steps(bag, args.steps))
+    entries = entries_of(batches)
+    count = sum(len(batch) for batch in entries)
+    print(f'{bag}: {count} messages in {len(batches)} record batches')
+    paths = (('recorder, record taps to bag (RecorderNode)', recorder_path, batches),
+             ('BagRecorder.add_many (reorder window and bag)', bag_recorder_path, entries),
+             ('rosbags Writer.write (bag)', writer_path, entries))
+    scratch = Path(tempfile.mkdtemp(prefix='recorder_cost_'))
+    try:
+        for label, path, data in paths:
+            best = float('inf')
+            for repeat in range(args.repeats):
+                out = scratch / f'{path.__name__}_{repeat}'
+                best = min(best, path(data, out))
+                shutil.rmtree(out, ignore_errors=True)
+            print(f'{label:50s} {best / count * 1e6:6.2f} us per message')
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
