@@ -121,12 +121,17 @@ def entries_of(batches) -> list:
     return out
 
 
+def resolved_topics() -> dict:
+    """Return the recorded topics by the names a node in the root namespace resolves."""
+    from msbs_bringup.bag_io import TOPICS
+    return {spec.name if spec.name.startswith('/') else '/' + spec.name: spec
+            for spec in TOPICS}
+
+
 def bag_recorder_path(entries, out: Path) -> float:
     """Return the wall time [s] of BagRecorder.add_many per batch and its close."""
-    from msbs_bringup.bag_io import BagRecorder, project_typestore, TOPICS
-    topics = {spec.name if spec.name.startswith('/') else '/' + spec.name: spec
-              for spec in TOPICS}
-    bag = BagRecorder(out, project_typestore(), topics)
+    from msbs_bringup.bag_io import BagRecorder, project_typestore
+    bag = BagRecorder(out, project_typestore(), resolved_topics())
     start = time.perf_counter()
     for batch in entries:
         bag.add_many(batch)
@@ -137,15 +142,14 @@ def bag_recorder_path(entries, out: Path) -> float:
 def writer_path(entries, out: Path) -> float:
     """Return the wall time [s] of rosbags' Writer.write per message, in time order."""
     from rosbags.rosbag2 import StoragePlugin, Writer
-    from msbs_bringup.bag_io import BAG_VERSION, project_typestore, TOPICS
+    from msbs_bringup.bag_io import BAG_VERSION, project_typestore
     store = project_typestore()
     ordered = sorted((stamp, seq, topic, data) for seq, (topic, stamp, data)
                      in enumerate(entry for batch in entries for entry in batch))
     writer = Writer(out, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
     writer.open()
-    types = {spec.name if spec.name.startswith('/') else '/' + spec.name: spec.msgtype
-             for spec in TOPICS}
-    connections = {topic: writer.add_connection(topic, types[topic], typestore=store)
+    specs = resolved_topics()
+    connections = {topic: writer.add_connection(topic, specs[topic].msgtype, typestore=store)
                    for topic in {entry[2] for entry in ordered}}
     start = time.perf_counter()
     for stamp, _, topic, data in ordered:

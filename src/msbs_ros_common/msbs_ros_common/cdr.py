@@ -230,13 +230,17 @@ class SampleBatch:
         self._offset = 0 if self.single else 4      # after the sequence count
         self.count = 0
 
-    def add(self, strings: tuple, *values):
-        """Pack one sample with the layout of ``strings`` (the layout function's arguments)."""
-        key = (self._offset % 8,) + strings
+    def _layout_at(self, offset: int, strings: tuple) -> struct.Struct:
+        """Return the layout of a sample of ``strings`` starting at ``offset`` (cached)."""
+        key = (offset % 8,) + strings
         layout = self._cache.get(key)
         if layout is None:
-            layout = self._cache[key] = self._layout(self._offset, *strings)
-        part = layout.pack(*values)
+            layout = self._cache[key] = self._layout(offset, *strings)
+        return layout
+
+    def add(self, strings: tuple, *values):
+        """Pack one sample with the layout of ``strings`` (the layout function's arguments)."""
+        part = self._layout_at(self._offset, strings).pack(*values)
         self._parts.append(part)
         self._offset += len(part)
         self.count += 1
@@ -248,11 +252,7 @@ class SampleBatch:
         The bytes are those of a ``single`` batch of that sample alone (the layout at offset
         0 after the encapsulation), from the same cache of layouts.
         """
-        key = (0,) + strings
-        layout = self._cache.get(key)
-        if layout is None:
-            layout = self._cache[key] = self._layout(0, *strings)
-        return ENCAPSULATION + layout.pack(*values)
+        return ENCAPSULATION + self._layout_at(0, strings).pack(*values)
 
     def payload(self) -> bytes:
         """Return the message: encapsulation, count (not ``single``), the samples."""
