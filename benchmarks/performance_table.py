@@ -111,9 +111,12 @@ def table_rows(results):
             c = r['composed_floor_with_tap']
             add('a lockstep', 'composed relay floor with recording tap, wall per step',
                 c['wall_per_step_s'], 'ms')
+            if 'ratio_run_then_floor' in r:
+                add('a lockstep', 'ratio of the recorded run above / the composed floor run '
+                    'after it', r['ratio_run_then_floor'], '-')
             for index, pair in enumerate(r.get('ratio_pairs', ())):
                 add('a lockstep', f'pair {index + 1}: graph with recorder / composed floor '
-                    'with tap, wall per step',
+                    'with tap, wall per step, alternate windows',
                     f'{pair["graph_wall_per_step_s"] * 1e3:.3f} / '
                     f'{pair["floor_wall_per_step_s"] * 1e3:.3f}', 'ms')
             pairs = len(r.get('ratio_pairs', ()))
@@ -335,7 +338,7 @@ def summary_rows(results):
             # the composed graph: its targets, against the floor of the composed design
             rtf_target, floor = 2.0, 'composed floor (same publish/take, no work)'
             ratio = r['ratio_to_composed_floor_with_tap']
-            # the median of the pairs (graph, then floor at once), where measured in pairs
+            # the median of the pairs (alternate windows of graph and floor), where measured
             pair = r.get('ratio_pair') or dict(
                 graph_wall_per_step_s=g['wall_per_step_s'],
                 floor_wall_per_step_s=r['composed_floor_with_tap']['wall_per_step_s'])

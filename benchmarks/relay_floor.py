@@ -182,27 +182,26 @@ class _FloorDone(Exception):
     """Ends the plant end's spin_loop."""
 
 
-def _spin_lean(nodes, state, total, deadline, publish):
-    """Serve the plant end (and composed relays) with spin_loop until ``total`` or deadline."""
+def _spin_lean(nodes, state, deadline, publish):
+    """Serve the plant end (and composed relays) with spin_loop to ``state['total']``."""
     from msbs_ros_common.loop import LoopTick, spin_loop
+    first = state['k']
 
     def every_half_second():
         if time.monotonic() > deadline:
             raise _FloorDone
-        if state['k'] == 0:
-            publish(0)
+        if state['k'] == first:
+            publish(first)
     try:
         spin_loop(nodes, tick=LoopTick(0.5, every_half_second),
-                  should_stop=lambda: state['k'] > total)
+                  should_stop=lambda: state['k'] > state['total'])
     except _FloorDone:
         pass
 
 
-def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 0.5e-3,
-                  with_tap: bool = False, lean: bool = False, composed: bool = False,
-                  batch: int = 1, record_batch: int = 0):
+class RelayFloor:
     """
-    Run the relay loop for ``steps`` steps; return wall seconds per step and percentiles.
+    The relay loop, started once and run for windows of steps (a context manager).
 
     The plant end runs in this process; sensor and controller relays in their own processes,
     or with ``composed`` as two more nodes of this process served by the same ``spin_loop``;
@@ -213,77 +212,105 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
     (with ``composed`` and ``with_tap``): the relays' record taps, ``record_batch`` steps per
     RecordBatch, are what the tap takes, as with the nodes' ``record_batch_steps`` and the
     recorder's ``record_taps``.
+
+    Between two :meth:`run` windows the loop rests (no step is published), so that another
+    loop can be measured in between while this one stays started (``run_all.py``'s pairs).
     """
-    if batch > 1 and not composed:
-        raise ValueError('batch > 1 is measured for the composed floor only')
-    if record_batch and not (composed and with_tap):
-        raise ValueError('record taps are measured for the composed floor with a tap only')
-    lean = lean or composed
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from msbs_interfaces.msg import Measurement, PlantTruth, PlantTruthBatch, VoltageCommand
-    from rosgraph_msgs.msg import Clock
-    from msbs_ros_common.batch import BatchPublisher
-    from msbs_ros_common.cdr import (
-        CLOCK, ENCAPSULATION, MEASUREMENT, read_command, string_values, truth_layout)
-    from msbs_ros_common.stamps import NS_PER_S
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
-               ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
-                                                            'LOCALHOST'))
-    roles = (() if composed else ROLES) + (('tap',) if with_tap else ())
-    procs = [subprocess.Popen([sys.executable, __file__, '--role', role]
-                              + (['--lean'] if lean and role != 'tap' else [])
-                              + (['--record-taps'] if record_batch and role == 'tap' else []),
-                              env=env, start_new_session=True) for role in roles]
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    node = rclpy.create_node('relay_plant', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    clock_pub = node.create_publisher(Clock, '/clock', _qos())
-    tap = _tap(node, ('/clock', 'msbs/plant/measurement', 'msbs/plant/truth'), record_batch)
-    truth = BatchPublisher(node, sample_type=PlantTruth, batch_type=PlantTruthBatch,
-                           topic='msbs/plant/truth', batch_topic='msbs/plant/truth_batch',
-                           batch_steps=batch, layout=truth_layout, tap=tap, tap_index=2)
-    variant = string_values('nonlinear')
-    meas_pub = node.create_publisher(Measurement, 'msbs/plant/measurement', _qos())
-    state = {'k': 0, 'times': []}
-    total = warmup + steps
 
-    def publish(k):
-        sec, nanosec = divmod(int(round(k * dt * 1e9)), NS_PER_S)
-        measurement = MEASUREMENT.pack(ENCAPSULATION, sec, nanosec, 1, b'', k, 0.0, 0.0, 0.0,
-                                       0.0, True, True, True, True)
-        meas_pub.publish(measurement)
-        clock = CLOCK.pack(ENCAPSULATION, sec, nanosec)
-        clock_pub.publish(clock)
-        if tap is not None:
-            tap.add(1, measurement)
-            tap.add(0, clock)
-        truth.publish(('nonlinear',), sec, nanosec, 1, b'', k, *variant, *[0.0] * 19,
-                      *[False] * 6, 0, 0, False, 0, 0.0, 0)
-        if tap is not None:
-            tap.end_step()
+    def __init__(self, *, domain_id: int, with_tap: bool = False, lean: bool = False,
+                 composed: bool = False, batch: int = 1, record_batch: int = 0,
+                 dt: float = 0.5e-3):
+        if batch > 1 and not composed:
+            raise ValueError('batch > 1 is measured for the composed floor only')
+        if record_batch and not (composed and with_tap):
+            raise ValueError('record taps are measured for the composed floor with a tap only')
+        self.domain_id, self.with_tap, self.dt = int(domain_id), bool(with_tap), float(dt)
+        self.lean, self.composed = bool(lean or composed), bool(composed)
+        self.batch, self.record_batch = int(batch), int(record_batch)
+        self._procs, self._relays = [], []
+        self._context = self._node = self._executor = None
+        self._state = {'k': 0, 'total': -1, 'times': []}
 
-    def on_command(data):
-        if read_command(data)[5] != state['k']:
-            return
-        state['times'].append(time.perf_counter())
-        state['k'] += 1
-        if state['k'] <= total:
-            publish(state['k'])
-    command_sub = node.create_subscription(VoltageCommand, 'msbs/controller/command',
-                                           on_command, _qos('sub'), raw=True)
-    relays = []
-    if composed:
-        for role in ROLES:
-            relays.append(rclpy.create_node(f'relay_{role}', context=context))
-            _relay(role, relays[-1], batch, record_batch)
-    # the tap process reads every topic (or every record tap) before the first step
-    waited = [(meas_pub, 2 if with_tap and not record_batch else 1)]
-    if record_batch:
-        waited.append((tap.publisher, 1))
-    try:
+    def __enter__(self):
+        try:
+            self.start()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def __exit__(self, *exc_info):
+        self.close()
+
+    def start(self) -> None:
+        """Start the relay processes and nodes; return once every relay and the tap match."""
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from msbs_interfaces.msg import Measurement, PlantTruth, PlantTruthBatch, VoltageCommand
+        from rosgraph_msgs.msg import Clock
+        from msbs_ros_common.batch import BatchPublisher
+        from msbs_ros_common.cdr import (
+            CLOCK, ENCAPSULATION, MEASUREMENT, read_command, string_values, truth_layout)
+        from msbs_ros_common.stamps import NS_PER_S
+        env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain_id),
+                   ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get(
+                       'ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'))
+        roles = (() if self.composed else ROLES) + (('tap',) if self.with_tap else ())
+        record_batch, lean, dt = self.record_batch, self.lean, self.dt
+        self._procs = [
+            subprocess.Popen([sys.executable, __file__, '--role', role]
+                             + (['--lean'] if lean and role != 'tap' else [])
+                             + (['--record-taps'] if record_batch and role == 'tap' else []),
+                             env=env, start_new_session=True) for role in roles]
+        context = self._context = rclpy.Context()
+        rclpy.init(context=context, domain_id=self.domain_id)
+        node = self._node = rclpy.create_node('relay_plant', context=context)
+        executor = self._executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        clock_pub = node.create_publisher(Clock, '/clock', _qos())
+        tap = _tap(node, ('/clock', 'msbs/plant/measurement', 'msbs/plant/truth'),
+                   record_batch)
+        truth = BatchPublisher(node, sample_type=PlantTruth, batch_type=PlantTruthBatch,
+                               topic='msbs/plant/truth', batch_topic='msbs/plant/truth_batch',
+                               batch_steps=self.batch, layout=truth_layout, tap=tap,
+                               tap_index=2)
+        variant = string_values('nonlinear')
+        meas_pub = node.create_publisher(Measurement, 'msbs/plant/measurement', _qos())
+        state = self._state
+
+        def publish(k):
+            sec, nanosec = divmod(int(round(k * dt * 1e9)), NS_PER_S)
+            measurement = MEASUREMENT.pack(ENCAPSULATION, sec, nanosec, 1, b'', k, 0.0, 0.0,
+                                           0.0, 0.0, True, True, True, True)
+            meas_pub.publish(measurement)
+            clock = CLOCK.pack(ENCAPSULATION, sec, nanosec)
+            clock_pub.publish(clock)
+            if tap is not None:
+                tap.add(1, measurement)
+                tap.add(0, clock)
+            truth.publish(('nonlinear',), sec, nanosec, 1, b'', k, *variant, *[0.0] * 19,
+                          *[False] * 6, 0, 0, False, 0, 0.0, 0)
+            if tap is not None:
+                tap.end_step()
+        self._publish = publish
+
+        def on_command(data):
+            if read_command(data)[5] != state['k']:
+                return
+            state['times'].append(time.perf_counter())
+            state['k'] += 1
+            if state['k'] <= state['total']:
+                publish(state['k'])
+        command_sub = node.create_subscription(VoltageCommand, 'msbs/controller/command',
+                                               on_command, _qos('sub'), raw=True)
+        if self.composed:
+            for role in ROLES:
+                self._relays.append(rclpy.create_node(f'relay_{role}', context=context))
+                _relay(role, self._relays[-1], self.batch, record_batch)
+        # the tap process reads every topic (or every record tap) before the first step
+        waited = [(meas_pub, 2 if self.with_tap and not record_batch else 1)]
+        if record_batch:
+            waited.append((tap.publisher, 1))
         deadline = time.monotonic() + 30.0
         while (any(pub.get_subscription_count() < count for pub, count in waited) or
                command_sub.get_publisher_count() < 1):
@@ -291,42 +318,89 @@ def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 
             if time.monotonic() > deadline:
                 raise RuntimeError('relay processes did not come up')
         time.sleep(0.5)
-        publish(0)
-        deadline = time.monotonic() + 60.0 + steps * 0.01
-        last_publish = time.monotonic()
         if lean:
             executor.remove_node(node)
-            _spin_lean([node] + relays, state, total, deadline, publish)
-        while state['k'] <= total and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.1)
-            if state['k'] == 0 and time.monotonic() - last_publish > 0.5:
-                publish(0)
+
+    @property
+    def next_step(self) -> int:
+        """The step the next :meth:`run` publishes first (the one after the last answered)."""
+        return self._state['k']
+
+    def run(self, steps: int, *, warmup: int = 200) -> dict:
+        """
+        Run ``warmup`` + ``steps`` steps from where the loop rests; return the window's figures.
+
+        Returns
+        -------
+        dict
+            ``steps``, ``wall_per_step_s`` (mean period), ``p50_s``, ``p99_s``, ``max_s`` [s]
+            and ``real_time_factor`` of the last ``steps`` periods.
+
+        """
+        state = self._state
+        first = state['k']
+        state['total'] = first + int(warmup) + int(steps)
+        state['times'] = []
+        self._publish(first)
+        deadline = time.monotonic() + 60.0 + steps * 0.01
+        if self.lean:
+            _spin_lean([self._node] + self._relays, state, deadline, self._publish)
+        last_publish = time.monotonic()
+        while state['k'] <= state['total'] and time.monotonic() < deadline:
+            self._executor.spin_once(timeout_sec=0.1)
+            if state['k'] == first and time.monotonic() - last_publish > 0.5:
+                self._publish(first)
                 last_publish = time.monotonic()
-    finally:
+        times = state['times'][warmup:]
+        if len(times) < 2:
+            raise RuntimeError('relay loop made no progress')
+        import numpy as np
+        periods = np.diff(np.asarray(times))
+        return {
+            'steps': int(periods.size),
+            'wall_per_step_s': float(periods.mean()),
+            'p50_s': float(np.percentile(periods, 50)),
+            'p99_s': float(np.percentile(periods, 99)),
+            'max_s': float(periods.max()),
+            'real_time_factor': float(self.dt / periods.mean()),
+        }
+
+    def close(self) -> None:
+        """Stop the relay processes and destroy this process's nodes (idempotent)."""
+        import rclpy
+        procs, self._procs = self._procs, []
         for proc in procs:
             try:
                 os.killpg(proc.pid, signal.SIGINT)
                 proc.wait(timeout=10)
             except (ProcessLookupError, subprocess.TimeoutExpired):
                 os.killpg(proc.pid, signal.SIGKILL)
-        executor.shutdown()
-        for relay in relays:
+        if self._executor is not None:
+            self._executor.shutdown()
+            self._executor = None
+        for relay in self._relays:
             relay.destroy_node()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    times = state['times'][warmup:]
-    if len(times) < 2:
-        raise RuntimeError('relay loop made no progress')
-    import numpy as np
-    periods = np.diff(np.asarray(times))
-    return {
-        'steps': int(periods.size),
-        'wall_per_step_s': float(periods.mean()),
-        'p50_s': float(np.percentile(periods, 50)),
-        'p99_s': float(np.percentile(periods, 99)),
-        'max_s': float(periods.max()),
-        'real_time_factor': float(dt / periods.mean()),
-    }
+        self._relays = []
+        if self._node is not None:
+            self._node.destroy_node()
+            self._node = None
+        if self._context is not None:
+            rclpy.try_shutdown(context=self._context)
+            self._context = None
+
+
+def measure_floor(steps: int, *, domain_id: int, warmup: int = 200, dt: float = 0.5e-3,
+                  with_tap: bool = False, lean: bool = False, composed: bool = False,
+                  batch: int = 1, record_batch: int = 0):
+    """
+    Run the relay loop (:class:`RelayFloor`) for ``steps`` steps; return its figures.
+
+    Wall seconds per step and percentiles of one :meth:`RelayFloor.run` window after
+    ``warmup`` steps, in a loop started for it and stopped after.
+    """
+    with RelayFloor(domain_id=domain_id, with_tap=with_tap, lean=lean, composed=composed,
+                    batch=batch, record_batch=record_batch, dt=dt) as floor:
+        return floor.run(steps, warmup=warmup)
 
 
 def main(argv=None):

@@ -25,8 +25,9 @@ Sections (``--only``):
     ratios to them. The recorder reads the loop nodes' record taps (``record_taps``, 20 steps
     per RecordBatch, ``--record-batch-steps``; ``--per-topic-recording``: every topic per
     step), and the composed floor's tap does the same. The ratio to the composed floor is the
-    median of three pairs (full mode; quick: one), each a recorded graph run followed at once
-    by the composed floor; the runner watching ``/clock`` reads it
+    median of seven pairs (full mode; quick: three) of alternate windows of a recorded graph
+    and a composed floor, both started once and kept side by side, each resting while the
+    other runs its window; the runner watching ``/clock`` reads it
     from the plant's record tap (``--runner-on-clock``: from ``/clock``, every step). The
     recorded run is repeated with the loop nodes under SCHED_FIFO (``--realtime-priority``,
     recorder 10 below).
@@ -103,10 +104,10 @@ CLK_TCK = os.sysconf('SC_CLK_TCK')
 
 #: Durations per mode: quick / full.
 MODES = {
-    'quick': dict(lockstep=3.0, floor_steps=3000, ratio_pairs=1, realtime=5.0, offline_run=0.5,
+    'quick': dict(lockstep=3.0, floor_steps=3000, ratio_pairs=3, realtime=5.0, offline_run=0.5,
                   batch_runs=4, batch_duration=0.25, pyctrl=0.2, analysis_bag=None,
                   memory=10.0),
-    'full': dict(lockstep=10.0, floor_steps=10000, ratio_pairs=3, realtime=60.0, offline_run=2.0,
+    'full': dict(lockstep=10.0, floor_steps=10000, ratio_pairs=7, realtime=60.0, offline_run=2.0,
                  batch_runs=200, batch_duration=1.0, pyctrl=1.0, analysis_bag=60.0,
                  memory=600.0),
 }
@@ -360,6 +361,64 @@ def _lockstep_run(duration: float, *, domain_id: int, out_dir: Path, name: str,
                 cpu_fraction=cpu, samples=samples, bag=str(graph.bag) if record else None)
 
 
+def _graph_window(graph, start: int, steps: int, warmup: int) -> float:
+    """
+    Release the lockstep graph paused at step ``start`` for ``warmup`` + ``steps`` steps.
+
+    Returns the wall time per step [s] of the last ``steps`` (from the progress of ``/clock``);
+    the plant is paused again at the end (``max_steps``).
+    """
+    dt_ns = graph.dt * 1e9
+    end = start + warmup + steps
+    graph.runner.set_parameters('plant_node', {'max_steps': end})
+    graph.runner.wait_clock(int(round((start + warmup) * dt_ns)), 120.0,
+                            graph.procs.values())
+    first = graph.snapshot()
+    graph.runner.wait_clock(int(round(end * dt_ns)), 120.0 + steps * 0.01,
+                            graph.procs.values())
+    last = graph.snapshot()
+    return (last[0] - first[0]) / ((last[1] - first[1]) / graph.dt)
+
+
+def _ratio_pairs(pairs: int, steps: int, *, domain_base: int, out_dir: Path,
+                 batch_steps: int, warmup: int = 200):
+    """
+    Return ``pairs`` (graph, floor) wall times per step, measured in alternating windows.
+
+    The recorded lockstep graph (domain ``domain_base``) and the composed floor with its tap
+    (:class:`relay_floor.RelayFloor`, domain ``domain_base`` + 1) are started once and kept
+    side by side; each rests while the other runs a window of ``warmup`` + ``steps`` steps
+    (the graph paused by ``max_steps``, the floor publishing nothing). A pair is one window of
+    each, the graph first in pairs 1, 3, 5 ... and the floor first in pairs 2, 4 ... (a drift
+    of the machine's speed favours neither): the two figures of a pair are measured within
+    about a second of each other, whatever the machine's speed does over a run.
+    """
+    from relay_floor import RelayFloor
+    graph = Graph(domain_id=domain_base, out_dir=out_dir, name='bench_lockstep_pairs')
+    batch = {'batch_steps': int(batch_steps)}
+    out = []
+    try:
+        graph.start_graph(mode='lockstep', record=True, max_steps=1, plant_extra=batch,
+                          controller_extra=batch)
+        graph.runner.wait_clock(int(round(graph.dt * 1e9)), 120.0, graph.procs.values())
+        with RelayFloor(domain_id=domain_base + 1, composed=True, with_tap=True,
+                        batch=batch_steps, record_batch=Graph.record_batch_steps,
+                        dt=graph.dt) as floor:
+            start = 1
+            for index in range(pairs):
+                if index % 2:
+                    floor_s = floor.run(steps, warmup=warmup)['wall_per_step_s']
+                graph_s = _graph_window(graph, start, steps, warmup)
+                start += warmup + steps
+                if not index % 2:
+                    floor_s = floor.run(steps, warmup=warmup)['wall_per_step_s']
+                out.append((graph_s, floor_s))
+    finally:
+        graph.close()
+        shutil.rmtree(graph.bag, ignore_errors=True)
+    return out
+
+
 def _rss_summary(samples):
     """Return role -> start/end/peak RSS [MiB] and slope [MiB per simulated minute]."""
     out = {}
@@ -390,27 +449,22 @@ def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
     the plant's and controller's (truth and status per message) in every graph run, and the
     composed floor's.
 
-    The ratio to the composed floor is the median of ``cfg['ratio_pairs']`` pairs, each the
-    graph with recording and then at once the composed floor: the machine's speed drifts
-    between runs seconds apart, and each pair's two runs see the same speed.
+    The ratio to the composed floor is the median of ``cfg['ratio_pairs']`` pairs of windows
+    of ``cfg['floor_steps']`` steps (:func:`_ratio_pairs`): the graph with recording and the
+    composed floor, started once each and run alternately. The machine's speed drifts over
+    seconds, and the two windows of a pair see the same speed. The recorded run of
+    ``cfg['lockstep']`` s (the real-time factor) and the composed floor run at once after it
+    give one more ratio, ``ratio_run_then_floor``.
     """
     from relay_floor import measure_floor
     load = load_average()
-
-    def composed_floor():
-        return measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, composed=True,
-                             with_tap=True, batch=batch_steps,
-                             record_batch=Graph.record_batch_steps)
-
-    def recorded_run(name):
-        result = _lockstep_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
-                               name=name, batch_steps=batch_steps)
-        shutil.rmtree(result['bag'], ignore_errors=True)
-        result.pop('samples')
-        return result
-    run = recorded_run('bench_lockstep')
-    composed_tap = composed_floor()
-    pairs = [(run['wall_per_step_s'], composed_tap['wall_per_step_s'])]
+    run = _lockstep_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
+                        name='bench_lockstep', batch_steps=batch_steps)
+    shutil.rmtree(run['bag'], ignore_errors=True)
+    run.pop('samples')
+    composed_tap = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, composed=True,
+                                 with_tap=True, batch=batch_steps,
+                                 record_batch=Graph.record_batch_steps)
     fifo = None
     if priority:
         fifo = _lockstep_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
@@ -426,9 +480,8 @@ def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
     lean = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, lean=True)
     lean_tap = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, lean=True,
                              with_tap=True)
-    for index in range(1, cfg['ratio_pairs']):
-        pairs.append((recorded_run(f'bench_lockstep_pair{index}')['wall_per_step_s'],
-                      composed_floor()['wall_per_step_s']))
+    pairs = _ratio_pairs(cfg['ratio_pairs'], cfg['floor_steps'], domain_base=domain_base,
+                         out_dir=out_dir, batch_steps=batch_steps)
     graph_s, floor_s = median_pair(pairs)
     return dict(graph=run, graph_without_recorder=bare, graph_fifo=fifo, floor=floor,
                 lean_floor=lean, lean_floor_with_tap=lean_tap,
@@ -436,6 +489,7 @@ def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
                 ratio_pairs=[dict(graph_wall_per_step_s=g, floor_wall_per_step_s=f)
                              for g, f in pairs],
                 ratio_to_composed_floor_with_tap=graph_s / floor_s,
+                ratio_run_then_floor=run['wall_per_step_s'] / composed_tap['wall_per_step_s'],
                 ratio_pair=dict(graph_wall_per_step_s=graph_s, floor_wall_per_step_s=floor_s),
                 ratio_to_floor_fifo=None if fifo is None else
                 fifo['wall_per_step_s'] / floor['wall_per_step_s'],
