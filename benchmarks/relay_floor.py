@@ -23,6 +23,8 @@ ControllerStatusBatch), as from the nodes with ``batch_steps`` N. With ``--compo
 --record-batch-steps N`` each relay also appends what it publishes to a record tap
 (``msbs_ros_common.record_tap``, N steps per RecordBatch on ``msbs/record/<relay>``) and the tap
 process takes the three taps instead of the six topics, as the recorder with ``record_taps``.
+:class:`RelayFloor` keeps the loop started between windows of steps (``run_all.py`` measures
+its ratio pairs so, alternating with a recorded graph); :func:`measure_floor` runs one window.
 
     python benchmarks/relay_floor.py --steps 5000          # prints the figures
     python benchmarks/relay_floor.py --steps 5000 --composed --with-tap
