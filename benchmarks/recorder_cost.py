@@ -33,12 +33,26 @@ import sys
 import tempfile
 import time
 
-#: The per-step topics of each loop node's record tap, as the recorder resolves them.
-NODE_TOPICS = {'plant_node': ('/clock', '/msbs/plant/measurement', '/msbs/plant/truth'),
-               'sensor_node': ('/msbs/sensor/measurement',),
-               'controller_node': ('/msbs/controller/command', '/msbs/controller/status')}
-#: Steps per RecordBatch (the nodes' record_batch_steps in benchmarks/run_all.py).
-BATCH_STEPS = 20
+from msbs_core.parameter_spec import RECORD_BATCH_STEPS
+
+#: Steps per RecordBatch (the loop nodes' default ``record_batch_steps``).
+BATCH_STEPS = RECORD_BATCH_STEPS.default
+
+
+def _absolute(name: str) -> str:
+    """Return ``name`` as a node in the root namespace resolves it."""
+    return name if name.startswith('/') else '/' + name
+
+
+def node_topics() -> dict:
+    """Return node name -> the per-step topics of its record tap (the nodes' own lists)."""
+    from msbs_controller_node.controller_node import TAPPED_TOPICS as CONTROLLER_TOPICS
+    from msbs_plant_node.plant_node import TAPPED_TOPICS as PLANT_TOPICS
+    from msbs_sensor_node.sensor_node import OUTPUT_TOPIC
+    return {node: tuple(_absolute(topic) for topic in topics)
+            for node, topics in (('plant_node', PLANT_TOPICS),
+                                 ('sensor_node', (OUTPUT_TOPIC,)),
+                                 ('controller_node', CONTROLLER_TOPICS))}
 
 
 def newest_bag(root: Path) -> Path:
@@ -52,7 +66,7 @@ def newest_bag(root: Path) -> Path:
 def read_steps(bag: Path, steps: int) -> dict:
     """Return topic -> list of CDR bytes of the bag's per-step topics, ``steps`` each at most."""
     from rosbags.rosbag2 import Reader
-    wanted = {topic for topics in NODE_TOPICS.values() for topic in topics}
+    wanted = {topic for topics in node_topics().values() for topic in topics}
     messages = collections.defaultdict(list)
     with Reader(bag) as reader:
         connections = [c for c in reader.connections if c.topic in wanted]
@@ -71,9 +85,10 @@ def record_batches(messages: dict) -> list:
     from msbs_ros_common.cdr import pack_record_batch, record_batch_names
     steps = min(len(values) for values in messages.values())
     steps -= steps % BATCH_STEPS
+    taps = tuple(node_topics().values())
     batches = []
     for first in range(0, steps, BATCH_STEPS):
-        for topics in NODE_TOPICS.values():
+        for topics in taps:
             index, ends, data = bytearray(), array('I'), bytearray()
             for step in range(first, first + BATCH_STEPS):
                 for position, topic in enumerate(topics):
@@ -124,8 +139,7 @@ def entries_of(batches) -> list:
 def resolved_topics() -> dict:
     """Return the recorded topics by the names a node in the root namespace resolves."""
     from msbs_bringup.bag_io import TOPICS
-    return {spec.name if spec.name.startswith('/') else '/' + spec.name: spec
-            for spec in TOPICS}
+    return {_absolute(spec.name): spec for spec in TOPICS}
 
 
 def bag_recorder_path(entries, out: Path) -> float:

@@ -88,6 +88,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
+from msbs_core.parameter_spec import RECORD_BATCH_STEPS  # noqa: E402
 from performance_table import (  # noqa: E402
     format_rows, full_markdown, median_pair, table_rows, update_readme)
 
@@ -96,8 +97,8 @@ SECTIONS = ('lockstep', 'realtime', 'offline', 'analysis', 'memory', 'demo')
 #: and status are recorder-only data, 20 steps (10 ms at 2 kHz) per message.
 DEFAULT_BATCH_STEPS = 20
 #: record_batch_steps of the loop nodes: steps per RecordBatch of their record taps, which the
-#: recorder reads (record_taps) instead of every topic per step.
-DEFAULT_RECORD_BATCH_STEPS = 20
+#: recorder reads (record_taps) instead of every topic per step (the nodes' default).
+DEFAULT_RECORD_BATCH_STEPS = RECORD_BATCH_STEPS.default
 #: Consecutive ROS domains the sections use (domain base + 0 ... + 4).
 DOMAINS_USED = 5
 CLK_TCK = os.sysconf('SC_CLK_TCK')
@@ -404,14 +405,16 @@ def _ratio_pairs(pairs: int, steps: int, *, domain_base: int, out_dir: Path,
         with RelayFloor(domain_id=domain_base + 1, composed=True, with_tap=True,
                         batch=batch_steps, record_batch=Graph.record_batch_steps,
                         dt=graph.dt) as floor:
-            start = 1
+            def floor_window():
+                return floor.run(steps, warmup=warmup)['wall_per_step_s']
             for index in range(pairs):
-                if index % 2:
-                    floor_s = floor.run(steps, warmup=warmup)['wall_per_step_s']
-                graph_s = _graph_window(graph, start, steps, warmup)
-                start += warmup + steps
-                if not index % 2:
-                    floor_s = floor.run(steps, warmup=warmup)['wall_per_step_s']
+                start = 1 + index * (warmup + steps)       # the step the graph is paused at
+                if index % 2:                               # pairs 2, 4 ...: the floor first
+                    floor_s = floor_window()
+                    graph_s = _graph_window(graph, start, steps, warmup)
+                else:
+                    graph_s = _graph_window(graph, start, steps, warmup)
+                    floor_s = floor_window()
                 out.append((graph_s, floor_s))
     finally:
         graph.close()
