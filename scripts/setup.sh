@@ -102,6 +102,12 @@ if [ "${#changed[@]}" -eq 0 ]; then
     log "workspace up to date (no package changed)"
 else
     log "building: ${changed[*]}"
+    for pkg in "${changed[@]}"; do
+        # msbs_interfaces is a CMake package whose generated code depends on its message
+        # list: an incremental build after a message was removed keeps type support for it
+        # (undefined symbols at import). It is built from scratch, about a minute.
+        if [ "$pkg" = msbs_interfaces ]; then rm -rf build/msbs_interfaces install/msbs_interfaces; fi
+    done
     colcon --log-base build/log build --build-base build --install-base install \
         --packages-select "${changed[@]}" --event-handlers console_cohesion- summary+ \
         --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$VENV/bin/python" \

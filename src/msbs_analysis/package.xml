@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>msbs_core</exec_depend>
+  <exec_depend>msbs_ros_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -33,8 +33,6 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/VoltageCommand.msg"
   "msg/PlantTruth.msg"
   "msg/ControllerStatus.msg"
-  "msg/PlantTruthBatch.msg"
-  "msg/ControllerStatusBatch.msg"
   "msg/RecordBatch.msg"
   "msg/MatchedWriters.msg"
   DEPENDENCIES builtin_interfaces std_msgs

@@ -4,8 +4,8 @@ Locate every message of an MCAP file without building a Python object per messag
 :func:`scan_mcap` reads the file once into memory, takes the channels and chunk positions
 from the MCAP summary (``mcap`` package), and walks the records of each uncompressed chunk
 with one ``struct`` call per record, collecting per channel the offset and length of every
-message's serialized data in the file buffer. :mod:`msbs_analysis.cdr_bulk` then decodes the
-messages of a channel together. The recorder writes uncompressed chunks (rosbags' default);
+message's serialized data in the file buffer. The wire layer's columnar decoder
+(:mod:`msbs_ros_common.wire`) then decodes the messages of a channel together. The recorder writes uncompressed chunks (rosbags' default);
 a compressed chunk or a file without summary raises :class:`McapScanError` and the caller
 falls back to rosbags' reader (``msbs_analysis.run``).
 

@@ -4,12 +4,14 @@ Load one recorded msbs bag into numpy arrays (:func:`load_run`).
 The message definitions are taken from the bag itself (rosbags ``AnyReader`` registers them
 and checks their RIHS01 hashes), so no ROS install is needed. Topics are matched by the
 suffix of their name, so a bag recorded in a namespace loads the same way. The messages of a
-topic are decoded together from their CDR bytes (:mod:`msbs_analysis.cdr_bulk`), not one by
-one, located in the MCAP file without rosbags' per-message iteration
-(:mod:`msbs_analysis.mcap_scan`); a bag that cannot be scanned that way (several files,
-compressed chunks, SQLite3 storage) is read and deserialized by rosbags message by message, as
-is a type the bulk decoder does not handle. The custom metadata comes from rosbags' reading of
-``metadata.yaml``.
+topic are decoded together from their CDR bytes (the columnar decoder of the wire layer,
+:mod:`msbs_ros_common.wire`, with the bag's own definitions), not one by one, located in the
+MCAP file without rosbags' per-message iteration (:mod:`msbs_analysis.mcap_scan`); a bag that
+cannot be scanned that way (several files, compressed chunks, SQLite3 storage) is read and
+deserialized by rosbags message by message, as is a type the bulk decoder does not handle.
+Messages whose bytes do not fit their definition (a truncated message, a bag whose schema is
+not its data's) raise :class:`BagReadError` naming the topic, the type and the byte offset.
+The custom metadata comes from rosbags' reading of ``metadata.yaml``.
 
 """
 
@@ -18,10 +20,10 @@ import json
 from pathlib import Path
 from typing import Dict, List, Mapping, NamedTuple, Optional, Tuple
 
+from msbs_ros_common.wire import MessageSet, UnsupportedLayout
 import numpy as np
 from rosbags.highlevel import AnyReader
 
-from .cdr_bulk import decode_rows, UnsupportedLayout
 from .mcap_scan import McapScanError, scan_mcap
 from .stamps import stamp_seconds
 
@@ -220,6 +222,7 @@ def _series(messages: List[object]) -> Series:
 class _Messages(NamedTuple):
     """The serialized messages of one topic: ``buffer[offsets[i]:offsets[i] + lengths[i]]``."""
 
+    topic: str
     msgtype: str
     buffer: bytes
     offsets: np.ndarray
@@ -231,13 +234,14 @@ class _Messages(NamedTuple):
         return bytes(self.buffer[start:start + int(self.lengths[i])])
 
 
-def _series_of(messages: _Messages, reader) -> Series:
+def _series_of(messages: _Messages, layouts: MessageSet) -> Series:
     """Decode one topic's messages together; rosbags one by one if the layout is unsupported."""
     try:
-        columns = decode_rows(messages.buffer, messages.offsets, messages.lengths,
-                              messages.msgtype, reader.typestore.fielddefs)
+        columns = layouts.layout(messages.msgtype).columns(
+            messages.buffer, messages.offsets, messages.lengths, topic=messages.topic)
     except UnsupportedLayout:
-        return _series([reader.deserialize(messages.raw(i), messages.msgtype)
+        deserialize = layouts.typestore.deserialize_cdr
+        return _series([deserialize(messages.raw(i), messages.msgtype)
                         for i in range(messages.offsets.size)])
     order = np.argsort(columns.stamps, kind='stable')
     return Series(columns.stamps[order], {k: v[order] for k, v in columns.items()})
@@ -252,8 +256,8 @@ def _scanned(path: Path, wanted) -> Dict[str, _Messages]:
     out = {}
     for channel in scan.channels.values():
         if channel.topic in wanted:
-            out[channel.topic] = _Messages(wanted[channel.topic], scan.buffer, channel.offsets,
-                                           channel.lengths, channel.log_times)
+            out[channel.topic] = _Messages(channel.topic, wanted[channel.topic], scan.buffer,
+                                           channel.offsets, channel.lengths, channel.log_times)
     return out
 
 
@@ -366,13 +370,14 @@ def load_run(bag_path) -> Run:
                         clock = _series([m for _, m in items])['clock']
                     else:
                         events.extend((stamp * 1e-9, msg) for stamp, msg in items)
+            layouts = MessageSet(typestore=reader.typestore)     # the bag's own definitions
             for topic, messages in (topics or {}).items():
                 attr = _topic_attribute(topic)
                 if attr is not None:
-                    series[attr] = _series_of(messages, reader) if messages.offsets.size \
+                    series[attr] = _series_of(messages, layouts) if messages.offsets.size \
                         else None
                 elif messages.msgtype == 'rosgraph_msgs/msg/Clock':
-                    clock = _series_of(messages, reader)['clock'] if messages.offsets.size \
+                    clock = _series_of(messages, layouts)['clock'] if messages.offsets.size \
                         else clock
                 else:
                     events.extend((int(messages.log_times[i]) * 1e-9,

@@ -80,7 +80,5 @@ def generate_launch_description():
         OpaqueFunction(function=_loop_nodes, args=[params_file, sensor_yaml, controller_yaml]),
         Node(package='msbs_bringup', executable='recorder_node', name='recorder_node',
              parameters=[{'scenario': 'launch', 'params_file': params_file,
-                          'output_dir': LaunchConfiguration('output_dir'),
-                          # the loop nodes' record taps (record_batch_steps, default 20)
-                          'record_taps': True}]),
+                          'output_dir': LaunchConfiguration('output_dir')}]),
     ])

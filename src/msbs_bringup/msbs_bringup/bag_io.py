@@ -1,11 +1,10 @@
 """
-Bag writing for the recorder: typestore, topic table, stamps and a time-ordering writer.
+Bag writing for the recorder: topic table, offered QoS and a time-ordering writer.
 
-ROS-free at import (rosbags only; ``ament_index_python`` is imported lazily to find the
-installed message definitions, ``msbs_ros_common.qos`` and rclpy's QoS profiles lazily for the
-offered QoS recorded by default). The recorder node hands serialized CDR bytes to
-:class:`BagRecorder`, which writes them to a rosbag2 bag (metadata version 9, MCAP storage) in
-time order.
+ROS-free at import (rosbags only; ``msbs_ros_common.qos`` and rclpy's QoS profiles are
+imported lazily for the offered QoS recorded by default). The recorder node hands serialized
+CDR bytes to :class:`BagRecorder`, which writes them to a rosbag2 bag (metadata version 9, MCAP
+storage) in time order. The definitions and CDR layouts come from :mod:`msbs_ros_common.wire`.
 
 """
 
@@ -13,10 +12,8 @@ from dataclasses import dataclass
 import heapq
 import json
 from pathlib import Path
-import struct
-from typing import Dict, Iterable, List, Mapping, NamedTuple, Optional, Sequence, Tuple
+from typing import Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
-from msbs_ros_common.stamps import time_to_ns
 from rosbags.interfaces import (
     Qos,
     QosDurability,
@@ -26,25 +23,16 @@ from rosbags.interfaces import (
     QosTime,
 )
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 
 __all__ = [
     'BAG_VERSION',
-    'BATCH_TOPICS',
-    'BatchSpec',
     'BagRecorder',
     'BagIoError',
-    'PROJECT_MESSAGES',
     'TOPICS',
     'TopicSpec',
     'default_offered_qos',
-    'find_msg_dir',
     'flush_open_chunk',
-    'project_typestore',
     'rosbags_qos',
-    'stamp_ns_from_cdr',
-    'status_labels_from_cdr',
-    'StatusLabels',
     'TAP_TOPICS',
     'timeline_json',
 ]
@@ -52,13 +40,9 @@ __all__ = [
 #: rosbag2 metadata version written (custom_data exists from version 6 on).
 BAG_VERSION = 9
 
-#: Names of the project's messages (``msbs_interfaces/msg/<name>``).
-PROJECT_MESSAGES = ('Measurement', 'VoltageCommand', 'PlantTruth', 'ControllerStatus',
-                    'PlantTruthBatch', 'ControllerStatusBatch', 'RecordBatch')
-
 
 class BagIoError(ValueError):
-    """Raised for a missing message definition, an unknown topic or a bad CDR buffer."""
+    """Raised for an unknown topic or a bad argument."""
 
 
 @dataclass(frozen=True)
@@ -103,107 +87,10 @@ TOPICS: Tuple[TopicSpec, ...] = (
 )
 
 
-@dataclass(frozen=True)
-class BatchSpec:
-    """
-    A batched topic: its messages are written to the bag one sample at a time.
-
-    Attributes
-    ----------
-    name : str
-        Topic of the batches (``samples``: the per-step messages in step order).
-    msgtype : str
-        Type of the batch message.
-    topic : str
-        The per-step topic of :data:`TOPICS` each sample is written to.
-
-    """
-
-    name: str
-    msgtype: str
-    topic: str
-
-
-#: Topics carrying N steps per message (a node's ``batch_steps`` > 1), and where in the bag.
-BATCH_TOPICS: Tuple[BatchSpec, ...] = (
-    BatchSpec('msbs/plant/truth_batch', 'msbs_interfaces/msg/PlantTruthBatch',
-              'msbs/plant/truth'),
-    BatchSpec('msbs/controller/status_batch', 'msbs_interfaces/msg/ControllerStatusBatch',
-              'msbs/controller/status'),
-)
-
-
-#: Record taps of the loop nodes (``msbs_ros_common.record_tap``: ``msbs/record/<node name>``)
-#: that a recorder with ``record_taps`` reads instead of the graph topics of :data:`TOPICS`.
+#: Record taps of the loop nodes (``msbs_ros_common.record_tap``: ``msbs/record/<node name>``):
+#: the way the per-step messages of :data:`TOPICS` reach the recorder.
 TAP_TOPICS: Tuple[str, ...] = ('msbs/record/plant_node', 'msbs/record/sensor_node',
                                'msbs/record/controller_node')
-
-
-def find_msg_dir(msg_dir: Optional[str] = None) -> Path:
-    """
-    Return the directory holding the project's ``.msg`` files.
-
-    Parameters
-    ----------
-    msg_dir : str, optional
-        Explicit directory. Empty or None: ``share/msbs_interfaces/msg`` of the installed
-        package found with ament_index_python.
-
-    Returns
-    -------
-    pathlib.Path
-        Directory containing ``<name>.msg`` for every name in :data:`PROJECT_MESSAGES`.
-
-    Raises
-    ------
-    BagIoError
-        The package is not installed or a definition is missing.
-
-    """
-    if msg_dir:
-        path = Path(msg_dir)
-    else:
-        try:
-            from ament_index_python.packages import (
-                get_package_share_directory,
-                PackageNotFoundError,
-            )
-        except ImportError as exc:  # pragma: no cover - ament_index is part of ROS
-            raise BagIoError('ament_index_python is not importable; pass msg_dir') from exc
-        try:
-            path = Path(get_package_share_directory('msbs_interfaces')) / 'msg'
-        except PackageNotFoundError as exc:
-            raise BagIoError(
-                'package msbs_interfaces not found in AMENT_PREFIX_PATH; pass msg_dir') from exc
-    missing = [n for n in PROJECT_MESSAGES if not (path / f'{n}.msg').is_file()]
-    if missing:
-        raise BagIoError(f'message definitions {missing} not found in {path}')
-    return path
-
-
-def project_typestore(msg_dir: Optional[str] = None):
-    """
-    Build a ROS 2 Jazzy typestore with the project's messages registered from .msg files.
-
-    Parameters
-    ----------
-    msg_dir : str, optional
-        See :func:`find_msg_dir`.
-
-    Returns
-    -------
-    rosbags.typesys.store.Typestore
-        Typestore knowing every type in :data:`TOPICS`.
-
-    """
-    path = find_msg_dir(msg_dir)
-    types = {}
-    for name in PROJECT_MESSAGES:
-        text = (path / f'{name}.msg').read_text(encoding='utf-8')
-        types.update(get_types_from_msg(text, f'msbs_interfaces/msg/{name}'))
-    store = get_typestore(Stores.ROS2_JAZZY)
-    store.register(types)
-    return store
 
 
 def rosbags_qos(profile) -> Qos:
@@ -276,116 +163,6 @@ def flush_open_chunk(writer) -> bool:
     return True
 
 
-def stamp_ns_from_cdr(data: bytes) -> int:
-    """
-    Read the leading ``builtin_interfaces/Time`` of a CDR message without deserializing.
-
-    Every header-stamped message of the project starts with ``std_msgs/Header`` whose first
-    field is the stamp; rosgraph_msgs/Clock starts with its ``clock`` Time. After the 4-byte
-    encapsulation header come ``int32 sec`` and ``uint32 nanosec``.
-
-    Parameters
-    ----------
-    data : bytes
-        Serialized message (CDR, little or big endian).
-
-    Returns
-    -------
-    int
-        Stamp [ns].
-
-    Raises
-    ------
-    BagIoError
-        Buffer too short or unknown encapsulation.
-
-    """
-    if len(data) < 12:
-        raise BagIoError(f'CDR buffer of {len(data)} bytes is too short for a stamp')
-    layout = _STAMPS.get(data[1])
-    if layout is None:
-        _byte_order(data)                           # raises: unknown encapsulation
-    return time_to_ns(*layout.unpack_from(data, 4))
-
-
-#: The leading Time (int32 sec, uint32 nanosec) of a CDR message by its encapsulation kind.
-_STAMPS = {0x01: struct.Struct('<iI'), 0x00: struct.Struct('>iI')}
-
-
-def _byte_order(buf) -> str:
-    """Return the struct byte order ('<' or '>') of a CDR buffer's encapsulation header."""
-    kind = buf[1]
-    if kind == 0x01:
-        return '<'
-    if kind == 0x00:
-        return '>'
-    raise BagIoError(f'unknown CDR encapsulation 0x{kind:02x}')
-
-
-class StatusLabels(NamedTuple):
-    """The fields of a ControllerStatus that the strategy timeline needs."""
-
-    stamp_ns: int
-    step: int
-    strategy: str
-    previous_strategy: str
-    switch_count: int
-
-
-def _cdr_string(buf, pos: int, fmt: str) -> Tuple[str, int]:
-    """Return the CDR string at ``pos`` (4-aligned length with NUL, then bytes) and the end."""
-    pos += -pos % 4
-    (size,) = struct.unpack_from(fmt + 'I', buf, pos)
-    pos += 4
-    if size < 1 or pos + size > len(buf):
-        raise BagIoError(f'CDR string of {size} bytes at {pos} outside the buffer')
-    return bytes(buf[pos:pos + size - 1]).decode('utf-8'), pos + size
-
-
-def status_labels_from_cdr(data: bytes) -> StatusLabels:
-    """
-    Read stamp, step, strategy, previous strategy and switch count of a ControllerStatus.
-
-    The recorder needs only these leading fields of every status for its strategy timeline;
-    reading them from the CDR bytes costs a small fraction of deserializing the whole message.
-    The layout is that of ``msbs_interfaces/msg/ControllerStatus`` (XCDR1: each primitive
-    aligned to its size, counted from the end of the 4-byte encapsulation header):
-    ``header`` (``stamp`` int32 + uint32, ``frame_id`` string), ``uint64 step``, ``string
-    strategy``, ``string previous_strategy``, ``builtin_interfaces/Time last_switch_stamp``,
-    ``uint32 switch_count``.
-
-    Parameters
-    ----------
-    data : bytes
-        Serialized ControllerStatus (CDR, little or big endian).
-
-    Returns
-    -------
-    StatusLabels
-
-    Raises
-    ------
-    BagIoError
-        Buffer too short or unknown encapsulation.
-
-    """
-    stamp = stamp_ns_from_cdr(data)
-    fmt = _byte_order(data)
-    body = memoryview(data)[4:]
-    try:
-        _, pos = _cdr_string(body, 8, fmt)                   # header.frame_id
-        pos += -pos % 8
-        (step,) = struct.unpack_from(fmt + 'Q', body, pos)
-        strategy, pos = _cdr_string(body, pos + 8, fmt)
-        previous, pos = _cdr_string(body, pos, fmt)
-        pos += -pos % 4
-        (switch_count,) = struct.unpack_from(fmt + 'I', body, pos + 8)   # after the Time
-    except struct.error as exc:
-        raise BagIoError(f'ControllerStatus CDR buffer of {len(data)} bytes too short') \
-            from exc
-    return StatusLabels(stamp, step, strategy, previous, switch_count)
-
-
 class BagRecorder:
     """
     Write serialized messages of :data:`TOPICS` to a rosbag2 MCAP bag in time order.
@@ -400,7 +177,8 @@ class BagRecorder:
     path : str or pathlib.Path
         Bag directory to create (must not exist).
     typestore : Typestore
-        From :func:`project_typestore`; provides definitions and RIHS01 hashes.
+        ``msbs_ros_common.wire.MessageSet.typestore``; provides definitions and RIHS01
+        hashes.
     topics : mapping of str to TopicSpec
         Resolved topic name -> spec.
     reorder_window_ns : int

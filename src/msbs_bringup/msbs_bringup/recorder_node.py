@@ -1,19 +1,15 @@
 """
 Recorder node: write every topic of the msbs graph to a rosbag2 MCAP bag with provenance.
 
-Subscribes with serialized (raw) messages and hands the CDR bytes to
-:class:`msbs_bringup.bag_io.BagRecorder`; the node's own subscriptions, taken one message at a
-time in arrival order by the events executor of :func:`msbs_ros_common.loop.spin_loop`. At a
-stop, what is still queued is taken before the bag closes (``settle``). The batched topics of
-:data:`msbs_bringup.bag_io.BATCH_TOPICS` (a node's ``batch_steps`` > 1) are unpacked: each
-sample is written as one message of its per-step topic, so the bag of a batched run has the
-same topics and message counts as that of a per-step run.
-
-With ``record_taps`` the recorder reads the loop nodes' record taps (``tap_topics``,
-``msbs_interfaces/RecordBatch``: the CDR bytes of the messages a node published on its
-recorded topics, several steps per message; :mod:`msbs_ros_common.record_tap`) instead of the
-per-step graph topics, and writes each message under its own topic exactly as if it had taken
-it from there: the same bytes, stamps, repeat filter and counts.
+The per-step messages of the graph reach the recorder one way: the loop nodes' record taps
+(``tap_topics``, ``msbs_interfaces/RecordBatch``: the CDR bytes of the messages a node
+published on its recorded topics, several steps per message; :mod:`msbs_ros_common.record_tap`).
+The recorder writes each message of a tap to the bag under its own topic and type, with the
+stamp of that topic, unchanged; it subscribes to ``/parameter_events`` itself. Subscriptions
+take serialized (raw) messages, one at a time in arrival order (the events executor of
+:func:`msbs_ros_common.loop.spin_loop`); at a stop, what is still queued is taken before the
+bag closes (``settle``). CDR is read with the wire layer (:mod:`msbs_ros_common.wire`): the
+stamps, the taps and the controller status, from the installed definitions.
 
 The writers its subscriptions have matched on their own side go out on
 ``recorder_node/matched_writers`` (:mod:`msbs_ros_common.matched_writers`): a loop node
@@ -34,17 +30,7 @@ from pathlib import Path
 import shutil
 import sys
 
-from msbs_bringup.bag_io import (
-    BagRecorder,
-    BATCH_TOPICS,
-    project_typestore,
-    stamp_ns_from_cdr,
-    status_labels_from_cdr,
-    StatusLabels,
-    TAP_TOPICS,
-    timeline_json,
-    TOPICS,
-)
+from msbs_bringup.bag_io import BagRecorder, TAP_TOPICS, timeline_json, TOPICS
 from msbs_bringup.provenance import git_commit_of
 from msbs_bringup.timeline import StrategyTimeline
 from rcl_interfaces.msg import (
@@ -55,16 +41,18 @@ from rcl_interfaces.msg import (
 )
 from msbs_interfaces.msg import RecordBatch
 from msbs_ros_common.affinity import declare_cpu_affinity
-from msbs_ros_common.cdr import read_record_batch
 from msbs_ros_common.matched_writers import MatchedWriters
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import RECORDER_QOS
-from msbs_ros_common.stamps import stamp_to_ns
+from msbs_ros_common.record_tap import RECORD_BATCH
+from msbs_ros_common.stamps import time_to_ns
+from msbs_ros_common.wire import installed, MessageSet
 from rclpy.node import Node
 from rclpy.qos import qos_profile_parameter_events
 
-__all__ = ['GRAPH_QOS', 'RecorderNode', 'RecordingComplete', 'git_commit_of', 'main']
+__all__ = ['GRAPH_QOS', 'RecordBatchError', 'RecorderNode', 'RecordingComplete',
+           'git_commit_of', 'main', 'tapped_messages']
 
 #: QoS of every graph topic (msbs_ros_common.qos): reliable, transient local, keeping the
 #: publishers' whole history depth, so a late match or a slow recorder loses nothing.
@@ -75,6 +63,34 @@ _STATUS_TYPE = 'msbs_interfaces/msg/ControllerStatus'
 
 class RecordingComplete(Exception):
     """Raised from a callback when ``stop_after_steps`` steps have been recorded."""
+
+
+class RecordBatchError(ValueError):
+    """A RecordBatch whose offsets or topic indices do not fit its data."""
+
+
+def tapped_messages(batch):
+    """
+    Return ``(topic index, bytes)`` of each message of a RecordBatch record, in order.
+
+    Raises
+    ------
+    RecordBatchError
+        ``ends`` not increasing, past the data, of another count than ``topic_index``, or a
+        topic index past ``topic_names``.
+
+    """
+    data, ends, index = memoryview(batch.data), batch.ends, batch.topic_index
+    if len(ends) != len(index) or (ends and ends[-1] > len(data)) \
+            or any(i >= len(batch.topic_names) for i in index):
+        raise RecordBatchError('RecordBatch offsets or topic indices do not fit its data')
+    messages, start = [], 0
+    for topic, end in zip(index, ends):
+        if end < start:
+            raise RecordBatchError('RecordBatch ends are not increasing')
+        messages.append((topic, data[start:end]))
+        start = end
+    return messages
 
 
 def _msg_class(msgtype: str):
@@ -96,7 +112,9 @@ class RecorderNode(Node):
                 scenario or 'run', datetime.now().strftime('%Y%m%d_%H%M%S')))
         self._output = Path(output_dir)
         self._stop_after = int(self.get_parameter('stop_after_steps').value)
-        self._typestore = project_typestore(self.get_parameter('msg_dir').value or None)
+        msg_dir = self.get_parameter('msg_dir').value
+        messages = MessageSet(msg_dir) if msg_dir else installed()
+        self._typestore = messages.typestore
 
         topics = {self.resolve_topic_name(spec.name): spec for spec in TOPICS}
         window_ns = int(round(self.get_parameter('reorder_window').value * 1e9))
@@ -111,28 +129,24 @@ class RecorderNode(Node):
         self._last_raw = {}
         self.repeats_dropped = 0
         self.unknown_tapped = 0
-        taps = self.get_parameter('record_taps').value
+        # the bag stamp of each topic's messages, read from their bytes (wire layouts)
+        self._stamp_of = {name: messages.layout(spec.msgtype).stamp_reader()
+                          for name, spec in topics.items() if spec.stamp != 'receive'}
+        self._read_status = messages.layout(_STATUS_TYPE).unpacker()
+        self._read_batch = messages.layout(RECORD_BATCH).unpacker()
         for name, spec in topics.items():
-            if taps and spec.qos == 'graph':
-                continue                # in the taps
-            qos = qos_profile_parameter_events if spec.qos == 'parameter_events' else GRAPH_QOS
-            self.create_subscription(_msg_class(spec.msgtype), name,
-                                     self._make_callback(name, spec), qos, raw=True)
-        if taps:
-            take = self._make_tap_callback(topics)
-            for name in self.get_parameter('tap_topics').value:
-                self.create_subscription(RecordBatch, name, take, GRAPH_QOS, raw=True)
-        else:
-            for batch in BATCH_TOPICS:
-                name = self.resolve_topic_name(batch.name)
-                self.create_subscription(_msg_class(batch.msgtype), name,
-                                         self._make_batch_callback(batch, topics), GRAPH_QOS,
-                                         raw=True)
+            if spec.qos == 'parameter_events':
+                self.create_subscription(_msg_class(spec.msgtype), name,
+                                         self._make_callback(name, spec),
+                                         qos_profile_parameter_events, raw=True)
+        take = self._make_tap_callback(topics)
+        for name in self.get_parameter('tap_topics').value:
+            self.create_subscription(RecordBatch, name, take, GRAPH_QOS, raw=True)
         # the writers its subscriptions have matched, for the loop nodes' wait_for_reader
         self.matched_writers = MatchedWriters(self)
-        how = 'from the record taps' if taps else 'per topic'
         self.get_logger().info(
-            f'recording {len(topics)} topics ({how}) to {self._output} (MCAP, metadata v9)')
+            f'recording {len(topics)} topics (from the record taps) to {self._output} '
+            '(MCAP, metadata v9)')
 
     def _declare_parameters(self):
         def text(description):
@@ -169,14 +183,10 @@ class RecorderNode(Node):
                             'this window, so the bag is in time order [s]', read_only=True,
                 floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0)]))
         self.declare_parameter(
-            'record_taps', False, ParameterDescriptor(
-                description='true: take the graph topics from the loop nodes\' record taps '
-                            '(tap_topics, RecordBatch) instead of subscribing to each topic; '
-                            'the bag is the same', read_only=True))
-        self.declare_parameter(
             'tap_topics', list(TAP_TOPICS), ParameterDescriptor(
-                description='with record_taps: the RecordBatch topics to read (the loop '
-                            'nodes\' msbs/record/<node name>)', read_only=True))
+                description='the record taps to read (RecordBatch, the loop nodes\' '
+                            'msbs/record/<node name>): every per-step message of the graph '
+                            'reaches the bag through them', read_only=True))
         declare_realtime_priority(self)
         declare_cpu_affinity(self)
 
@@ -218,7 +228,7 @@ class RecorderNode(Node):
         if kind == 'receive':
             stamp = self._sim_now_ns
         else:
-            stamp = stamp_ns_from_cdr(data)
+            stamp = self._stamp_of[topic](data)
             if kind == 'clock' and stamp > self._sim_now_ns:
                 self._sim_now_ns = stamp
         if spec.msgtype == _STATUS_TYPE:
@@ -237,7 +247,9 @@ class RecorderNode(Node):
         specs_of = {}               # a tap's topic names -> (name, spec or None) per index
 
         def callback(data):
-            names, messages = read_record_batch(data)
+            batch = self._read_batch(data)
+            names = batch.topic_names
+            messages = tapped_messages(batch)
             specs = specs_of.get(names)
             if specs is None:
                 specs = specs_of[names] = tuple((name, topics.get(name)) for name in names)
@@ -273,27 +285,6 @@ class RecorderNode(Node):
         if self._stop_after and self._recorded_all_steps():
             raise RecordingComplete(f'{self._stop_after} steps recorded')
 
-    def _make_batch_callback(self, batch, topics):
-        topic = self.resolve_topic_name(batch.topic)
-        sample_type = topics[topic].msgtype
-        is_status = sample_type == _STATUS_TYPE
-        deserialize, serialize = self._typestore.deserialize_cdr, self._typestore.serialize_cdr
-
-        def callback(data):
-            # each sample is written as the per-step message it stands for, so a batched
-            # run's bag is the per-step run's bag
-            for sample in deserialize(data, batch.msgtype).samples:
-                raw = serialize(sample, sample_type)
-                if self._is_repeat(topic, raw):
-                    continue
-                self._bag.add(topic, stamp_to_ns(sample.header.stamp), raw)
-                if is_status:
-                    self._update_timeline(StatusLabels(
-                        stamp_to_ns(sample.header.stamp), sample.step, sample.strategy,
-                        sample.previous_strategy, sample.switch_count))
-            self._check_complete()
-        return callback
-
     def settle(self) -> int:
         """Return the number of messages taken so far (the stop takes the rest first)."""
         if self._bag is None:
@@ -301,16 +292,13 @@ class RecorderNode(Node):
         return sum(self._bag.received.values()) + self.repeats_dropped
 
     def _take_status(self, data):
-        # the leading fields only (status_labels_from_cdr): deserializing every status with
-        # rosbags cost the recorder more than writing it
-        self._update_timeline(status_labels_from_cdr(data))
-
-    def _update_timeline(self, labels):
-        if self._timeline.update(stamp_ns=labels.stamp_ns, step=labels.step,
-                                 strategy=labels.strategy,
-                                 previous_strategy=labels.previous_strategy,
-                                 switch_count=labels.switch_count):
-            self.get_logger().info(f'strategy {labels.strategy!r} from step {labels.step}')
+        status = self._read_status(data)
+        stamp = status.header.stamp
+        if self._timeline.update(stamp_ns=time_to_ns(stamp.sec, stamp.nanosec),
+                                 step=status.step, strategy=status.strategy,
+                                 previous_strategy=status.previous_strategy,
+                                 switch_count=status.switch_count):
+            self.get_logger().info(f'strategy {status.strategy!r} from step {status.step}')
 
     def _recorded_all_steps(self):
         counts = self._bag.received

@@ -120,8 +120,8 @@ class ScenarioRunner:
     With ``from_tap`` (default) it takes the ``/clock`` values from the plant's record tap
     (``msbs/record/plant_node``, :mod:`msbs_ros_common.record_tap`): one message per
     ``record_batch_steps`` steps instead of one per step from the graph's process to this one,
-    and at a pause the tap goes out before the pause's ``/clock``. Without (a plant with
-    ``record_batch_steps`` 0) it subscribes to ``/clock``.
+    and at a pause the tap goes out before the pause's ``/clock``. Without, it subscribes to
+    ``/clock``.
     """
 
     def __init__(self, domain_id: int, *, from_tap: bool = True):
@@ -148,6 +148,11 @@ class ScenarioRunner:
         # too, matched (wait_for_reader), so the /clock of a pause is not missed.
         if from_tap:
             from msbs_interfaces.msg import RecordBatch
+            from msbs_ros_common.record_tap import RECORD_BATCH
+            from msbs_ros_common.wire import installed
+            messages = installed()
+            self._read_batch = messages.layout(RECORD_BATCH).unpacker()
+            self._read_clock = messages.layout('rosgraph_msgs/msg/Clock').unpacker()
             self.node.create_subscription(RecordBatch, PLANT_TAP, self._on_tap, LOOP_QOS,
                                           raw=True)
         else:
@@ -170,14 +175,15 @@ class ScenarioRunner:
 
     def _on_tap(self, data):
         # the last /clock of the batch (a tap holds the plant's messages in publication order)
-        from msbs_ros_common.cdr import read_clock, read_record_batch
-        names, messages = read_record_batch(data)
-        if '/clock' not in names:
+        from msbs_bringup.recorder_node import tapped_messages
+        batch = self._read_batch(data)
+        if '/clock' not in batch.topic_names:
             return
-        index = names.index('/clock')
-        for topic, raw in reversed(messages):
+        index = batch.topic_names.index('/clock')
+        for topic, raw in reversed(tapped_messages(batch)):
             if topic == index:
-                self._take_clock(time_to_ns(*read_clock(raw)))
+                stamp = self._read_clock(raw).clock
+                self._take_clock(time_to_ns(stamp.sec, stamp.nanosec))
                 return
 
     def _take_clock(self, clock_ns):
@@ -267,8 +273,7 @@ def _control_period(params_file: Optional[str]) -> float:
 def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
                  params_file: Optional[str] = None, log_dir: Optional[Path] = None,
                  progress=None, timeout_factor: float = 30.0,
-                 composed: bool = True, check_domain: bool = True,
-                 record_taps: bool = True) -> RunResult:
+                 composed: bool = True, check_domain: bool = True) -> RunResult:
     """
     Run one scenario through the graph and return where its bag is.
 
@@ -298,10 +303,6 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
         Listen for msbs nodes in ``domain_id`` first and refuse to run beside them (default);
         False when the caller has just checked the domain (:func:`resolve_domain`) and nothing
         of its own runs there.
-    record_taps : bool
-        The recorder reads the loop nodes' record taps (default; their ``record_batch_steps``
-        steps per message, docs/recording.md), else every graph topic per step; the bag is the
-        same.
 
     Raises
     ------
@@ -340,10 +341,7 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
         phases[phase] += now - mark[0]
         mark[0] = now
 
-    from msbs_ros_common.record_tap import DEFAULT_RECORD_BATCH_STEPS
-    # /clock from the plant's record tap, unless the plant has none
-    runner = ScenarioRunner(domain_id, from_tap=bool(scenario.plant.get(
-        'record_batch_steps', DEFAULT_RECORD_BATCH_STEPS)))
+    runner = ScenarioRunner(domain_id)         # /clock from the plant's record tap
     try:
         if check_domain:
             refuse_msbs_nodes(domain_id, graph_nodes(runner.node))
@@ -397,7 +395,7 @@ def run_scenario(scenario: Scenario, *, out_dir: Path, domain_id: int,
         start('recorder', {
             'scenario': scenario.name, 'seed': scenario.seed, 'params_file': params_file,
             'output_dir': str(bag), 'segments': json.dumps(plan),
-            'git_commit': git_commit_of(install_base().parent), 'record_taps': record_taps,
+            'git_commit': git_commit_of(install_base().parent),
         })
         restarts = 0
         for index, (step, kind, item) in enumerate(points):

@@ -8,18 +8,14 @@
 # initial conditions first (so strategies are compared from the same state within one bag);
 # segment/event `plant:`/`controller:`/`sensor:` entries are set through the nodes'
 # SetParameters services (what `ros2 param set` calls) at that exact step.
-# Truth and status travel 20 steps per message (`batch_steps`, docs/qos.md): the graph publishes
-# four messages per step instead of six, and the recorder writes every sample to the per-step
-# topic, so the bags are the same as with `batch_steps: 1`.
+# The nodes' recording settings are their defaults (record taps, docs/recording.md).
 defaults:
   seed: 1
   plant:
     mode: lockstep
     variant: nonlinear
-    batch_steps: 20
   sensor: {}
-  controller:
-    batch_steps: 20
+  controller: {}
 
 scenarios:
   s1_linear_pid_vs_feedback_decoupling:

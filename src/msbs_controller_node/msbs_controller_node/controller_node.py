@@ -12,52 +12,60 @@ Parameters (all validated in the on-set callback, applied in the post-set callba
 ``strategy`` (pid | feedback_decoupling | geometric), the gains ``pid.*``, ``geometric.*``,
 ``feedback_decoupling.*``, ``current_loop.*``, ``setpoint.front`` / ``setpoint.rear`` [m],
 ``max_measurement_age`` [s]; read-only: ``params_file``, ``model_mismatch.*`` (factors on the
-controller's model), ``estimator.*``, ``batch_steps`` (above 1: the status goes out that many
-steps per ControllerStatusBatch on ``msbs/controller/status_batch``; docs/qos.md),
-``record_batch_steps`` (default 20, 0: none; every command and status also goes to the
-controller's record tap on ``msbs/record/controller_node``, :mod:`msbs_ros_common.record_tap`).
+controller's model), ``estimator.*``, ``record_batch_steps`` (default 20; every command and
+status also goes to the controller's record tap on ``msbs/record/controller_node``,
+:mod:`msbs_ros_common.record_tap`, the way they reach the recorder).
+Messages are read and packed by the wire layer (:mod:`msbs_ros_common.wire`): the command and
+the status take their values by field name from the core's
+:class:`~msbs_core.control.controller.ControlReport`, the node's :class:`StatusLabels` and the
+measurement they answer (header and step).
 Names, types, ranges and descriptions are
 :data:`msbs_core.node_parameters.CONTROLLER_NODE_PARAMETERS`.
 See ``docs/control.md``.
 """
 
-import math
 import sys
-import time
+from typing import NamedTuple, Tuple
 
 from msbs_core.control.controller import (
-    Controller, ControllerStepError, ERRORS, EstimatorSettings, SetpointError)
+    ControlReport, Controller, ControllerStepError, ERRORS, EstimatorSettings, SetpointError)
 from msbs_core.control.gains import default_gains, GainError
 from msbs_core.node_parameters import (
     CONTROLLER_NODE_PARAMETERS, DEFAULT_STRATEGY, GAIN_GROUPS, MISMATCH_NAMES)
 from msbs_core.params import default_params_path, load_params
-from msbs_interfaces.msg import (
-    ControllerStatus, ControllerStatusBatch, Measurement, VoltageCommand)
+from msbs_interfaces.msg import ControllerStatus, Measurement, VoltageCommand
 from msbs_ros_common.affinity import declare_cpu_affinity
-from msbs_ros_common.batch import BatchPublisher
-from msbs_ros_common.cdr import (
-    command_layout, COMMAND, ENCAPSULATION, read_clock, read_measurement, status_layout,
-    string_values)
-from msbs_ros_common.loop import steady_clock
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, rejection
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate
 from msbs_ros_common.record_tap import record_tap
 from msbs_ros_common.stamps import NS_PER_S, ns_from_seconds, time_to_seconds
+from msbs_ros_common.wire import installed
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock_type import ClockType
 from rclpy.node import Node
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 
-__all__ = ['BATCH_IDLE', 'ControllerNode', 'DEFAULT_STRATEGY', 'main']
+__all__ = ['ControllerNode', 'DEFAULT_STRATEGY', 'StatusLabels', 'main']
 
-#: With batch_steps > 1, a batch not yet full is published once no measurement came for this
-#: long [s] (wall; the plant paused or stopped).
-BATCH_IDLE = 0.05
 #: The controller's recorded topics, in the order of their index in its record tap.
 TAPPED_TOPICS = ('msbs/controller/command', 'msbs/controller/status')
+
+
+class StatusLabels(NamedTuple):
+    """The fields of a ControllerStatus that change only at a switch: names and its time."""
+
+    #: Active strategy.
+    strategy: str
+    #: The last switch's outgoing strategy ('' before the first).
+    previous_strategy: str
+    #: ``builtin_interfaces/Time`` record of the last switch request (zero if none).
+    last_switch_stamp: tuple
+    #: Names and units of the strategy's errors.
+    error_names: Tuple[str, ...]
+    error_units: Tuple[str, ...]
 
 
 #: The node clock's type under use_sim_time (an enum member looked up once, not per /clock).
@@ -79,21 +87,26 @@ class ControllerNode(Node):
         self._last_stamp = 0.0
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
+        messages = installed()
+        measurement = messages.layout('msbs_interfaces/msg/Measurement')
+        self._read_measurement = measurement.unpacker()
+        self._read_clock = messages.layout('rosgraph_msgs/msg/Clock').unpacker()
+        self._msg_time = messages.record('builtin_interfaces/msg/Time')
+        # header and step from the measurement answered, the values from the report; no NaN
+        # leaves the node: a quantity that does not apply (current demand under
+        # feedback_decoupling, errors in the fail-safe) is published as 0.0
+        self._pack_command = messages.layout('msbs_interfaces/msg/VoltageCommand').packer(
+            measurement.record, ControlReport)
+        self._pack_status = messages.layout('msbs_interfaces/msg/ControllerStatus').packer(
+            measurement.record, StatusLabels, ControlReport, finite=True)
         self.tap = record_tap(self, TAPPED_TOPICS)
         self.command_pub = self.create_publisher(VoltageCommand, 'msbs/controller/command',
                                                  PUBLISHER_QOS)
-        self._batch = BatchPublisher(
-            self, sample_type=ControllerStatus, batch_type=ControllerStatusBatch,
-            topic='msbs/controller/status', batch_topic='msbs/controller/status_batch',
-            batch_steps=int(self._value('batch_steps')), layout=status_layout, tap=self.tap,
-            tap_index=1)
-        self.status_pub = self._batch.publisher
-        if self._batch.steps > 1:
-            # a batch not yet full goes out once no measurement came for BATCH_IDLE (a pause)
-            self.create_timer(BATCH_IDLE, self._flush_idle_batch, clock=steady_clock())
+        self.status_pub = self.create_publisher(ControllerStatus, 'msbs/controller/status',
+                                                PUBLISHER_QOS)
         self._reader = ReaderGate(self, (self.command_pub, self.status_pub), tap=self.tap)
-        self._switch = None                 # the last status's strategies and switch, and
-        self._label_values = ()             # what they give its packing (_label_values)
+        self._switch = None                 # the last status's switch, and its labels
+        self._labels = None
         self._sim_now = None
         self._clock_time = self._clock_synced = None    # (sec, nanosec) of /clock
         self._ros_clock = super().get_clock()
@@ -217,7 +230,8 @@ class ControllerNode(Node):
     def _on_clock(self, data):
         # the /clock's CDR bytes (a raw subscription): simulated time; the node's ROS clock is
         # set from it when read (get_clock, _sync_clock)
-        sec, nanosec = read_clock(data)
+        stamp = self._read_clock(data).clock
+        sec, nanosec = stamp.sec, stamp.nanosec
         self._clock_time = sec, nanosec
         self._sim_now = time_to_seconds(sec, nanosec)
 
@@ -246,16 +260,19 @@ class ControllerNode(Node):
         # CDR bytes in and out (raw subscription, serialized publish; msbs_ros_common.cdr)
         if not self._reader:
             return                          # the lockstep plant offers the step again
-        fields = read_measurement(data)
-        sec, nanosec, frame_length, frame_id, step = fields[1:6]
-        t = time_to_seconds(sec, nanosec)
+        measurement = self._read_measurement(data)
+        step, stamp = measurement.step, measurement.header.stamp
+        t = time_to_seconds(stamp.sec, stamp.nanosec)
         self._last_stamp = t
         now = None
         if self._use_sim_time:
             now = self._sim_now if self._sim_now is not None \
                 else self.get_clock().now().nanoseconds * 1e-9
-        # Controller.answer: update's step, its scalars in the status message's order
-        y, valid = fields[6:10], fields[10:14]
+        # Controller.answer: update's step, its outputs as a ControlReport
+        y = (measurement.z_front, measurement.z_rear, measurement.current_front,
+             measurement.current_rear)
+        valid = (measurement.z_front_valid, measurement.z_rear_valid,
+                 measurement.current_front_valid, measurement.current_rear_valid)
         try:
             report = self._controller.answer(step, t, y, valid, now=now)
         except ControllerStepError as error:
@@ -265,18 +282,19 @@ class ControllerNode(Node):
             report = self._controller.answer(step, t, y, valid, now=now)
         if report.switch_count != self._switches_logged:        # one SwitchRecord per switch
             self._log_switches(report, now, t)
-        voltage_front, voltage_rear = report.voltage_front, report.voltage_rear
-        layout = COMMAND if frame_length == 1 else command_layout(
-            frame_id.rstrip(b'\0').decode())
-        command = layout.pack(ENCAPSULATION, sec, nanosec, frame_length, frame_id, step,
-                              voltage_front, voltage_rear)
+        command = self._pack_command(measurement, report)
         self.command_pub.publish(command)
         tap = self.tap
-        if tap is not None:
-            tap.add(0, command)
-        self._status(sec, nanosec, step, report)
-        if tap is not None:
-            tap.end_step()
+        tap.add(0, command)
+        switch = (report.strategy_code, report.previous_code, report.last_switch_time,
+                  report.switch_count)
+        if switch != self._switch:
+            self._switch = switch
+            self._labels = self._status_labels(report)
+        status = self._pack_status(measurement, self._labels, report)
+        self.status_pub.publish(status)
+        tap.add(1, status)
+        tap.end_step()
 
     def _log_switches(self, report, now, t):
         """Log each switch applied since the last one logged (one SwitchRecord each)."""
@@ -292,52 +310,17 @@ class ControllerNode(Node):
         self._switches_logged = len(switches)
 
     def flush_batches(self):
-        """Publish the statuses of a batch and the record tap not yet full (before a stop)."""
-        self._batch.flush()
-        if self.tap is not None:
-            self.tap.flush()
+        """Publish the record tap not yet full (before a stop)."""
+        self.tap.flush()
 
-    def _flush_idle_batch(self):
-        if self._batch.pending and time.monotonic() - self._batch.last_fill >= BATCH_IDLE:
-            self._batch.flush()
-
-    def _status(self, sec, nanosec, step, report):
-        # The ControllerStatus of this step, packed as CDR (msbs_ros_common.cdr.status_layout;
-        # frame_id empty) from the controller's report, whose fields after the switch count
-        # are the message's in order. The pack values of the fields before the errors
-        # (strategies, last switch, error names) and of the error units are made only when
-        # a switch changes them. No NaN leaves the node: a quantity that does not apply
-        # (current demand under feedback_decoupling, errors in the fail-safe) is published
-        # as 0.0.
-        switch = report[:4]
-        if switch != self._switch:
-            self._switch = switch
-            self._label_values = _label_values(report)
-        labels, head, units = self._label_values
-        values = report[4:]
-        if not math.isfinite(sum(values)):     # finite sum: every value finite
-            values = [value if math.isfinite(value) else 0.0 for value in values]
-        self._batch.publish(labels, sec, nanosec, 1, b'', step, *head, values[0], values[1],
-                            *units, *values[2:])
-
-
-def _label_values(report):
-    """
-    Return what a status's strings and last switch give its packing, from a ControlReport.
-
-    The layout's arguments (strategy, previous_strategy, error_names, error count,
-    error_units) (:func:`msbs_ros_common.cdr.status_layout`); the pack values of the fields
-    from the strategy to the error count; and those of the error units.
-    """
-    strategy, previous = report.strategy, report.previous_strategy
-    names, units = ERRORS[strategy]
-
-    def sequence(values):
-        return (len(values),) + tuple(v for value in values for v in string_values(value))
-    switch_sec, switch_nanosec = divmod(ns_from_seconds(report.last_switch_time), NS_PER_S)
-    head = (*string_values(strategy), *string_values(previous), switch_sec, switch_nanosec,
-            report.switch_count, *sequence(names), len(names))
-    return (strategy, previous, names, len(names), units), head, sequence(units)
+    def _status_labels(self, report) -> StatusLabels:
+        """Return the status fields a switch changes, for ``report``'s strategy and switch."""
+        names, units = ERRORS[report.strategy]
+        sec, nanosec = divmod(ns_from_seconds(report.last_switch_time), NS_PER_S)
+        return StatusLabels(strategy=report.strategy,
+                            previous_strategy=report.previous_strategy,
+                            last_switch_stamp=self._msg_time(sec, nanosec), error_names=names,
+                            error_units=units)
 
 
 def main(args=None):

@@ -21,7 +21,6 @@ __all__ = [
     'CONTROLLER_NODE_PARAMETERS',
     'DEFAULT_STRATEGY',
     'GAIN_GROUPS',
-    'MAX_BATCH_STEPS',
     'MISMATCH_NAMES',
     'PLANT_MODES',
     'PLANT_NODE_PARAMETERS',
@@ -31,17 +30,6 @@ __all__ = [
 #: Stepping modes of the plant node.
 PLANT_MODES = ('lockstep', 'realtime')
 _STEPS = (0, 2 ** 31 - 1)
-#: Largest ``batch_steps``: samples per PlantTruthBatch / ControllerStatusBatch message.
-MAX_BATCH_STEPS = 1000
-
-
-def _batch_spec(per_step: str, batch: str) -> ParameterSpec:
-    return ParameterSpec(
-        'batch_steps', 1, f'1: publish {per_step} every step; N > 1: publish N steps per '
-        f'message on {batch} instead (the recorder writes each step to the bag as one '
-        f'{per_step} message)', (1, MAX_BATCH_STEPS), read_only=True)
-
-
 PLANT_NODE_PARAMETERS = (
     ParameterSpec('params_file', '', 'parameter YAML (msbs_core format); empty = the package '
                   'data file', read_only=True),
@@ -68,7 +56,6 @@ PLANT_NODE_PARAMETERS = (
                   'step whose truth is published already is refused)', _STEPS),
     ParameterSpec('start_step', 0, 'index of the first step; simulated time starts at '
                   'start_step * dt', _STEPS, read_only=True),
-    _batch_spec('msbs/plant/truth', 'msbs/plant/truth_batch'),
     RECORD_BATCH_STEPS,
 )
 
@@ -137,7 +124,6 @@ def _controller_specs():
                       (-0.015, 0.015)),
         ParameterSpec('max_measurement_age', 0.005, 'fail-safe when no valid positions for '
                       'longer than this [s]', (1e-4, 10.0)),
-        _batch_spec('msbs/controller/status', 'msbs/controller/status_batch'),
         RECORD_BATCH_STEPS,
     ]
     specs += [_gain_spec(key, value) for key, value in default_gains().to_flat().items()]

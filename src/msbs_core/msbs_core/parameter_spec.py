@@ -60,8 +60,8 @@ MAX_RECORD_BATCH_STEPS = 1000
 #: The record tap of every loop node (``msbs_ros_common.record_tap``; in each node's table).
 RECORD_BATCH_STEPS = ParameterSpec(
     'record_batch_steps', 20, 'steps of the recorded messages per RecordBatch on the node\'s '
-    'record tap msbs/record/<node name>, which a recorder with record_taps reads instead of '
-    'the per-step topics; 0: no tap', (0, MAX_RECORD_BATCH_STEPS), read_only=True)
+    'record tap msbs/record/<node name>, the way every message of its per-step topics '
+    'reaches the recorder', (1, MAX_RECORD_BATCH_STEPS), read_only=True)
 
 
 def check_value(spec: ParameterSpec, value) -> Optional[str]:

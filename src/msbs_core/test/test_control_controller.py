@@ -241,11 +241,12 @@ _OUTPUT_FIELDS = dict(voltage='voltage', demand='current_demand', saturated='vol
                       errors='errors', used='channels_used')
 
 
-#: The ControlReport fields of each StepOutput array (all but the channels used).
+#: The ControlReport fields of each StepOutput array (all but the channels used; None: the
+#: field of the same name).
 _REPORT_FIELDS = dict(voltage=('voltage_front', 'voltage_rear'),
                       demand=('current_demand_front', 'current_demand_rear'),
                       saturated=('voltage_saturated_front', 'voltage_saturated_rear'),
-                      errors=('error_0', 'error_1'))
+                      errors=None)
 #: The scalars a ControlReport and a ControlOutput both have.
 _SCALARS = ('failsafe_active', 'invalid_measurements', 'stale_measurements', 'z_cm_estimate',
             'pitch_estimate', 'previous_strategy', 'last_switch_time', 'switch_count')
@@ -293,11 +294,13 @@ def test_answer_and_update_give_the_kernel_step_on_the_arrays_of_the_moment_bit_
             assert np.array_equal(getattr(b, _OUTPUT_FIELDS[name]), expected,
                                   equal_nan=True), (k, name)
             if name in _REPORT_FIELDS:
-                assert np.array_equal([getattr(a, field) for field in _REPORT_FIELDS[name]],
-                                      expected, equal_nan=True), (k, name)
+                fields = _REPORT_FIELDS[name]
+                reported = getattr(a, name) if fields is None else \
+                    [getattr(a, field) for field in fields]
+                assert np.array_equal(reported, expected, equal_nan=True), (k, name)
         assert a.measurement_valid == bool(out.used.all()) == b.measurement_valid, k
         assert np.array_equal(b.state_estimate, x_hat), k
-        assert np.array_equal([a.x_1, a.x_2, a.x_3, a.x_4, a.x_5, a.x_6], x_hat), k
+        assert np.array_equal(a.state_estimate, x_hat), k
         assert a.strategy == b.strategy == reference._strategy, k
         for name in _SCALARS:
             u, v = getattr(a, name), getattr(b, name)

@@ -34,15 +34,15 @@ command) and, in real time, the tick deadlines served late (``late_ticks``).
 Non-finite commands, or commands beyond +-``command_reject_voltage``, are rejected (the
 previous command is held, ``commands_rejected`` counts them, one log line per burst).
 
-``batch_steps`` (read-only, default 1) above 1: the truth goes out ``batch_steps`` steps per
-PlantTruthBatch on ``msbs/plant/truth_batch`` instead of one PlantTruth per step on
-``msbs/plant/truth`` (``msbs_ros_common.batch.BatchPublisher``; docs/qos.md); the
-measurement and ``/clock`` stay per step.
+Every message is packed by the wire layer (:mod:`msbs_ros_common.wire`) from named records:
+the core's :class:`~msbs_core.plant.PlantSample` and the node's :class:`TruthStatus` and
+:class:`StepStamp`, each message field taken by its name. A field added to ``PlantTruth.msg``
+takes its value from the field of the same name of one of them.
 
-``record_batch_steps`` (read-only, default 20; 0: none): every ``/clock``, measurement and truth
-also goes, as the same bytes, to the plant's record tap on ``msbs/record/plant_node``, that
-many steps per ``RecordBatch`` (:mod:`msbs_ros_common.record_tap`), for a recorder that reads
-the taps; the tap is published at a pause before the pause's ``/clock``.
+``record_batch_steps`` (read-only, default 20): every ``/clock``, measurement and truth also
+goes, as the same bytes, to the plant's record tap on ``msbs/record/plant_node``, that many
+steps per ``RecordBatch`` (:mod:`msbs_ros_common.record_tap`), the way they reach the
+recorder; the tap is published at a pause before the pause's ``/clock``.
 
 Names, types, ranges and descriptions of the parameters:
 :data:`msbs_core.node_parameters.PLANT_NODE_PARAMETERS`.
@@ -50,15 +50,13 @@ Names, types, ranges and descriptions of the parameters:
 
 import math
 import time
+from typing import NamedTuple
 
 from msbs_core.node_parameters import PLANT_NODE_PARAMETERS
 from msbs_core.params import default_params_path, load_params
 from msbs_core.plant import Plant, PlantSample
-from msbs_interfaces.msg import Measurement, PlantTruth, PlantTruthBatch, VoltageCommand
+from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
 from msbs_ros_common.affinity import declare_cpu_affinity
-from msbs_ros_common.batch import BatchPublisher
-from msbs_ros_common.cdr import (
-    CLOCK, ENCAPSULATION, MEASUREMENT, read_command, string_values, truth_layout)
 from msbs_ros_common.loop import LoopTick
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, rejection
@@ -67,31 +65,59 @@ from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS
 from msbs_ros_common.record_tap import record_tap
 from msbs_ros_common.stamps import NS_PER_S
 from msbs_ros_common.step_flushes import step_flushes
+from msbs_ros_common.wire import installed
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
-__all__ = ['PlantNode', 'main']
+__all__ = ['AllValid', 'PlantNode', 'StepStamp', 'TruthStatus', 'main']
 
 #: Publication times of this many recent measurements are kept for PlantTruth.command_latency.
 LATENCY_SLOTS = 4096
-#: PlantTruth fields copied from msbs_core.plant.PlantSample (same names), floats and flags.
-TRUTH_FLOATS = ('z_cm', 'pitch', 'z_cm_rate', 'pitch_rate', 'z_front', 'z_rear',
-                'z_front_rate', 'z_rear_rate', 'current_front', 'current_rear',
-                'voltage_front', 'voltage_rear', 'force_front', 'force_rear',
-                'contact_force_front', 'contact_force_rear', 'aero_lift',
-                'aero_pitching_moment', 'dynamic_pressure')
-TRUTH_FLAGS = ('contact_front', 'contact_rear', 'voltage_saturated_front',
-               'voltage_saturated_rear', 'current_limited_front', 'current_limited_rear')
-#: Where those fields are in a PlantSample: one run of fields, in PlantTruth's order.
-TRUTH_FIELDS = slice(PlantSample._fields.index(TRUTH_FLOATS[0]),
-                     PlantSample._fields.index(TRUTH_FLAGS[-1]) + 1)
-if PlantSample._fields[TRUTH_FIELDS] != TRUTH_FLOATS + TRUTH_FLAGS:    # pragma: no cover
-    raise ImportError('PlantSample no longer holds the PlantTruth fields in their order')
 #: The plant's recorded topics, in the order of their index in its record tap.
 TAPPED_TOPICS = ('/clock', 'msbs/plant/measurement', 'msbs/plant/truth')
 _CLOCK, _MEASUREMENT, _TRUTH = range(3)
+
+
+class StepStamp(NamedTuple):
+    """The header and absolute step of one step's messages."""
+
+    #: ``std_msgs/Header`` record (simulated time of the step, empty frame_id).
+    header: tuple
+    #: Absolute step index (``start_step`` on) [-].
+    step: int
+
+
+class TruthStatus(NamedTuple):
+    """What PlantTruth carries beyond the core's PlantSample: the node's own counters."""
+
+    header: tuple
+    step: int
+    #: Commands that did not arrive in time (real-time mode) since start [-].
+    commands_missed: int
+    #: Commands rejected (non-finite or out of range) since start, the core's included [-].
+    commands_rejected: int
+    #: The fail-safe output applies [-].
+    failsafe_active: bool
+    #: Step of the latest command received [-].
+    command_step: int
+    #: Its round trip [s]; -1 before the first command.
+    command_latency: float
+    #: Real-time ticks served late since start [-].
+    late_ticks: int
+
+
+class AllValid(NamedTuple):
+    """The validity of the plant's clean measurement: every channel valid."""
+
+    z_front_valid: bool = True
+    z_rear_valid: bool = True
+    current_front_valid: bool = True
+    current_rear_valid: bool = True
+
+
+_ALL_VALID = AllValid()
 
 
 class PlantNode(Node):
@@ -127,15 +153,19 @@ class PlantNode(Node):
         self._plant = None
         self._build_plant()
 
-        self._variant_values = {}
+        messages = installed()
+        self._msg_time = messages.record('builtin_interfaces/msg/Time')
+        self._msg_header = messages.record('std_msgs/msg/Header')
+        self._msg_clock = messages.record('rosgraph_msgs/msg/Clock')
+        self._pack_clock = messages.layout('rosgraph_msgs/msg/Clock').packer(self._msg_clock)
+        self._pack_measurement = messages.layout('msbs_interfaces/msg/Measurement').packer(
+            StepStamp, PlantSample, AllValid)
+        self._pack_truth = messages.layout('msbs_interfaces/msg/PlantTruth').packer(
+            TruthStatus, PlantSample)
+        self._read_command = messages.layout('msbs_interfaces/msg/VoltageCommand').unpacker()
         self.tap = record_tap(self, TAPPED_TOPICS)
         self.clock_pub = self.create_publisher(Clock, '/clock', PUBLISHER_QOS)
-        self._batch = BatchPublisher(
-            self, sample_type=PlantTruth, batch_type=PlantTruthBatch, topic='msbs/plant/truth',
-            batch_topic='msbs/plant/truth_batch',
-            batch_steps=int(self.get_parameter('batch_steps').value), layout=truth_layout,
-            tap=self.tap, tap_index=_TRUTH)
-        self.truth_pub = self._batch.publisher
+        self.truth_pub = self.create_publisher(PlantTruth, 'msbs/plant/truth', PUBLISHER_QOS)
         self.meas_pub = self.create_publisher(Measurement, 'msbs/plant/measurement',
                                               PUBLISHER_QOS)
         self._reader = ReaderGate(self, (self.clock_pub, self.truth_pub, self.meas_pub),
@@ -227,14 +257,13 @@ class PlantNode(Node):
             elif p.name in ('variant', 'initial_z_cm', 'initial_pitch_deg'):
                 self.get_logger().info(f'{p.name} = {p.value} (applies at the next reset)')
 
+    def _stamp(self, step):
+        """Return the Time record of ``step`` (simulated time ``step * dt``)."""
+        return self._msg_time(*divmod(step * self.period_ns, NS_PER_S))
+
     def _clock_bytes(self, step) -> bytes:
         """Return the serialized /clock of ``step``."""
-        return CLOCK.pack(ENCAPSULATION, *divmod(step * self.period_ns, NS_PER_S))
-
-    def _tapped(self, index, data):
-        """Append a message published on recorded topic ``index`` to the record tap."""
-        if self.tap is not None:
-            self.tap.add(index, data)
+        return self._pack_clock(self._msg_clock(self._stamp(step)))
 
     def _publish(self, s, clock_only_if_paused=False):
         step = s.step + self._step0
@@ -242,12 +271,10 @@ class PlantNode(Node):
             self._withheld = None
         if clock_only_if_paused and self._paused_at(step):
             clock = self._clock_bytes(step)
-            self._batch.flush()                 # the truth up to the pause, at the pause
-            if self.tap is not None:
-                # the recorder holds every step up to the pause before a watcher of /clock
-                # sees it (and sets parameters)
-                self.tap.add(_CLOCK, clock)
-                self.tap.flush()
+            # the recorder holds every step up to the pause before a watcher of /clock sees
+            # it (and sets parameters)
+            self.tap.add(_CLOCK, clock)
+            self.tap.flush()
             self.clock_pub.publish(clock)
             self._withheld = s
             self._log_pause(step)
@@ -255,40 +282,35 @@ class PlantNode(Node):
         self._publish_state(s, with_clock=True)
 
     def _publish_state(self, s, *, with_clock=False):
-        # Every message goes out as CDR bytes packed from the sample (msbs_ros_common.cdr):
+        # Every message goes out as CDR bytes packed from named records (msbs_ros_common.wire):
         # converting Python messages cost more than publishing them. The measurement first:
         # it is the only one of the three on the loop's critical path.
         step = s.step + self._step0
-        sec, nanosec = divmod(step * self.period_ns, NS_PER_S)
-        measurement = self._measurement(s, step, sec, nanosec)
+        stamp = self._stamp(step)
+        header = self._msg_header(stamp, '')
+        measurement = self._pack_measurement(StepStamp(header, step), s, _ALL_VALID)
         self._sent[step % LATENCY_SLOTS] = (step, time.monotonic())
         self.meas_pub.publish(measurement)
         tap = self.tap
-        if tap is not None:
-            tap.add(_MEASUREMENT, measurement)
+        tap.add(_MEASUREMENT, measurement)
         if with_clock:
-            clock = CLOCK.pack(ENCAPSULATION, sec, nanosec)
+            clock = self._pack_clock(self._msg_clock(stamp))
             self.clock_pub.publish(clock)
-            if tap is not None:
-                tap.add(_CLOCK, clock)
-        variant = s.variant
-        variant_values = self._variant_values.get(variant)
-        if variant_values is None:
-            variant_values = self._variant_values[variant] = string_values(variant)
-        self._batch.publish(
-            (variant,), sec, nanosec, 1, b'', step, *variant_values, *s[TRUTH_FIELDS],
-            self.commands_missed,
-            self.commands_rejected + s.commands_rejected, self.failsafe_active,
-            self._command_step, self._command_latency,
-            self.loop_tick.late_ticks if self.loop_tick is not None else 0)
-        if tap is not None:
-            tap.end_step()
+            tap.add(_CLOCK, clock)
+        truth = self._pack_truth(TruthStatus(
+            header=header, step=step, commands_missed=self.commands_missed,
+            commands_rejected=self.commands_rejected + s.commands_rejected,
+            failsafe_active=self.failsafe_active, command_step=self._command_step,
+            command_latency=self._command_latency,
+            late_ticks=self.loop_tick.late_ticks if self.loop_tick is not None else 0), s)
+        self.truth_pub.publish(truth)
+        tap.add(_TRUTH, truth)
+        tap.end_step()
 
-    @staticmethod
-    def _measurement(s, step, sec, nanosec) -> bytes:
+    def _measurement(self, s, step) -> bytes:
         """Return the serialized Measurement of the clean values of ``s`` (all valid)."""
-        return MEASUREMENT.pack(ENCAPSULATION, sec, nanosec, 1, b'', step, s.z_front, s.z_rear,
-                                s.current_front, s.current_rear, True, True, True, True)
+        return self._pack_measurement(StepStamp(self._msg_header(self._stamp(step), ''), step), s,
+                                      _ALL_VALID)
 
     def _checked_voltages(self, step, u):
         """Return the command's voltages ``u``, or None (counted, logged once per burst)."""
@@ -357,8 +379,8 @@ class PlantNode(Node):
 
     def _on_command(self, data):
         # the VoltageCommand's CDR bytes (a raw subscription): step and the two voltages
-        fields = read_command(data)
-        step, u = fields[5], fields[6:8]
+        command = self._read_command(data)
+        step, u = command.step, (command.voltage_front, command.voltage_rear)
         if self.mode == 'realtime':
             self._note_latency(step)
             u = self._checked_voltages(step, u)
@@ -391,16 +413,16 @@ class PlantNode(Node):
             # after it (no history is kept for late readers; the recorder drops the repeat)
             clock = self._clock_bytes(self._withheld.step + self._step0)
             self.clock_pub.publish(clock)
-            self._tapped(_CLOCK, clock)
+            self.tap.add(_CLOCK, clock)
             return
         overdue = self._wall() - self._last_advance >= self._cfg['republish_period']
         if overdue and self._withheld is None and not self._limit_reached():
             # a loop node restarted mid-run waits for a step it never saw: offer it again
             s = self._plant.sample()
             step = s.step + self._step0
-            measurement = self._measurement(s, step, *divmod(step * self.period_ns, NS_PER_S))
+            measurement = self._measurement(s, step)
             self.meas_pub.publish(measurement)
-            self._tapped(_MEASUREMENT, measurement)
+            self.tap.add(_MEASUREMENT, measurement)
 
     def _tick(self):
         if self._limit_reached():
@@ -428,10 +450,8 @@ class PlantNode(Node):
         self._publish(self._plant.step(u), clock_only_if_paused=True)
 
     def flush_batches(self):
-        """Publish the truth samples of a batch and the tap not yet full (before a stop)."""
-        self._batch.flush()
-        if self.tap is not None:
-            self.tap.flush()
+        """Publish the record tap not yet full (before a stop)."""
+        self.tap.flush()
 
     def _on_reset(self, request, response):
         del request

@@ -79,8 +79,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Optional[Sequence[s
     between two callbacks, never inside one, and signals during the cleanup are ignored. The
     cleanup flushes every node's publishers (:func:`flush_publishers`), destroys the nodes in
     reverse order (the recorder closes its bag there) and shuts the context down; a node with
-    a ``flush_batches`` method (batched truth or status, ``batch_steps`` > 1) publishes what
-    it holds before the flush. The exit code
+    a ``flush_batches`` method (its record tap) publishes what it holds before the flush. The exit code
     is 0 for a stop by signal or by ``stop_on``.
 
     The command-line arguments reach every node of the process as in ROS 2 composition:
@@ -136,7 +135,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Optional[Sequence[s
     finally:
         for node in nodes:
             if node.context.ok() and hasattr(node, 'flush_batches'):
-                node.flush_batches()            # a batch not yet full (batch_steps > 1)
+                node.flush_batches()            # a record tap not yet full
         # one deadline for all nodes of the process (the composed graph: three), so that the
         # whole flush stays within FLUSH_TIMEOUT and a caller's stop timeout (10 s) holds
         flush_end = time.monotonic() + FLUSH_TIMEOUT

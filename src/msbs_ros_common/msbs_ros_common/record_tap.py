@@ -1,15 +1,14 @@
 """
 A node's recorded messages for the recorder in batches: the record tap (docs/recording.md).
 
-Every message a loop node publishes on a recorded topic goes out on that topic as it does
-without a tap (the loop and any live reader take it there) and is also appended, as the same
-CDR bytes, to the node's :class:`RecordTap`. The tap publishes what it holds as one
-``msbs_interfaces/RecordBatch`` on ``msbs/record/<node name>`` every ``record_batch_steps``
-steps. A recorder reading the taps (its ``record_taps`` parameter) subscribes to them instead
-of the per-step topics, so the node's process writes to the recorder's process once per
-``record_batch_steps`` steps instead of several times per step, and the recorder writes every
-message to the bag under its own topic: the bag is the one a recording of the per-step topics
-makes.
+The one way the loop's per-step messages reach the bag. Every message a loop node publishes
+on a recorded topic goes out on that topic (the loop and any live reader, ``ros2 topic echo``,
+take it there) and is also appended, as the same CDR bytes, to the node's :class:`RecordTap`.
+The tap publishes what it holds as one ``msbs_interfaces/RecordBatch`` on
+``msbs/record/<node name>`` every ``record_batch_steps`` steps. The recorder subscribes to the
+taps, not to the per-step topics, so the node's process writes to the recorder's process once
+per ``record_batch_steps`` steps instead of several times per step, and the recorder writes
+every message to the bag under its own topic and type.
 
 A tap not yet full is published at a pause, a reset and a stop (:meth:`RecordTap.flush`, where
 the nodes publish their batches), once no step came for :data:`TAP_IDLE`, and before a
@@ -23,18 +22,20 @@ from array import array
 import time
 
 from msbs_core.parameter_spec import MAX_RECORD_BATCH_STEPS, RECORD_BATCH_STEPS
-from msbs_ros_common.cdr import pack_record_batch, record_batch_names
 from msbs_ros_common.loop import steady_clock
 from msbs_ros_common.qos import PUBLISHER_QOS
 from msbs_ros_common.step_flushes import step_flushes
+from msbs_ros_common.wire import installed
 
-__all__ = ['DEFAULT_RECORD_BATCH_STEPS', 'MAX_RECORD_BATCH_STEPS', 'RecordTap', 'TAP_IDLE',
-           'record_tap', 'tap_topic']
+__all__ = ['DEFAULT_RECORD_BATCH_STEPS', 'MAX_RECORD_BATCH_STEPS', 'RECORD_BATCH',
+           'RecordTap', 'TAP_IDLE', 'record_tap', 'tap_topic']
 
 #: Steps per RecordBatch of a loop node started without ``record_batch_steps``.
 DEFAULT_RECORD_BATCH_STEPS = RECORD_BATCH_STEPS.default
 #: A tap not yet full is published once no step came for this long [s] (wall; a pause).
 TAP_IDLE = 0.05
+#: The type of a tap's messages.
+RECORD_BATCH = 'msbs_interfaces/msg/RecordBatch'
 
 
 def tap_topic(node) -> str:
@@ -44,13 +45,13 @@ def tap_topic(node) -> str:
 
 def record_tap(node, topics, steps=None):
     """
-    Return the :class:`RecordTap` of ``node`` for ``topics``, or None when it has none.
+    Return the :class:`RecordTap` of ``node`` for ``topics``.
 
-    ``steps`` None: the node's ``record_batch_steps`` parameter. 0 steps: no tap.
+    ``steps`` None: the node's ``record_batch_steps`` parameter.
     """
     if steps is None:
         steps = node.get_parameter(RECORD_BATCH_STEPS.name).value
-    return RecordTap(node, topics, steps=int(steps)) if steps else None
+    return RecordTap(node, topics, steps=int(steps))
 
 
 class RecordTap:
@@ -75,7 +76,8 @@ class RecordTap:
             raise ValueError(f'steps must be >= 1, not {steps}')
         self.steps = int(steps)
         self.topic_names = tuple(node.resolve_topic_name(topic) for topic in topics)
-        self._names = record_batch_names(self.topic_names)
+        layout = installed().layout(RECORD_BATCH)
+        self._record, self._pack = layout.record, layout.packer(layout.record)
         self.publisher = node.create_publisher(RecordBatch, tap_topic(node), PUBLISHER_QOS)
         self._flushes = step_flushes(node.context)
         self._flushes.register(self)
@@ -114,7 +116,8 @@ class RecordTap:
         """Publish the messages held (nothing when there are none)."""
         if not self._index:
             return
-        payload = pack_record_batch(self._names, self._index, self._ends, bytes(self._data))
+        payload = self._pack(self._record(topic_names=self.topic_names, topic_index=self._index,
+                                          ends=self._ends, data=self._data))
         self._clear()
         self._flushes.forget(self)
         self.publisher.publish(payload)

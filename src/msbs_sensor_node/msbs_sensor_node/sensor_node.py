@@ -7,25 +7,28 @@ the input's header stamp and ``step``: in lockstep the sensor adds no step of it
 is :class:`msbs_core.sensor.SensorModel`; every model parameter is a ROS parameter (names of
 :func:`msbs_core.sensor.params_to_flat`), settable while running; names, ranges and
 descriptions are :data:`msbs_core.sensor_params.SENSOR_NODE_PARAMETERS`. See ``docs/sensor.md``.
-``record_batch_steps`` (read-only, default 20; 0: none): every measurement also goes to the
-sensor's record tap on ``msbs/record/sensor_node`` (:mod:`msbs_ros_common.record_tap`).
+Messages are read and packed by the wire layer (:mod:`msbs_ros_common.wire`): the output
+takes its values from the core's :class:`~msbs_core.sensor.SensorReading` and its header from
+the input, by field name. ``record_batch_steps`` (read-only, default 20): every measurement
+also goes to the sensor's record tap on ``msbs/record/sensor_node``
+(:mod:`msbs_ros_common.record_tap`), the way it reaches the recorder.
 """
 
 import math
 import sys
 
 from msbs_core.sensor import (
-    SensorModel, SensorParameterError, params_from_flat, sample_ratio)
+    SensorModel, SensorParameterError, SensorReading, params_from_flat, sample_ratio)
 from msbs_core.sensor_params import SENSOR_NODE_PARAMETERS
 from msbs_interfaces.msg import Measurement
 from msbs_ros_common.affinity import declare_cpu_affinity
-from msbs_ros_common.cdr import ENCAPSULATION, MEASUREMENT, measurement_layout, read_measurement
 from msbs_ros_common.node_main import run_node
 from msbs_ros_common.parameters import declare_parameters, ParameterValueError, rejection
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import declare_wait_for_reader, LOOP_QOS, PUBLISHER_QOS, ReaderGate
 from msbs_ros_common.record_tap import record_tap
 from msbs_ros_common.stamps import time_to_seconds
+from msbs_ros_common.wire import installed
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
 
@@ -53,6 +56,10 @@ class SensorNode(Node):
         self._model = SensorModel(params, control_period=control_period)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
+        layout = installed().layout('msbs_interfaces/msg/Measurement')
+        self._read = layout.unpacker()
+        # the values from the reading, the header (and anything else) from the input
+        self._pack = layout.packer(SensorReading, layout.record)
         self._publisher = self.create_publisher(Measurement, OUTPUT_TOPIC, PUBLISHER_QOS)
         self.tap = record_tap(self, (OUTPUT_TOPIC,))
         self._reader = ReaderGate(self, (self._publisher,), tap=self.tap)
@@ -99,39 +106,30 @@ class SensorNode(Node):
         # CDR bytes in and out (raw subscription, serialized publish; msbs_ros_common.cdr)
         if not self._reader:
             return                          # the lockstep plant offers the step again
-        (_, sec, nanosec, frame_length, frame_id, step, z_front, z_rear, current_front,
-         current_rear, z_front_valid, z_rear_valid, current_front_valid,
-         current_rear_valid) = read_measurement(data)
+        clean = self._read(data)
+        step = clean.step
         last = self._model.last_step
         if last is not None and step < last:
             self.get_logger().warning(
                 'input step %d after step %d: the plant restarted, resetting the sensor model'
                 % (step, last))
             self._model.reset()
+        stamp = clean.header.stamp
         reading = self._model.sample(
-            step, time_to_seconds(sec, nanosec),
-            z_front if z_front_valid else math.nan, z_rear if z_rear_valid else math.nan,
-            current_front if current_front_valid else math.nan,
-            current_rear if current_rear_valid else math.nan)
-        layout = MEASUREMENT if frame_length == 1 else self._layout(frame_id)
-        # the reading's first 8 fields are the message's values and flags, in its order
-        measurement = layout.pack(ENCAPSULATION, sec, nanosec, frame_length, frame_id, step,
-                                  *reading[:8])
+            step, time_to_seconds(stamp.sec, stamp.nanosec),
+            clean.z_front if clean.z_front_valid else math.nan,
+            clean.z_rear if clean.z_rear_valid else math.nan,
+            clean.current_front if clean.current_front_valid else math.nan,
+            clean.current_rear if clean.current_rear_valid else math.nan)
+        measurement = self._pack(reading, clean)
         self._publisher.publish(measurement)
         tap = self.tap
-        if tap is not None:
-            tap.add(0, measurement)
-            tap.end_step()
+        tap.add(0, measurement)
+        tap.end_step()
 
     def flush_batches(self):
         """Publish the record tap not yet full (before the node stops)."""
-        if self.tap is not None:
-            self.tap.flush()
-
-    @staticmethod
-    def _layout(frame_id: bytes):
-        """Return the Measurement layout of an input's frame_id (the header passes through)."""
-        return measurement_layout(frame_id.rstrip(b'\0').decode())
+        self.tap.flush()
 
 
 def main(args=None):

@@ -877,8 +877,8 @@ def controller_answer(handle, t, now, gap, y, valid):
     The measurement is ``y`` [m, m, A, A] with validity ``valid`` (two 4-tuples, copied to
     ``handle.y`` / ``handle.valid``), stamped ``t`` [s], with the caller's clock ``now`` [s]
     (NaN for none), ``gap`` control periods after the previous step. Written: ``handle.out``
-    and ``handle.estimate``. Returns the step's scalars in the order of
-    :class:`ControlReport`'s fields (what :meth:`Controller.answer` reports).
+    and ``handle.estimate``. Returns the step's scalars, the kernel's tuple that
+    :func:`_make_report` names (what :meth:`Controller.answer` reports).
     """
     meas_y = handle.y
     meas_valid = handle.valid
@@ -978,10 +978,11 @@ class ControlOutput(NamedTuple):
 
 class ControlReport(NamedTuple):
     """
-    The scalars of one control step (:meth:`Controller.answer`), in the status message's order.
+    The outputs of one control step (:meth:`Controller.answer`), named as what they fill.
 
-    What :func:`controller_answer` returns; :class:`ControlOutput` holds the same values, with
-    arrays and names.
+    What :func:`controller_answer` returns, named; :class:`ControlOutput` holds the same values,
+    with arrays and names. A field named as a ``ControllerStatus`` field is that field's value
+    (the node packs the status from it by name, :mod:`msbs_ros_common.wire`).
     """
 
     #: Active strategy after the step (index in :data:`STRATEGIES`; :attr:`strategy`).
@@ -991,9 +992,8 @@ class ControlReport(NamedTuple):
     #: Time of the last switch request [s] (0 if none).
     last_switch_time: float
     switch_count: int
-    #: Errors in the strategy's coordinates (:attr:`ControlOutput.error_names`).
-    error_0: float
-    error_1: float
+    #: The two errors in the strategy's coordinates (:attr:`ControlOutput.error_names`).
+    errors: Tuple[float, float]
     #: Total current demands [A]; NaN under feedback_decoupling and voltage-output pid.
     current_demand_front: float
     current_demand_rear: float
@@ -1008,12 +1008,7 @@ class ControlReport(NamedTuple):
     invalid_measurements: int
     stale_measurements: int
     #: Estimated X_v (Eq. 17): z_e1 [m], its rate [m/s], I_vf [A], z_e5, its rate, I_vb.
-    x_1: float
-    x_2: float
-    x_3: float
-    x_4: float
-    x_5: float
-    x_6: float
+    state_estimate: Tuple[float, float, float, float, float, float]
     #: z_c [m] and theta [rad] of the estimate (Eq. 32/33).
     z_cm_estimate: float
     pitch_estimate: float
@@ -1034,8 +1029,13 @@ def _previous_name(code: int) -> str:
     return '' if code == NO_STRATEGY else STRATEGIES[code]
 
 
-#: A ControlReport of the kernel's tuple (no per-field arguments).
-_make_report = ControlReport._make
+_new = tuple.__new__
+
+
+def _make_report(answer) -> ControlReport:
+    """Return the ControlReport of :func:`controller_answer`'s tuple (its order, named)."""
+    return _new(ControlReport, (answer[0], answer[1], answer[2], answer[3], answer[4:6],
+                                *answer[6:16], answer[16:22], answer[22], answer[23]))
 
 #: Error names and units of each strategy (ControlOutput.error_names, error_units).
 ERRORS = {

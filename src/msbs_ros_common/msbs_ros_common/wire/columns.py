@@ -1,5 +1,5 @@
 """
-Decode many serialized (CDR) messages of one type at once into numpy columns.
+The columnar bulk decoder: many serialized (CDR) messages of one type at once into numpy columns.
 
 A recorded topic holds tens of thousands of messages of one type whose byte layout repeats:
 the offset of every field depends only on the lengths of the strings and sequences before it.
@@ -8,7 +8,10 @@ definitions (rosbags ``Typestore.fielddefs``), then decodes every message with t
 length and the same length prefixes in one numpy operation per field; messages with another
 layout (a strategy name of another length after a switch) get templates of their own.
 Per message this costs a few numpy element operations instead of one Python deserialization
-(docs/analysis.md, "Loading speed"; ``benchmarks/run_all.py`` section d).
+(docs/analysis.md, "Loading speed"; ``benchmarks/run_all.py`` section d). Messages
+whose bytes do not fill their definition's layout exactly (a bag recorded with other
+definitions, a truncated message) raise :class:`~.layout.WireFormatError` naming the topic, the
+type and the byte offset: values are never read shifted.
 
 Why not a library: rosbags (``Typestore.deserialize_cdr``) and mcap-ros2-support decode one
 message at a time into Python objects, which for the tens of thousands of messages of a run is
@@ -20,7 +23,8 @@ The columns have the shapes and dtypes that ``msbs_analysis.run`` gives the rosb
 messages: numeric scalars as float64, bools as bool, ``builtin_interfaces/Time`` fields as
 seconds, fixed arrays and equal-length sequences of numbers as (n, k) arrays, strings as object
 arrays of str, sequences of strings as object arrays of lists. The top-level ``header`` gives
-the stamps. Types with other nested messages raise :class:`UnsupportedLayout`.
+the stamps. Types with other nested messages raise :class:`~.layout.UnsupportedLayout`
+(the caller decodes those one by one).
 """
 
 from dataclasses import dataclass
@@ -29,9 +33,11 @@ from typing import Dict, List, Mapping, Sequence, Tuple
 import numpy as np
 from rosbags.interfaces import Nodetype
 
-from .stamps import time_seconds
+from msbs_ros_common.stamps import time_to_seconds as time_seconds
 
-__all__ = ['Columns', 'UnsupportedLayout', 'decode_columns', 'decode_rows']
+from .layout import UnsupportedLayout, WireFormatError
+
+__all__ = ['Columns', 'decode_columns', 'decode_rows']
 
 _TIME = 'builtin_interfaces/msg/Time'
 _HEADER = 'std_msgs/msg/Header'
@@ -44,9 +50,6 @@ _PRIMITIVES = {
     'float32': ('f4', 4), 'float64': ('f8', 8),
 }
 
-
-class UnsupportedLayout(ValueError):
-    """The type has a field this decoder does not handle (a nested message other than Time)."""
 
 
 class Columns(dict):
@@ -67,6 +70,14 @@ class _Leaf:
     widths: Tuple[int, ...] = ()
 
 
+class _Misfit(Exception):
+    """The bytes of a template message and its definition part at ``offset``."""
+
+    def __init__(self, offset: int, reason: str):
+        super().__init__(reason)
+        self.offset, self.reason = offset, reason
+
+
 class _Walker:
     """Walk one serialized message, recording field offsets and length prefixes."""
 
@@ -84,7 +95,7 @@ class _Walker:
         self.align(4)
         offset = self.pos
         if offset + 4 > len(self.data):
-            raise UnsupportedLayout('message shorter than its layout')
+            raise _Misfit(offset, 'the message ends inside a length prefix')
         self.prefixes.append(offset)
         self.pos += 4
         return int.from_bytes(self.data[offset:offset + 4],
@@ -135,8 +146,9 @@ class _Walker:
                 leaves.append(self._array(name, inner[0], count))
             else:
                 raise UnsupportedLayout(f'{typename}.{name}: nested message {detail}')
-        if self.pos > len(self.data):
-            raise UnsupportedLayout('message shorter than its layout')
+        if self.pos != len(self.data):
+            raise _Misfit(min(self.pos, len(self.data)),
+                          f'{len(self.data)} bytes where the definition lays out {self.pos}')
         return leaves, stamp
 
     def _base(self, name: str, primitive: str) -> _Leaf:
@@ -211,7 +223,8 @@ def _decode_block(block: np.ndarray, leaves: Sequence[_Leaf]) -> Dict[str, np.nd
     return out
 
 
-def decode_columns(raws: Sequence[bytes], typename: str, fielddefs: Mapping) -> Columns:
+def decode_columns(raws: Sequence[bytes], typename: str, fielddefs: Mapping, *,
+                   topic: str = '') -> Columns:
     """
     Decode serialized messages of one type into columns, in the order given.
 
@@ -223,6 +236,8 @@ def decode_columns(raws: Sequence[bytes], typename: str, fielddefs: Mapping) -> 
         ROS 2 type name, e.g. ``'msbs_interfaces/msg/Measurement'``.
     fielddefs : mapping
         rosbags ``Typestore.fielddefs`` knowing ``typename``.
+    topic : str, optional
+        Named in a :class:`~.layout.WireFormatError`.
 
     Returns
     -------
@@ -232,16 +247,18 @@ def decode_columns(raws: Sequence[bytes], typename: str, fielddefs: Mapping) -> 
     Raises
     ------
     UnsupportedLayout
-        A field type this decoder does not handle, or a truncated message.
+        A field type this decoder does not handle.
+    WireFormatError
+        A message that does not fit the definition (:func:`decode_rows`).
 
     """
     lengths = np.fromiter((len(r) for r in raws), dtype=np.int64, count=len(raws))
     offsets = np.concatenate(([0], np.cumsum(lengths)[:-1])) if len(raws) else lengths
-    return decode_rows(b''.join(raws), offsets, lengths, typename, fielddefs)
+    return decode_rows(b''.join(raws), offsets, lengths, typename, fielddefs, topic=topic)
 
 
 def decode_rows(buffer: np.ndarray, offsets, lengths, typename: str,
-                fielddefs: Mapping) -> Columns:
+                fielddefs: Mapping, *, topic: str = '') -> Columns:
     """
     Decode the messages at ``buffer[offsets[i]:offsets[i] + lengths[i]]`` into columns.
 
@@ -251,7 +268,7 @@ def decode_rows(buffer: np.ndarray, offsets, lengths, typename: str,
         Bytes holding the messages (e.g. a whole MCAP file, :mod:`msbs_analysis.mcap_scan`).
     offsets, lengths : array_like of int, shape (n,)
         Start and length [bytes] of each CDR message in ``buffer``.
-    typename, fielddefs
+    typename, fielddefs, topic
         As for :func:`decode_columns`.
 
     Returns
@@ -262,7 +279,10 @@ def decode_rows(buffer: np.ndarray, offsets, lengths, typename: str,
     Raises
     ------
     UnsupportedLayout
-        A field type this decoder does not handle, or a truncated message.
+        A field type this decoder does not handle.
+    WireFormatError
+        A message whose bytes do not fill the definition's layout exactly; the error names
+        the topic, the type, the message's offset in ``buffer`` and the byte where they part.
 
     """
     offsets = np.asarray(offsets, dtype=np.int64)
@@ -275,11 +295,18 @@ def decode_rows(buffer: np.ndarray, offsets, lengths, typename: str,
         remaining = np.arange(rows.size)
         while remaining.size:
             template = block[remaining[0]].tobytes()
+            at = int(offsets[rows[remaining[0]]])
             if len(template) < 4 or template[1] not in (0x00, 0x01):
-                raise UnsupportedLayout('not a CDR message (encapsulation header)')
+                raise WireFormatError(typename, 0, f'message at byte {at} of the buffer is not '
+                                      'CDR (encapsulation header)', topic)
             endian = '<' if template[1] == 0x01 else '>'
             walker = _Walker(template, fielddefs, endian)
-            leaves, stamp = walker.leaves(typename)
+            try:
+                leaves, stamp = walker.leaves(typename)
+            except _Misfit as misfit:
+                raise WireFormatError(
+                    typename, misfit.offset, f'message at byte {at} of the buffer does not '
+                    f'fit the definition: {misfit.reason}', topic) from None
             sub = block if remaining.size == rows.size else block[remaining]
             match = np.ones(remaining.size, dtype=bool)
             for offset in walker.prefixes + [1]:        # prefixes and the endianness byte
@@ -303,7 +330,7 @@ def _gather(buffer, starts: np.ndarray, length: int) -> np.ndarray:
     """Return the ``length`` bytes at each start as an (n, length) uint8 array."""
     data = np.frombuffer(buffer, dtype=np.uint8)
     if starts.size and int(starts.max()) + length > data.size:
-        raise UnsupportedLayout('message beyond the end of the buffer')
+        raise WireFormatError('', int(starts.max()), 'message beyond the end of the buffer')
     if length == 0:
         return np.empty((starts.size, 0), dtype=np.uint8)
     # a strided view of every length-byte window; indexing it copies only the chosen rows
