@@ -7,8 +7,8 @@ Run from the repository root in the workspace shell:
     python benchmarks/callback_cost.py --also Plant.step Controller.answer SensorModel.sample
 
 Constructs ``ControllerNode``, ``SensorNode`` and ``PlantNode`` in this process, as the
-``graph`` executable does, with truth and status 20 steps per message and record taps of 20
-steps (what ``run_all.py``'s lockstep section runs), and serves them with
+``graph`` executable does, with their record taps of the default 20 steps per RecordBatch
+(what ``run_all.py``'s lockstep section runs; no recorder reads them), and serves them with
 ``msbs_ros_common.loop.spin_loop`` in lockstep until the plant pauses at ``--steps``. Each
 callback (and each ``--also Class.method``) is wrapped in a ``time.perf_counter_ns`` timer;
 printed: the wall time per step of the whole loop and of each timed function (inclusive; a
@@ -33,13 +33,12 @@ def _classes():
     from msbs_core.plant import Plant
     from msbs_core.sensor import SensorModel
     from msbs_plant_node.plant_node import PlantNode
-    from msbs_ros_common.batch import BatchPublisher
     from msbs_ros_common.record_tap import RecordTap
     from msbs_sensor_node.sensor_node import SensorNode
     from rclpy.publisher import Publisher
     return {cls.__name__: cls for cls in (
-        ControllerNode, SensorNode, PlantNode, Controller, Plant, SensorModel, BatchPublisher,
-        RecordTap, Publisher)}
+        ControllerNode, SensorNode, PlantNode, Controller, Plant, SensorModel, RecordTap,
+        Publisher)}
 
 
 def _timed(cls, name, totals, calls):
@@ -70,8 +69,7 @@ def measure(steps: int, *, strategy: str = 'geometric', also=()) -> dict:
             raise SystemExit(f'--also: {qualified!r} is not one of Class.method with Class in '
                              f'{sorted(classes)}')
         _timed(classes[class_name], method, totals, calls)
-    rclpy.init(args=['--ros-args', '-p', 'batch_steps:=20', '-p', 'record_batch_steps:=20',
-                     '-p', f'plant_node:max_steps:={int(steps)}',
+    rclpy.init(args=['--ros-args', '-p', f'plant_node:max_steps:={int(steps)}',
                      '-p', 'controller_node:use_sim_time:=true',
                      '-p', f'controller_node:strategy:={strategy}'])
     try:

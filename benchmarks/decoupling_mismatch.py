@@ -1,5 +1,5 @@
 """
-Which model mismatch makes feedback decoupling oscillate (the paper's Fig. 8)?
+The model mismatch that makes feedback decoupling oscillate (the paper's Fig. 8).
 
 Offline core (nonlinear plant, sensor model, 0.57 deg start), three tables:
 

@@ -70,12 +70,18 @@ def table_rows(results):
     if 'lockstep' in results:
         r = results['lockstep']
         g, f = r['graph'], r['floor']
-        batched = f', truth and status {g["batch_steps"]} steps per message' \
-            if g.get('batch_steps', 1) > 1 else ''
-        add('a lockstep', f'graph wall per step ({g["duration"]:.0f} s, recording{batched})',
+        taps = f', record taps of {results["record_batch_steps"]} steps' \
+            if results.get('record_batch_steps') else ''
+        add('a lockstep', f'graph wall per step ({g["duration"]:.0f} s, recording{taps})',
             g['wall_per_step_s'], 'ms')
         add('a lockstep', 'graph real-time factor', g['real_time_factor'], '-', '>= 2.0',
             g['real_time_factor'] >= 2.0)
+        if r.get('graph_default_parameters'):
+            d = r['graph_default_parameters']
+            add('a lockstep', f'lockstep wall per step, composed graph + recorder, default '
+                f'parameters ({d["duration"]:.0f} s)', d['wall_per_step_s'], 'ms')
+            add('a lockstep', 'lockstep RTF, composed graph + recorder, default parameters',
+                d['real_time_factor'], '-', '>= 5', d['real_time_factor'] >= 5.0)
         b = r['graph_without_recorder']
         add('a lockstep', 'graph wall per step without recorder', b['wall_per_step_s'], 'ms')
         add('a lockstep', 'graph real-time factor without recorder', b['real_time_factor'],
@@ -101,26 +107,26 @@ def table_rows(results):
             add('a lockstep', 'lean relay floor wall per step (spin_loop relays)',
                 lean['wall_per_step_s'], 'ms')
             add('a lockstep', 'lean relay floor real-time factor', lean['real_time_factor'], '-')
-            add('a lockstep', 'lean relay floor with recording tap, wall per step',
-                tap['wall_per_step_s'], 'ms')
+            add('a lockstep', 'lean relay floor, record taps read by a tap process, wall per '
+                'step', tap['wall_per_step_s'], 'ms')
             add('a lockstep', 'ratio graph without recorder / lean floor',
                 r['ratio_to_lean_floor'], '-')
-            add('a lockstep', 'ratio graph with recorder / lean floor with tap',
+            add('a lockstep', 'ratio graph with recorder / lean floor with tap process',
                 r['ratio_to_lean_floor_with_tap'], '-')
         if 'composed_floor_with_tap' in r:
             c = r['composed_floor_with_tap']
-            add('a lockstep', 'composed relay floor with recording tap, wall per step',
-                c['wall_per_step_s'], 'ms')
+            add('a lockstep', 'composed relay floor, record taps read by a tap process, wall '
+                'per step', c['wall_per_step_s'], 'ms')
             if 'ratio_run_then_floor' in r:
                 add('a lockstep', 'ratio of the recorded run above / the composed floor run '
                     'after it', r['ratio_run_then_floor'], '-')
             for index, pair in enumerate(r.get('ratio_pairs', ())):
                 add('a lockstep', f'pair {index + 1}: graph with recorder / composed floor '
-                    'with tap, wall per step, alternate windows',
+                    'with tap process, wall per step, alternate windows',
                     f'{pair["graph_wall_per_step_s"] * 1e3:.3f} / '
                     f'{pair["floor_wall_per_step_s"] * 1e3:.3f}', 'ms')
             pairs = len(r.get('ratio_pairs', ()))
-            add('a lockstep', 'ratio graph with recorder / composed floor with tap'
+            add('a lockstep', 'ratio graph with recorder / composed floor with tap process'
                 + (f' (median of {pairs} pairs)' if pairs > 1 else ''),
                 r['ratio_to_composed_floor_with_tap'], '-', '<= 1.5',
                 r['ratio_to_composed_floor_with_tap'] <= 1.5)
@@ -297,7 +303,8 @@ def _ms(value) -> str:
 
 
 def _stale(run) -> float:
-    """Return a real-time run's fraction of periods without a fresh command.
+    """
+    Return a real-time run's fraction of periods without a fresh command.
 
     The answer to the measurement of the step before, by step (``stale_command_fraction``);
     results without it: the plant's ``commands_missed`` with a one-period timeout.

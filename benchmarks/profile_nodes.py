@@ -53,9 +53,6 @@ def main(argv=None) -> int:
                         help='ROS domain (default: MSBS_ROS_DOMAIN_ID, else a free private one)')
     parser.add_argument('--separate', action='store_true',
                         help='plant, sensor and controller as three processes')
-    parser.add_argument('--batch-steps', type=int, default=run_all.DEFAULT_BATCH_STEPS,
-                        help="batch_steps of plant and controller, as in run_all's lockstep "
-                             'section (default %(default)s)')
     args = parser.parse_args(argv)
     run_all.Graph.composed = not args.separate
     from msbs_bringup.domain import choose_domain, requested_domain
@@ -69,9 +66,7 @@ def main(argv=None) -> int:
     env = ros_environment(args.domain_id)
     graph = run_all.Graph(domain_id=args.domain_id, out_dir=out, name='profile')
     try:
-        batch = {'batch_steps': args.batch_steps}
-        graph.start_graph(mode='lockstep', record=True, max_steps=1_000_000,
-                          plant_extra=batch, controller_extra=batch)
+        graph.start_graph(mode='lockstep', record=True, max_steps=1_000_000)
         graph.runner.wait_clock(int(0.5e9), 120.0, graph.procs.values())
         pids = graph.pids()
         roles = sorted(pids)

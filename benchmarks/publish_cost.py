@@ -4,8 +4,9 @@ What one ``publish`` and one take cost in rclpy: a message object against its CD
 rclpy publishes a serialized message when ``Publisher.publish`` is given ``bytes`` and hands a
 subscription callback the CDR bytes with ``create_subscription(..., raw=True)``; the type and
 the topic stay the same, so every other reader (``ros2 topic echo``, the recorder) sees no
-difference. This script measures, for the loop's messages (Measurement, Clock, VoltageCommand)
-and the batches (PlantTruthBatch and ControllerStatusBatch of ``--batch-steps`` samples):
+difference. This script measures, for the messages of one step (Measurement, Clock,
+VoltageCommand, PlantTruth, ControllerStatus) and the plant's RecordBatch of
+``--record-batch-steps`` steps (its record tap's message, ``msbs_ros_common.record_tap``):
 
 * ``publish`` alone, per call [us]: of the message object and of its bytes, with no reader,
   with a reader in this process (another node of the same context, the loop's QoS, served by
@@ -75,28 +76,47 @@ def _variant_environment(variant: str, workdir: Path) -> dict:
     return env
 
 
-def _messages(batch_steps: int):
+def _plant_tap(steps: int):
+    """Return a RecordBatch of ``steps`` steps of the plant's record tap (its three topics)."""
+    from array import array
+    from msbs_interfaces.msg import Measurement, PlantTruth, RecordBatch
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+    index, ends, data = bytearray(), array('I'), bytearray()
+    for k in range(steps):
+        measurement = Measurement(step=k, z_front=1e-3, z_front_valid=True)
+        measurement.header.stamp.nanosec = k * 500_000
+        clock = Clock()
+        clock.clock.nanosec = k * 500_000
+        truth = PlantTruth(header=measurement.header, step=k, variant='nonlinear', z_cm=1e-3)
+        # the plant node's order: the measurement first (topic indices of its TAPPED_TOPICS)
+        for position, message in ((1, measurement), (0, clock), (2, truth)):
+            index.append(position)
+            data += serialize_message(message)
+            ends.append(len(data))
+    return RecordBatch(topic_names=['/clock', '/msbs/plant/measurement', '/msbs/plant/truth'],
+                       topic_index=bytes(index), ends=ends, data=bytes(data))
+
+
+def _messages(record_batch_steps: int):
     """Return name -> (type, topic, message) of the messages measured."""
     from msbs_interfaces.msg import (
-        ControllerStatus, ControllerStatusBatch, Measurement, PlantTruth, PlantTruthBatch,
-        VoltageCommand)
+        ControllerStatus, Measurement, PlantTruth, RecordBatch, VoltageCommand)
     from rosgraph_msgs.msg import Clock
     meas = Measurement(step=12345, z_front=1e-3, z_rear=-1e-3, current_front=1.5,
                        current_rear=1.4, z_front_valid=True, z_rear_valid=True,
                        current_front_valid=True, current_rear_valid=True)
-    truth = PlantTruthBatch(samples=[PlantTruth(step=k, variant='nonlinear', z_cm=1e-3)
-                                     for k in range(batch_steps)])
-    status = ControllerStatusBatch(samples=[
-        ControllerStatus(step=k, strategy='geometric', error_names=['e_zc', 'e_theta'],
-                         errors=[1e-4, 2e-4], error_units=['m', 'rad'])
-        for k in range(batch_steps)])
+    truth = PlantTruth(step=12345, variant='nonlinear', z_cm=1e-3)
+    status = ControllerStatus(step=12345, strategy='geometric', error_names=['e_zc', 'e_theta'],
+                              errors=[1e-4, 2e-4], error_units=['m', 'rad'])
     return {
         'Measurement': (Measurement, 'bench/measurement', meas),
         'Clock': (Clock, 'bench/clock', Clock()),
         'VoltageCommand': (VoltageCommand, 'bench/command', VoltageCommand(step=3)),
-        f'PlantTruthBatch[{batch_steps}]': (PlantTruthBatch, 'bench/truth_batch', truth),
-        f'ControllerStatusBatch[{batch_steps}]': (ControllerStatusBatch, 'bench/status_batch',
-                                                  status),
+        'PlantTruth': (PlantTruth, 'bench/truth', truth),
+        'ControllerStatus': (ControllerStatus, 'bench/status', status),
+        f'RecordBatch[{record_batch_steps} steps]': (RecordBatch, 'bench/record',
+                                                     _plant_tap(record_batch_steps)),
     }
 
 
@@ -180,7 +200,7 @@ def _ring(node_a, node_b, executor_nodes, *, raw: bool, hops: int) -> float:
     return (state['end'] - state['start']) / hops * 1e6
 
 
-def measure(calls: int, batch_steps: int, domain_id: int) -> dict:
+def measure(calls: int, record_batch_steps: int, domain_id: int) -> dict:
     """Measure publish costs and the ring in this process's Fast DDS settings."""
     import rclpy
     from rclpy.experimental import EventsExecutor
@@ -193,7 +213,7 @@ def measure(calls: int, batch_steps: int, domain_id: int) -> dict:
     out = {'publish_us': {}, 'ring_us_per_hop': {}}
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
     try:
-        messages = _messages(batch_steps)
+        messages = _messages(record_batch_steps)
         publishers = {name: writer.create_publisher(t, topic, PUBLISHER_QOS)
                       for name, (t, topic, _) in messages.items()}
         payloads = {name: (m, serialize_message(m)) for name, (_, _, m) in messages.items()}
@@ -201,7 +221,8 @@ def measure(calls: int, batch_steps: int, domain_id: int) -> dict:
         def publish_all(case, between=None):
             for name, pub in publishers.items():
                 obj, data = payloads[name]
-                n = calls if 'Batch' not in name else max(calls // batch_steps, 200)
+                n = calls if 'RecordBatch' not in name else \
+                    max(calls // record_batch_steps, 200)
                 out['publish_us'].setdefault(name, {})[case] = {
                     'object': _time_publish(pub, obj, n, between),
                     'bytes': _time_publish(pub, data, n, between)}
@@ -230,7 +251,7 @@ def measure(calls: int, batch_steps: int, domain_id: int) -> dict:
         executor.shutdown(timeout_sec=0)
 
         tap = subprocess.Popen([sys.executable, __file__, '--role', 'tap',
-                                '--batch-steps', str(batch_steps)], env=env,
+                                '--record-batch-steps', str(record_batch_steps)], env=env,
                                start_new_session=True)
         try:
             deadline = time.monotonic() + 30.0
@@ -274,15 +295,17 @@ def main(argv=None) -> int:
     parser.add_argument('--variant', choices=VARIANTS, action='append')
     parser.add_argument('--role', choices=('tap', 'measure'))
     parser.add_argument('--calls', type=int, default=5000)
-    parser.add_argument('--batch-steps', type=int, default=20)
+    parser.add_argument('--record-batch-steps', type=int, default=20,
+                        help='steps of the RecordBatch measured (the nodes\' '
+                             'record_batch_steps, default %(default)s)')
     parser.add_argument('--domain-id', type=int, default=None)
     parser.add_argument('--json', type=Path)
     args = parser.parse_args(argv)
     if args.role == 'tap':
-        run_tap(str(args.batch_steps))
+        run_tap(str(args.record_batch_steps))
         return 0
     if args.role == 'measure':
-        print(json.dumps(measure(args.calls, args.batch_steps, args.domain_id)))
+        print(json.dumps(measure(args.calls, args.record_batch_steps, args.domain_id)))
         return 0
     from msbs_bringup.domain import choose_domain, requested_domain
     domain = choose_domain(requested_domain(args.domain_id))
@@ -292,7 +315,8 @@ def main(argv=None) -> int:
             env = _variant_environment(variant, Path(tmp))
             proc = subprocess.run(
                 [sys.executable, __file__, '--role', 'measure', '--calls', str(args.calls),
-                 '--batch-steps', str(args.batch_steps), '--domain-id', str(domain)],
+                 '--record-batch-steps', str(args.record_batch_steps), '--domain-id',
+                 str(domain)],
                 env=env, capture_output=True, text=True, timeout=600, start_new_session=True)
             if proc.returncode:
                 raise RuntimeError(f'{variant}: {proc.stderr[-2000:]}')

@@ -1,7 +1,9 @@
 """
-Does the real-time graph hold the model in suspension? Plant, sensor and controller in
-``mode: realtime`` for a while; a probe counts the truth samples in contact with a stop, off the
-stops, and within 1 mm of the set point, and prints one row per second.
+Whether the real-time graph holds the model in suspension, second by second.
+
+Plant, sensor and controller in ``mode: realtime`` for a while; a probe counts the truth
+samples in contact with a stop, off the stops, and within 1 mm of the set point, and prints one
+row per second.
 
     python benchmarks/realtime_hold.py                          # 2 kHz, geometric, 15 s
     python benchmarks/realtime_hold.py --control-period 0.001 --latency-steps 2

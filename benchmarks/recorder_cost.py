@@ -11,10 +11,9 @@ the loop nodes' record taps publish (``msbs_ros_common.record_tap``: 20 steps pe
 batch per node and 20 steps, in the order plant, sensor, controller). Printed, per message
 written, the best of ``--repeats``:
 
-* the recorder's path: a ``RecorderNode`` with ``record_taps`` (constructed in this process,
-  not spun) given each batch through its tap subscription's callback, then closing its bag:
-  reading the batch, the repeat filter, the stamps, the strategy timeline, the reorder window
-  and the bag;
+* the recorder's path: a ``RecorderNode`` (constructed in this process, not spun) given each
+  batch through its tap subscription's callback, then closing its bag: reading the batch, the
+  repeat filter, the stamps, the strategy timeline, the reorder window and the bag;
 * ``BagRecorder.add_many`` alone, on the same messages (topic, stamp, bytes) per batch: the
   reorder window and the bag;
 * rosbags' ``Writer.write`` alone, one call per message in time order: the bag.
@@ -80,9 +79,12 @@ def read_steps(bag: Path, steps: int) -> dict:
 
 
 def record_batches(messages: dict) -> list:
-    """Return the RecordBatches of the loop nodes' taps over the steps all topics have."""
+    """Return the RecordBatches (CDR) of the loop nodes' taps over the steps all topics have."""
     from array import array
-    from msbs_ros_common.cdr import pack_record_batch, record_batch_names
+    from msbs_ros_common.record_tap import RECORD_BATCH
+    from msbs_ros_common.wire import installed
+    layout = installed().layout(RECORD_BATCH)
+    record, pack = layout.record, layout.packer(layout.record)
     steps = min(len(values) for values in messages.values())
     steps -= steps % BATCH_STEPS
     taps = tuple(node_topics().values())
@@ -95,8 +97,8 @@ def record_batches(messages: dict) -> list:
                     index.append(position)
                     data += messages[topic][step]
                     ends.append(len(data))
-            batches.append(pack_record_batch(record_batch_names(topics), bytes(index), ends,
-                                             bytes(data)))
+            batches.append(pack(record(topic_names=topics, topic_index=bytes(index),
+                                       ends=ends, data=bytes(data))))
     return batches
 
 
@@ -106,8 +108,7 @@ def recorder_path(batches, out: Path) -> float:
     from msbs_bringup.bag_io import TAP_TOPICS
     from msbs_bringup.recorder_node import RecorderNode
     context = rclpy.Context()
-    rclpy.init(context=context, args=['--ros-args', '-p', f'output_dir:={out}',
-                                      '-p', 'record_taps:=true'])
+    rclpy.init(context=context, args=['--ros-args', '-p', f'output_dir:={out}'])
     try:
         node = RecorderNode(context=context)
         taps = {node.resolve_topic_name(name) for name in TAP_TOPICS}
@@ -126,13 +127,19 @@ def recorder_path(batches, out: Path) -> float:
 
 def entries_of(batches) -> list:
     """Return, per batch, its messages as (topic, stamp [ns], bytes) in order."""
-    from msbs_bringup.bag_io import stamp_ns_from_cdr
-    from msbs_ros_common.cdr import read_record_batch
+    from msbs_bringup.recorder_node import tapped_messages
+    from msbs_ros_common.record_tap import RECORD_BATCH
+    from msbs_ros_common.wire import installed
+    messages = installed()
+    read_batch = messages.layout(RECORD_BATCH).unpacker()
+    stamp_of = {topic: messages.layout(spec.msgtype).stamp_reader()
+                for topic, spec in resolved_topics().items() if spec.stamp != 'receive'}
     out = []
-    for batch in batches:
-        names, messages = read_record_batch(batch)
-        out.append([(names[index], stamp_ns_from_cdr(raw), bytes(raw))
-                    for index, raw in messages])
+    for data in batches:
+        batch = read_batch(data)
+        names = batch.topic_names
+        out.append([(names[index], stamp_of[names[index]](raw), bytes(raw))
+                    for index, raw in tapped_messages(batch)])
     return out
 
 
@@ -144,8 +151,9 @@ def resolved_topics() -> dict:
 
 def bag_recorder_path(entries, out: Path) -> float:
     """Return the wall time [s] of BagRecorder.add_many per batch and its close."""
-    from msbs_bringup.bag_io import BagRecorder, project_typestore
-    bag = BagRecorder(out, project_typestore(), resolved_topics())
+    from msbs_bringup.bag_io import BagRecorder
+    from msbs_ros_common.wire import installed
+    bag = BagRecorder(out, installed().typestore, resolved_topics())
     start = time.perf_counter()
     for batch in entries:
         bag.add_many(batch)
@@ -156,8 +164,9 @@ def bag_recorder_path(entries, out: Path) -> float:
 def writer_path(entries, out: Path) -> float:
     """Return the wall time [s] of rosbags' Writer.write per message, in time order."""
     from rosbags.rosbag2 import StoragePlugin, Writer
-    from msbs_bringup.bag_io import BAG_VERSION, project_typestore
-    store = project_typestore()
+    from msbs_bringup.bag_io import BAG_VERSION
+    from msbs_ros_common.wire import installed
+    store = installed().typestore
     ordered = sorted((stamp, seq, topic, data) for seq, (topic, stamp, data)
                      in enumerate(entry for batch in entries for entry in batch))
     writer = Writer(out, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)

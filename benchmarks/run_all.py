@@ -21,22 +21,26 @@ Sections (``--only``):
     all started from their installed executables. Wall time per control step and real-time
     factor from the progress of ``/clock`` between two instants after start-up, CPU per process
     from ``/proc/<pid>/stat`` (utime + stime), and in the same run the floors of
-    ``benchmarks/relay_floor.py`` (three processes; composed, with a recording tap) and the
-    ratios to them. The recorder reads the loop nodes' record taps (``record_taps``, 20 steps
-    per RecordBatch, ``--record-batch-steps``; ``--per-topic-recording``: every topic per
-    step), and the composed floor's tap does the same. The ratio to the composed floor is the
-    median of seven pairs (full mode; quick: three) of alternate windows of a recorded graph
-    and a composed floor, both started once and kept side by side, each resting while the
-    other runs its window; the runner watching ``/clock`` reads it
-    from the plant's record tap (``--runner-on-clock``: from ``/clock``, every step). The
-    recorded run is repeated with the loop nodes under SCHED_FIFO (``--realtime-priority``,
-    recorder 10 below).
+    ``benchmarks/relay_floor.py`` (three processes; composed, with a process reading the
+    relays' record taps) and the ratios to them. The recorder reads the loop nodes' record
+    taps (20 steps per RecordBatch, ``--record-batch-steps``), and the floor's tap process
+    reads the relays' taps the same way. The ratio to the composed floor is the median of
+    seven pairs (full mode; quick: three) of alternate windows of a recorded graph and a
+    composed floor, both started once and kept side by side, each resting while the other
+    runs its window; the runner watching ``/clock`` reads it from the plant's record tap
+    (``--runner-on-clock``: from ``/clock``, every step). The recorded run is repeated with
+    the loop nodes under SCHED_FIFO (``--realtime-priority``, recorder 10 below). One more
+    run takes the composed graph and the recorder as a user starts them, with their default
+    parameters: the graph with none at all (it runs free from its start, no ``max_steps``:
+    its real-time factor comes from ``/clock`` between two instants, and the run ends by
+    stopping it), the recorder with ``output_dir`` and ``scenario`` only.
 ``realtime``
     The graph with the plant in ``mode: realtime`` (a 2 kHz wall-clock timer): the plant's
     ``commands_missed`` (``command_timeout`` set to one period), its late ticks, and the command
     latency the plant measures (PlantTruth.command_latency: publishing the measurement of step k
     to receiving the controller's command of step k), one sample per command step seen in the
-    truth samples a probe in this process receives, and whether the model touched a stop. Runs:
+    truth samples a probe in this process takes from the plant's record tap, and whether the
+    model touched a stop. Runs:
     2 kHz with the recorder under normal scheduling, the same with the loop nodes under
     SCHED_FIFO (``realtime_priority``, ``--realtime-priority``, default 20; the probe stays
     under normal scheduling), both starting with ``pid`` and switched live to ``geometric``
@@ -93,11 +97,8 @@ from performance_table import (  # noqa: E402
     format_rows, full_markdown, median_pair, table_rows, update_readme)
 
 SECTIONS = ('lockstep', 'realtime', 'offline', 'analysis', 'memory', 'demo')
-#: batch_steps of plant and controller in the lockstep and the recorded real-time runs: truth
-#: and status are recorder-only data, 20 steps (10 ms at 2 kHz) per message.
-DEFAULT_BATCH_STEPS = 20
 #: record_batch_steps of the loop nodes: steps per RecordBatch of their record taps, which the
-#: recorder reads (record_taps) instead of every topic per step (the nodes' default).
+#: recorder reads (the nodes' default).
 DEFAULT_RECORD_BATCH_STEPS = RECORD_BATCH_STEPS.default
 #: Consecutive ROS domains the sections use (domain base + 0 ... + 4).
 DOMAINS_USED = 5
@@ -163,8 +164,7 @@ class Graph:
     #: Plant, sensor and controller in the one process of the composed ``graph`` executable
     #: (``--separate``: False, three processes).
     composed = True
-    #: Steps per RecordBatch of the loop nodes' record taps, read by the recorder
-    #: (``--per-topic-recording``: 0, the recorder takes every topic per step).
+    #: Steps per RecordBatch of the loop nodes' record taps, read by the recorder.
     record_batch_steps = DEFAULT_RECORD_BATCH_STEPS
     #: The runner reads the plant's /clock from its record tap (``--runner-on-clock``: from
     #: ``/clock``, one message per step to the runner's process).
@@ -191,9 +191,8 @@ class Graph:
             shutil.rmtree(self.bag)
         self.log_dir = self.out_dir / f'{name}.logs'
         self.env = ros_environment(domain_id)
-        # /clock from the plant's record tap, unless the loop nodes have none
-        self.runner = ScenarioRunner(
-            domain_id, from_tap=bool(self.record_batch_steps) and self.runner_from_tap)
+        # /clock from the plant's record tap (or from /clock)
+        self.runner = ScenarioRunner(domain_id, from_tap=self.runner_from_tap)
         self.procs = {}
 
     def start(self, role: str, parameters: dict):
@@ -219,7 +218,6 @@ class Graph:
             self.start('recorder', {'scenario': self.name, 'seed': 1,
                                     'params_file': self.params_file,
                                     'output_dir': str(self.bag), 'segments': json.dumps(plan),
-                                    'record_taps': bool(self.record_batch_steps),
                                     **(recorder_extra or {})})
             self.runner.wait_for_service('recorder_node', 60.0)
         sensor = {'seed': 1, 'control_period': self.dt, 'sample_period': self.dt, **loop_extra}
@@ -284,7 +282,7 @@ class Graph:
 
 
 def _observer_cpu(asked: int | None) -> int | None:
-    """The observers' CPU of the real-time runs: ``asked``, else the last one (None: any)."""
+    """Return the observers' CPU of the real-time runs: ``asked``, else the last (None: any)."""
     cpus = sorted(os.sched_getaffinity(0))
     if asked is None:
         return cpus[-1] if len(cpus) > 1 else None
@@ -308,23 +306,20 @@ def _granted(priority: int) -> int:
 
 def _lockstep_run(duration: float, *, domain_id: int, out_dir: Path, name: str,
                   record: bool = True, warmup: float = 0.25, sample_period: float = 1.0,
-                  priority: int = 0, batch_steps: int = 1):
+                  priority: int = 0):
     """
     Run the lockstep graph for ``duration`` simulated s; return timing, CPU and RSS.
 
     ``priority`` > 0: the loop nodes under SCHED_FIFO at ``priority``, the recorder 10 below.
-    ``batch_steps``: the plant's and the controller's (truth and status per message).
     """
     graph = Graph(domain_id=domain_id, out_dir=out_dir, name=name)
     total = int(round(duration / graph.dt))
-    batch = {'batch_steps': int(batch_steps)}
     try:
         # nothing waits for the runner's subscription (the plant waits for the recorder only,
         # and a short run can end before the runner matches): the plant starts paused at
         # step 1 (its /clock repeated until seen) and is released from there
         graph.start_graph(mode='lockstep', record=record, max_steps=1,
                           loop_extra={'realtime_priority': int(priority)},
-                          plant_extra=batch, controller_extra=batch,
                           recorder_extra={'realtime_priority': max(int(priority) - 10, 0)})
         graph.runner.wait_clock(int(round(graph.dt * 1e9)), 120.0, graph.procs.values())
         graph.runner.set_parameters('plant_node', {'max_steps': total})
@@ -355,11 +350,49 @@ def _lockstep_run(duration: float, *, domain_id: int, out_dir: Path, name: str,
     cpu = {role: (last[2][role] - first[2][role]) / wall
            for role in first[2] if role in last[2]}
     return dict(duration=duration, steps=int(round(steps)), wall=wall,
-                realtime_priority=int(priority), batch_steps=int(batch_steps),
-                wall_per_step_s=wall / steps, real_time_factor=sim / wall,
+                realtime_priority=int(priority), wall_per_step_s=wall / steps,
+                real_time_factor=sim / wall,
                 steal_fraction=(times_last[0] - times_first[0])
                 / max(times_last[1] - times_first[1], 1),
                 cpu_fraction=cpu, samples=samples, bag=str(graph.bag) if record else None)
+
+
+def _default_parameters_run(duration: float, *, domain_id: int, out_dir: Path, name: str,
+                            warmup: float = 0.25):
+    """
+    Run the composed graph and the recorder with their default parameters; return the timing.
+
+    The recorder is given ``output_dir`` and ``scenario`` only, the composed ``graph``
+    executable no parameter at all: the plant runs free from its start (lockstep, no
+    ``max_steps``) and publishes at once (no ``wait_for_reader``): the recorder may miss the
+    steps published before it matched every tap. Wall time per step and real-time factor come
+    from the progress of ``/clock`` over ``duration`` simulated s, from the first value the
+    runner sees at or past ``warmup`` [s]; then both are stopped.
+    """
+    from msbs_bringup.processes import start_graph
+    graph = Graph(domain_id=domain_id, out_dir=out_dir, name=name)
+    recorder = {'output_dir': str(graph.bag), 'scenario': name}
+    try:
+        graph.start('recorder', recorder)
+        graph.runner.wait_for_service('recorder_node', 60.0)
+        graph.procs['graph'] = start_graph({}, env=graph.env, log_dir=graph.log_dir / 'graph')
+        graph.runner.wait_clock(int(round(warmup * 1e9)), 120.0, graph.procs.values())
+        first, times_first = graph.snapshot(), cpu_times()
+        graph.runner.wait_clock(int(round((first[1] + duration) * 1e9)),
+                                120.0 + 30.0 * duration, graph.procs.values())
+        last, times_last = graph.snapshot(), cpu_times()
+    finally:
+        graph.close()
+        shutil.rmtree(graph.bag, ignore_errors=True)
+    wall, sim = last[0] - first[0], last[1] - first[1]
+    steps = sim / graph.dt
+    return dict(duration=duration, steps=int(round(steps)), wall=wall,
+                wall_per_step_s=wall / steps, real_time_factor=sim / wall,
+                parameters=dict(graph={}, recorder=recorder),
+                steal_fraction=(times_last[0] - times_first[0])
+                / max(times_last[1] - times_first[1], 1),
+                cpu_fraction={role: (last[2][role] - first[2][role]) / wall
+                              for role in first[2] if role in last[2]})
 
 
 def _graph_window(graph, start: int, steps: int, warmup: int) -> float:
@@ -382,29 +415,27 @@ def _graph_window(graph, start: int, steps: int, warmup: int) -> float:
 
 
 def _ratio_pairs(pairs: int, steps: int, *, domain_base: int, out_dir: Path,
-                 batch_steps: int, warmup: int = 200):
+                 warmup: int = 200):
     """
     Return ``pairs`` (graph, floor) wall times per step, measured in alternating windows.
 
-    The recorded lockstep graph (domain ``domain_base``) and the composed floor with its tap
-    (:class:`relay_floor.RelayFloor`, domain ``domain_base`` + 1) are started once and kept
-    side by side; each rests while the other runs a window of ``warmup`` + ``steps`` steps
-    (the graph paused by ``max_steps``, the floor publishing nothing). A pair is one window of
-    each, the graph first in pairs 1, 3, 5 ... and the floor first in pairs 2, 4 ... (a drift
-    of the machine's speed favours neither): the two figures of a pair are measured within
-    about a second of each other, whatever the machine's speed does over a run.
+    The recorded lockstep graph (domain ``domain_base``) and the composed floor with the
+    reader of its record taps (:class:`relay_floor.RelayFloor`, domain ``domain_base`` + 1)
+    are started once and kept side by side; each rests while the other runs a window of
+    ``warmup`` + ``steps`` steps (the graph paused by ``max_steps``, the floor publishing
+    nothing). A pair is one window of each, the graph first in pairs 1, 3, 5 ... and the floor
+    first in pairs 2, 4 ... (a drift of the machine's speed favours neither): the two figures
+    of a pair are measured within about a second of each other, whatever the machine's speed
+    does over a run.
     """
     from relay_floor import RelayFloor
     graph = Graph(domain_id=domain_base, out_dir=out_dir, name='bench_lockstep_pairs')
-    batch = {'batch_steps': int(batch_steps)}
     out = []
     try:
-        graph.start_graph(mode='lockstep', record=True, max_steps=1, plant_extra=batch,
-                          controller_extra=batch)
+        graph.start_graph(mode='lockstep', record=True, max_steps=1)
         graph.runner.wait_clock(int(round(graph.dt * 1e9)), 120.0, graph.procs.values())
         with RelayFloor(domain_id=domain_base + 1, composed=True, with_tap=True,
-                        batch=batch_steps, record_batch=Graph.record_batch_steps,
-                        dt=graph.dt) as floor:
+                        record_batch=Graph.record_batch_steps, dt=graph.dt) as floor:
             def floor_window():
                 return floor.run(steps, warmup=warmup)['wall_per_step_s']
             for index in range(pairs):
@@ -442,15 +473,14 @@ def _rss_summary(samples):
 
 
 # ---------------------------------------------------------------------------- sections
-def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
-                   batch_steps: int = 1):
+def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 0):
     """
     Section a: lockstep graph with recording, and the relay floor in the same run.
 
     With ``priority`` > 0 (granted: :func:`_granted`), also the graph with recording with the
-    loop nodes under SCHED_FIFO at ``priority`` and the recorder 10 below. ``batch_steps``:
-    the plant's and controller's (truth and status per message) in every graph run, and the
-    composed floor's.
+    loop nodes under SCHED_FIFO at ``priority`` and the recorder 10 below. The composed graph
+    and the recorder with their default parameters run ``cfg['lockstep']`` s too
+    (:func:`_default_parameters_run`, ``graph_default_parameters``).
 
     The ratio to the composed floor is the median of ``cfg['ratio_pairs']`` pairs of windows
     of ``cfg['floor_steps']`` steps (:func:`_ratio_pairs`): the graph with recording and the
@@ -461,32 +491,36 @@ def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
     """
     from relay_floor import measure_floor
     load = load_average()
+    record_batch = Graph.record_batch_steps
     run = _lockstep_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
-                        name='bench_lockstep', batch_steps=batch_steps)
+                        name='bench_lockstep')
     shutil.rmtree(run['bag'], ignore_errors=True)
     run.pop('samples')
     composed_tap = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, composed=True,
-                                 with_tap=True, batch=batch_steps,
-                                 record_batch=Graph.record_batch_steps)
+                                 with_tap=True, record_batch=record_batch)
+    defaults = _default_parameters_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
+                                       name='bench_lockstep_defaults')
     fifo = None
     if priority:
         fifo = _lockstep_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
-                             name='bench_lockstep_fifo', priority=priority,
-                             batch_steps=batch_steps)
+                             name='bench_lockstep_fifo', priority=priority)
         shutil.rmtree(fifo['bag'], ignore_errors=True)
         fifo.pop('samples')
     bare = _lockstep_run(cfg['lockstep'], domain_id=domain_base, out_dir=out_dir,
-                         name='bench_lockstep_norec', record=False, batch_steps=batch_steps)
+                         name='bench_lockstep_norec', record=False)
     bare.pop('samples')
     floor_load = load_average()
-    floor = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1)
-    lean = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, lean=True)
+    floor = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1,
+                          record_batch=record_batch)
+    lean = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, lean=True,
+                         record_batch=record_batch)
     lean_tap = measure_floor(cfg['floor_steps'], domain_id=domain_base + 1, lean=True,
-                             with_tap=True)
+                             with_tap=True, record_batch=record_batch)
     pairs = _ratio_pairs(cfg['ratio_pairs'], cfg['floor_steps'], domain_base=domain_base,
-                         out_dir=out_dir, batch_steps=batch_steps)
+                         out_dir=out_dir)
     graph_s, floor_s = median_pair(pairs)
-    return dict(graph=run, graph_without_recorder=bare, graph_fifo=fifo, floor=floor,
+    return dict(graph=run, graph_default_parameters=defaults, graph_without_recorder=bare,
+                graph_fifo=fifo, floor=floor,
                 lean_floor=lean, lean_floor_with_tap=lean_tap,
                 composed_floor_with_tap=composed_tap,
                 ratio_pairs=[dict(graph_wall_per_step_s=g, floor_wall_per_step_s=f)
@@ -509,7 +543,7 @@ def bench_lockstep(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
 def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
                    control_period: float | None = None, latency_steps: int | None = None,
                    record: bool = False, switch_at: float | None = None,
-                   batch_steps: int = 1, observer_cpu: int | None = None):
+                   observer_cpu: int | None = None):
     """
     Section b: realtime plant; commands_missed, late ticks and the plant's command latency.
 
@@ -517,15 +551,19 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
     ``priority``. ``record``: with the recorder (its bag is deleted after). ``switch_at``: the
     controller starts with ``pid`` and is switched live to ``geometric`` (``ros2 param set``'s
     SetParameters) this many seconds into the measured window. The probe stays under normal
-    scheduling and takes PlantTruth best effort: it may see only part of the samples, but every
-    figure but the CPU comes from the plant itself. ``batch_steps``: the plant's and the
-    controller's (the probe then takes the truth batches). ``observer_cpu``: the recorder
+    scheduling and takes the plant's record tap best effort (its PlantTruth messages, one
+    RecordBatch per ``record_batch_steps`` steps, as the recorder takes them): it may see only
+    part of the samples, but every figure but the CPU comes from the plant itself.
+    ``observer_cpu``: the recorder
     (``cpu_affinity``) and this benchmark process, the probe's, run on this CPU only, so that
     their work does not land on the loop's CPU (:mod:`msbs_ros_common.affinity`).
     """
-    from msbs_interfaces.msg import PlantTruth, PlantTruthBatch
+    from msbs_bringup.recorder_node import tapped_messages
+    from msbs_interfaces.msg import RecordBatch
     from msbs_ros_common.affinity import set_cpu_affinity
     from msbs_ros_common.priority import process_threads
+    from msbs_ros_common.record_tap import RECORD_BATCH
+    from msbs_ros_common.wire import installed
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     load = load_average()
     name = 'bench_realtime' + (f'_fifo{priority}' if priority else '') + (
@@ -549,27 +587,32 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
             if msg.command_latency >= 0.0:
                 latency.setdefault(msg.command_step, msg.command_latency)
 
+    messages = installed()
+    read_batch = messages.layout(RECORD_BATCH).unpacker()
+    read_truth = messages.layout('msbs_interfaces/msg/PlantTruth').unpacker()
+
+    def on_tap(data):
+        batch = read_batch(data)
+        index = batch.topic_names.index('/msbs/plant/truth')
+        for topic, raw in tapped_messages(batch):
+            if topic == index:
+                on_truth(read_truth(raw))
+
     node = graph.runner.node
     probe_qos = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
                            history=HistoryPolicy.KEEP_LAST, depth=100)
-    if batch_steps > 1:
-        node.create_subscription(PlantTruthBatch, 'msbs/plant/truth_batch',
-                                 lambda batch: [on_truth(m) for m in batch.samples], probe_qos)
-    else:
-        node.create_subscription(PlantTruth, 'msbs/plant/truth', on_truth, probe_qos)
+    node.create_subscription(RecordBatch, 'msbs/record/plant_node', on_tap, probe_qos, raw=True)
     duration = cfg['realtime']
     own_cpus = os.sched_getaffinity(0)
     observers = {} if observer_cpu is None else {'cpu_affinity': [int(observer_cpu)]}
     try:
         graph.start_graph(mode='realtime', record=record, max_steps=0,
                           strategy='geometric' if switch_at is None else 'pid',
-                          plant_extra={'command_timeout': graph.dt,
-                                       'batch_steps': int(batch_steps)},
+                          plant_extra={'command_timeout': graph.dt},
                           loop_extra={'realtime_priority': int(priority)},
                           recorder_extra=observers,
-                          controller_extra={'batch_steps': int(batch_steps)} | (
-                              {} if latency_steps is None else {
-                                  'estimator.latency_steps': int(latency_steps)}))
+                          controller_extra={} if latency_steps is None else {
+                              'estimator.latency_steps': int(latency_steps)})
         if observer_cpu is not None:
             # every thread of this process, the probe's; once the graph is started (a child
             # process inherits the CPUs of its parent)
@@ -625,7 +668,7 @@ def bench_realtime(cfg, *, domain_base: int, out_dir: Path, priority: int = 0,
         truth_samples=held['samples'],
         contact_fraction=held['contact'] / max(held['samples'], 1),
         stale_command_fraction=1.0 - held['fresh'] / max(held['samples'], 1),
-        max_abs_end_height=held['max_abs_z'], recorded=record, batch_steps=int(batch_steps),
+        max_abs_end_height=held['max_abs_z'], recorded=record,
         switch_pid_to_geometric_at_s=switched, observer_cpu=observer_cpu,
         steal_fraction=(times_end[0] - times_start[0]) / max(times_end[1] - times_start[1], 1))
 
@@ -910,15 +953,10 @@ def main(argv=None) -> int:
     parser.add_argument('--separate', action='store_true',
                         help='plant, sensor and controller as three processes (default: the '
                              'composed graph executable, one process)')
-    parser.add_argument('--batch-steps', type=int, default=DEFAULT_BATCH_STEPS,
-                        help='batch_steps of plant and controller (truth and status per '
-                             'message) in the lockstep and the recorded real-time runs; 1: one '
-                             'per step (default %(default)s)')
     parser.add_argument('--record-batch-steps', type=int, default=DEFAULT_RECORD_BATCH_STEPS,
                         help='record_batch_steps of the loop nodes: steps per RecordBatch of '
-                             'the record taps the recorder reads (default %(default)s)')
-    parser.add_argument('--per-topic-recording', action='store_true',
-                        help='the recorder takes every topic per step, not the record taps')
+                             'the record taps the recorder reads (default %(default)s; the run '
+                             'with default parameters keeps the default)')
     parser.add_argument('--runner-on-clock', action='store_true',
                         help="the runner subscribes to /clock, not to the plant's record tap")
     parser.add_argument('--memory-seconds', type=float, default=None,
@@ -926,7 +964,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     mode = 'quick' if args.quick else 'full'
     Graph.composed = not args.separate
-    Graph.record_batch_steps = 0 if args.per_topic_recording else int(args.record_batch_steps)
+    Graph.record_batch_steps = int(args.record_batch_steps)
     Graph.runner_from_tap = not args.runner_on_clock
     cfg = dict(MODES[mode])
     if args.memory_seconds:
@@ -953,13 +991,12 @@ def main(argv=None) -> int:
         print(f'[{section}] running (load average {load_average():.2f}) ...', flush=True)
         if section == 'lockstep':
             results[section] = bench_lockstep(cfg, domain_base=args.domain_base,
-                                              out_dir=out_dir, priority=priority,
-                                              batch_steps=args.batch_steps)
+                                              out_dir=out_dir, priority=priority)
         elif section == 'realtime':
             # 2 kHz with the recorder, pid switched live to geometric after 1/6 of the run
             switch_at = cfg['realtime'] / 6.0
             observer = _observer_cpu(args.observer_cpu)
-            recorded = dict(record=True, switch_at=switch_at, batch_steps=args.batch_steps)
+            recorded = dict(record=True, switch_at=switch_at)
             results[section] = bench_realtime(cfg, domain_base=args.domain_base,
                                               out_dir=out_dir, observer_cpu=observer,
                                               **recorded)

@@ -49,7 +49,7 @@ def _write(path, text):
 
 
 def trace(seconds: float) -> str:
-    """Record the scheduler events for ``seconds`` [s]; return the trace (monotonic clock)."""
+    """Record the scheduler events for ``seconds`` [s]; return what tracefs holds (mono clock)."""
     fs = _tracefs()
     _write(fs / 'tracing_on', '0')
     _write(fs / 'trace_clock', 'mono')          # the same clock as time.monotonic
@@ -134,9 +134,7 @@ def main(argv=None) -> int:
         graph.start_graph(mode='realtime', record=True, max_steps=0,
                           plant_extra={'command_timeout': graph.dt},
                           loop_extra={'realtime_priority': args.priority},
-                          recorder_extra=recorder,
-                          controller_extra={'batch_steps': run_all.DEFAULT_BATCH_STEPS},
-                          )
+                          recorder_extra=recorder)
         deadline = time.monotonic() + 120.0
         while graph.runner.clock_ns == 0 and time.monotonic() < deadline:
             graph.check_alive()

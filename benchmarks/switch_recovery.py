@@ -10,7 +10,7 @@ both ends stay within 50 um of their setpoints and the voltage step at the switc
     PYTHONPATH=src/msbs_core python benchmarks/switch_recovery.py [STEP_S]
 """
 
-import sys
+import argparse
 
 import numpy as np
 
@@ -45,4 +45,7 @@ def main(step=0.002):
 
 
 if __name__ == '__main__':
-    main(float(sys.argv[1]) if len(sys.argv) > 1 else 0.002)
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('step', nargs='?', type=float, default=0.002, metavar='STEP_S',
+                        help='spacing of the switch requests [s] (default %(default)s)')
+    main(parser.parse_args().step)

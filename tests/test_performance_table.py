@@ -105,6 +105,35 @@ def test_a_composed_graph_run_is_held_to_its_targets_against_the_composed_floor(
     assert 'relay floor (DDS alone)' not in text
 
 
+#: The lockstep entries the full table reads, as run_all.py writes them.
+FULL_LOCKSTEP = {
+    'graph': {'duration': 10.0, 'wall_per_step_s': 0.000080, 'real_time_factor': 6.25,
+              'cpu_fraction': {'graph': 0.9, 'recorder': 0.3}},
+    'graph_without_recorder': {'wall_per_step_s': 0.000070, 'real_time_factor': 7.14},
+    'floor': {'wall_per_step_s': 0.000100, 'real_time_factor': 5.0},
+    'ratio_to_floor': 0.8, 'ratio_to_floor_without_recorder': 0.7,
+}
+
+
+def test_the_default_parameter_run_is_a_row_of_its_own_held_to_a_real_time_factor_of_five():
+    label = 'lockstep RTF, composed graph + recorder, default parameters'
+    for rtf, met in ((4.2, False), (5.0, True)):
+        defaults = {'duration': 10.0, 'wall_per_step_s': 0.0005 / rtf, 'real_time_factor': rtf}
+        results = {'record_batch_steps': 20,
+                   'lockstep': dict(FULL_LOCKSTEP, graph_default_parameters=defaults)}
+        rows = pt.table_rows(results)
+        assert ('a lockstep', label, rtf, '-', '>= 5', met) in rows
+        assert ('a lockstep', 'lockstep wall per step, composed graph + recorder, default '
+                'parameters (10 s)', 0.0005 / rtf, 'ms', None, None) in rows
+        assert f'| a lockstep | {label} | {rtf:.3g} | - | >= 5 | {"yes" if met else "NO"} |' \
+            in pt.format_rows(rows).split('\n')
+    # the recorded run names the steps per RecordBatch of the record taps it was recorded from
+    assert rows[0][1] == 'graph wall per step (10 s, recording, record taps of 20 steps)'
+    # results without the run have no row for it
+    rows = pt.table_rows({'lockstep': FULL_LOCKSTEP})
+    assert not [row for row in rows if 'default parameters' in row[1]]
+
+
 def test_the_median_pair_is_the_one_whose_ratio_is_in_the_middle():
     # ratios 2.0, 1.6, 2.2: the middle one is 2.0, not the pair of the middle graph time
     pairs = [(0.000070, 0.000035), (0.000064, 0.000040), (0.000066, 0.000030)]

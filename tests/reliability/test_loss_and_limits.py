@@ -58,7 +58,7 @@ def _loop(graph, probe, *, steps, sensor=None, bag=None):
 
 
 def _bag_messages(path, topic, keep):
-    from msbs_bringup.bag_io import project_typestore
+    from msbs_ros_common.wire import project_typestore
     store = project_typestore()
     with Reader(path) as reader:
         connections = [c for c in reader.connections if c.topic == topic]

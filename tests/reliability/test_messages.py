@@ -11,6 +11,7 @@ import math
 
 from msbs_core.control.controller import Controller
 from msbs_core.params import load_params
+from msbs_core.sensor_params import CHANNELS
 from msbs_interfaces.msg import ControllerStatus, Measurement, PlantTruth, VoltageCommand
 from msbs_ros_common.qos import LOOP_QOS, PUBLISHER_QOS
 from msbs_ros_common.stamps import stamp_from_ns
@@ -136,9 +137,8 @@ def test_sensor_flags_non_finite_and_impossible_inputs_and_reports_only_finite_v
             values[channel] = bad
         clean.publish(_measurement(step, values, step * DT_NS))
         wait_until(lambda: out and out[-1].step == step, 10.0, graph, f'step {step}')
-    names = ('z_front', 'z_rear', 'current_front', 'current_rear')
     for m in out:
-        for name in names:
+        for name in CHANNELS:
             value, valid = getattr(m, name), getattr(m, name + '_valid')
             assert not valid or math.isfinite(value), (m.step, name, value)
             # documented contract (docs/sensor.md): an invalid channel carries NaN

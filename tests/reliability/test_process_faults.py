@@ -139,7 +139,7 @@ def _assert_recorded_throughout(graph, truth, tmp_path):
 def _bag_steps(path, topic):
     steps = []
     with Reader(path) as reader:
-        from msbs_bringup.bag_io import project_typestore
+        from msbs_ros_common.wire import project_typestore
         store = project_typestore()
         connections = [c for c in reader.connections if c.topic == '/' + topic.lstrip('/')]
         assert connections, f'{topic} not in the bag'

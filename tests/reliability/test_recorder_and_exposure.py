@@ -2,8 +2,8 @@
 Recorder signals (SIGINT, SIGTERM: complete bag; SIGKILL: what is recoverable) and exposure.
 
 Exposure: every way the project starts ROS confines discovery to this host by default and takes
-a configurable domain id (msbs_ros_common.environment, processes.ros_environment, scripts/env.sh, every
-node main through run_node, every test/benchmark file that starts ROS).
+a configurable domain id (msbs_ros_common.environment, processes.ros_environment, scripts/env.sh,
+every node main through run_node, every test/benchmark file that starts ROS).
 """
 
 import ast
@@ -16,10 +16,13 @@ import xml.etree.ElementTree as ElementTree
 
 from mcap.stream_reader import StreamReader
 from msbs_bringup.processes import ros_environment
-from msbs_ros_common.environment import apply_ros_defaults, describe_ros_environment, fastdds_profile_path
 from msbs_interfaces.msg import Measurement, PlantTruth, VoltageCommand
-from msbs_ros_common.qos import PUBLISHER_QOS
+from msbs_ros_common.environment import (
+    apply_ros_defaults, describe_ros_environment, fastdds_profile_path)
+from msbs_ros_common.record_tap import DEFAULT_RECORD_BATCH_STEPS, RecordTap
 import pytest
+import rclpy
+from rclpy.serialization import serialize_message
 from rosbags.rosbag2 import Reader
 from rosgraph_msgs.msg import Clock
 
@@ -30,22 +33,30 @@ TOPICS = [(Clock, '/clock'), (PlantTruth, 'msbs/plant/truth'),
 
 
 def _publish_steps(probe, steps):
-    pubs = [probe.publisher(t, name, PUBLISHER_QOS) for t, name in TOPICS]
-    for pub in pubs:
-        probe.wait_for_subscribers(pub)
+    """
+    Send ``steps`` steps of :data:`TOPICS` to the recorder as a loop node does: on its tap.
+
+    A node named as the plant in the probe's context appends each message to its record tap
+    (``msbs/record/plant_node``, one of the recorder's default ``tap_topics``).
+    """
+    node = rclpy.create_node('plant_node', context=probe.context)
+    tap = RecordTap(node, [name for _, name in TOPICS], steps=DEFAULT_RECORD_BATCH_STEPS)
+    probe.wait_for_subscribers(tap.publisher)
     time.sleep(0.3)
     for k in range(steps):
         sec, nsec = divmod(k * 500_000, 10**9)
-        for pub, (msg_type, _) in zip(pubs, TOPICS):
+        for index, (msg_type, _) in enumerate(TOPICS):
             msg = msg_type()
             if msg_type is Clock:
                 msg.clock.sec, msg.clock.nanosec = sec, nsec
             else:
                 msg.step = k
                 msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
-            pub.publish(msg)
+            tap.add(index, serialize_message(msg))
+        tap.end_step()
         if k % 50 == 0:
             time.sleep(0.005)
+    tap.flush()
 
 
 @pytest.mark.graph

@@ -57,8 +57,8 @@ def _announcement_period() -> float:
 
 #: Participant announcement period of msbs_ros_common/config/fastdds_profile.xml [s].
 ANNOUNCEMENT_PERIOD = _announcement_period()
-RECORDED = ('/clock', '/msbs/plant/truth', '/msbs/plant/measurement', '/msbs/sensor/measurement',
-            '/msbs/controller/command', '/msbs/controller/status')
+#: The record taps of the loop nodes: how every per-step message reaches the recorder.
+TAPS = ('/msbs/record/plant_node', '/msbs/record/sensor_node', '/msbs/record/controller_node')
 
 
 def _stop(process, kind, rng):
@@ -70,9 +70,9 @@ def _stop(process, kind, rng):
 
 
 def _recorder_matched(probe):
-    """True once the probe sees, on every recorded topic, a publisher and the recorder's reader."""
+    """True once the probe sees, on every record tap, a publisher and the recorder's reader."""
     node = probe.node
-    for topic in RECORDED:
+    for topic in TAPS:
         readers = [info.node_name for info in node.get_subscriptions_info_by_topic(topic)]
         if not node.get_publishers_info_by_topic(topic) or \
                 not any(name.startswith('recorder_node') for name in readers):
@@ -134,7 +134,7 @@ def _trial(tmp_path, index, kind, first, rng):
                               keep=lambda msg: msg.clock.nanosec)
         wait_until(lambda: len(clock) > 50, 60.0, graph, 'the loop to step')
         wait_until(lambda: _recorder_matched(probe), 60.0, graph,
-                   'the recorder to subscribe to every loop topic')
+                   'the recorder to subscribe to every record tap')
         # Seen by the probe is not yet seen by the recorder: a participant whose first
         # announcements were lost on a loaded machine is found at its next one, after
         # ANNOUNCEMENT_PERIOD (the project's Fast DDS profile). A node stopped before that is

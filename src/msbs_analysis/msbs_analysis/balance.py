@@ -24,6 +24,7 @@ not a valid balance reading.
 import math
 from typing import Callable, NamedTuple, Optional, Tuple
 
+from msbs_core.sensor_params import CHANNELS
 import numpy as np
 from scipy import signal
 
@@ -434,7 +435,7 @@ def run_loads(run, *, mass: float, inertia: float, magnet_length: float,
     if meas is None or len(meas) < 2:
         raise BalanceError(f'{run.path}: no sensor measurement to estimate loads from')
     values = {}
-    for name in ('z_front', 'z_rear', 'current_front', 'current_rear'):
+    for name in CHANNELS:
         v = np.array(meas[name], dtype=float)
         v[~np.asarray(meas[name + '_valid'], dtype=bool)] = np.nan
         values[name] = v

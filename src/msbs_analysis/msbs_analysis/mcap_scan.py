@@ -5,8 +5,9 @@ Locate every message of an MCAP file without building a Python object per messag
 from the MCAP summary (``mcap`` package), and walks the records of each uncompressed chunk
 with one ``struct`` call per record, collecting per channel the offset and length of every
 message's serialized data in the file buffer. The wire layer's columnar decoder
-(:mod:`msbs_ros_common.wire`) then decodes the messages of a channel together. The recorder writes uncompressed chunks (rosbags' default);
-a compressed chunk or a file without summary raises :class:`McapScanError` and the caller
+(:mod:`msbs_ros_common.wire`) then decodes the messages of a channel together. The recorder
+writes uncompressed chunks (rosbags' default); a compressed chunk or a file without summary
+raises :class:`McapScanError` and the caller
 falls back to rosbags' reader (``msbs_analysis.run``).
 
 MCAP layout used (https://mcap.dev/spec): a Chunk record is opcode 0x06, u64 length,

@@ -6,12 +6,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+HERE = Path(__file__).resolve().parent
+sys.path[:0] = [str(HERE), str(HERE.parents[1] / 'msbs_ros_common' / 'test')]
 import synthetic_bag as syn  # noqa: E402
+from wire_values import samples, TYPES  # noqa: E402
 
 from msbs_analysis import run as run_module  # noqa: E402
-from msbs_analysis.cdr_bulk import UnsupportedLayout  # noqa: E402
 from msbs_analysis.mcap_scan import McapScanError, scan_mcap  # noqa: E402
+from msbs_ros_common.wire import MessageLayout, MessageSet, UnsupportedLayout  # noqa: E402
 
 
 @pytest.fixture(scope='module')
@@ -23,8 +25,21 @@ def _no_scan(path, wanted):
     raise McapScanError('disabled by the test')
 
 
-def _no_bulk(*args, **kwargs):
+def _no_columns(*args, **kwargs):
     raise UnsupportedLayout('disabled by the test')
+
+
+def _assert_same_series(sa, sb, attr):
+    np.testing.assert_array_equal(sa.t, sb.t)
+    assert sorted(sa.fields) == sorted(sb.fields), attr
+    for name in sa.fields:
+        x, y = sa[name], sb[name]
+        assert x.dtype == y.dtype and x.shape == y.shape, (attr, name)
+        if x.dtype == object:
+            assert [list(v) if isinstance(v, (list, np.ndarray)) else v for v in x] == \
+                [list(v) if isinstance(v, (list, np.ndarray)) else v for v in y], (attr, name)
+        else:
+            np.testing.assert_array_equal(x, y, err_msg=f'{attr}.{name}')
 
 
 def _assert_same_run(a, b):
@@ -35,18 +50,8 @@ def _assert_same_run(a, b):
     for attr in run_module.TOPIC_SUFFIXES:
         sa, sb = getattr(a, attr), getattr(b, attr)
         assert (sa is None) == (sb is None), attr
-        if sa is None:
-            continue
-        np.testing.assert_array_equal(sa.t, sb.t)
-        assert sorted(sa.fields) == sorted(sb.fields), attr
-        for name in sa.fields:
-            x, y = sa[name], sb[name]
-            assert x.dtype == y.dtype and x.shape == y.shape, (attr, name)
-            if x.dtype == object:
-                assert [list(v) if isinstance(v, (list, np.ndarray)) else v for v in x] == \
-                    [list(v) if isinstance(v, (list, np.ndarray)) else v for v in y]
-            else:
-                np.testing.assert_array_equal(x, y, err_msg=f'{attr}.{name}')
+        if sa is not None:
+            _assert_same_series(sa, sb, attr)
 
 
 def test_scan_reader_and_per_message_paths_agree(bag, monkeypatch):
@@ -55,12 +60,32 @@ def test_scan_reader_and_per_message_paths_agree(bag, monkeypatch):
         patch.setattr(run_module, '_scanned', _no_scan)       # rosbags reads and deserializes
         through_rosbags = run_module.load_run(bag)
     with monkeypatch.context() as patch:
-        patch.setattr(run_module, 'decode_rows', _no_bulk)    # scanned, deserialized one by one
+        patch.setattr(MessageLayout, 'columns', _no_columns)  # scanned, deserialized one by one
         per_message = run_module.load_run(bag)
     _assert_same_run(scanned, through_rosbags)
     _assert_same_run(scanned, per_message)
     assert scanned.metadata == through_rosbags.metadata
     assert len(scanned.status) > 0 and len(scanned.clock) > 0
+
+
+@pytest.mark.parametrize('typename', [t for t in TYPES if t.startswith('msbs_interfaces/')])
+@pytest.mark.parametrize('little_endian', [True, False])
+def test_columns_and_rosbags_decoding_give_the_same_series_of_every_message(
+        typename, little_endian):
+    messages = MessageSet(syn.MSG_DIR)
+    store = messages.typestore
+    layout = messages.layout(typename)
+    raws = [layout.pack(record) for record in samples(messages, typename, 300)]
+    if not little_endian:
+        raws = [bytes(store.serialize_cdr(store.deserialize_cdr(raw, typename), typename,
+                                          little_endian=False)) for raw in raws]
+    lengths = np.array([len(raw) for raw in raws])
+    offsets = np.concatenate(([0], np.cumsum(lengths)[:-1]))
+    topic = run_module._Messages('/t', typename, b''.join(raws), offsets, lengths,
+                                 np.arange(len(raws)))
+    columns = run_module._series_of(topic, messages)
+    per_message = run_module._series([store.deserialize_cdr(raw, typename) for raw in raws])
+    _assert_same_series(columns, per_message, typename)
 
 
 def test_scan_finds_every_message_of_every_channel(bag):

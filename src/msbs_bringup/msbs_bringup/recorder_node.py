@@ -21,6 +21,11 @@ Bag timestamps are simulated time: ``header.stamp`` for the project's messages, 
 field for ``/clock``, and for ``/parameter_events`` the last ``/clock`` value taken before the
 event (see docs/recording.md).
 
+A bag the file system refuses to write (a full disk, a quota, an I/O error) ends the recording:
+the recorder stores nothing more, closes the bag in the room of the reserve it holds
+(:class:`msbs_bringup.bag_io.BagRecorder`), logs one error naming the bag, the cause and what
+the bag holds, and exits with status 1. The loop nodes step on without it.
+
 """
 
 from datetime import datetime
@@ -28,9 +33,10 @@ import importlib
 import json
 from pathlib import Path
 import shutil
+import signal
 import sys
 
-from msbs_bringup.bag_io import BagRecorder, TAP_TOPICS, timeline_json, TOPICS
+from msbs_bringup.bag_io import BagRecorder, BagWriteError, TAP_TOPICS, timeline_json, TOPICS
 from msbs_bringup.provenance import git_commit_of
 from msbs_bringup.timeline import StrategyTimeline
 from rcl_interfaces.msg import (
@@ -46,13 +52,14 @@ from msbs_ros_common.node_main import run_node
 from msbs_ros_common.priority import declare_realtime_priority
 from msbs_ros_common.qos import RECORDER_QOS
 from msbs_ros_common.record_tap import RECORD_BATCH
+from msbs_ros_common.shutdown import StopRequest
 from msbs_ros_common.stamps import time_to_ns
 from msbs_ros_common.wire import installed, MessageSet
 from rclpy.node import Node
 from rclpy.qos import qos_profile_parameter_events
 
 __all__ = ['GRAPH_QOS', 'RecordBatchError', 'RecorderNode', 'RecordingComplete',
-           'git_commit_of', 'main', 'tapped_messages']
+           'RecordingFailed', 'git_commit_of', 'main', 'tapped_messages']
 
 #: QoS of every graph topic (msbs_ros_common.qos): reliable, transient local, keeping the
 #: publishers' whole history depth, so a late match or a slow recorder loses nothing.
@@ -63,6 +70,15 @@ _STATUS_TYPE = 'msbs_interfaces/msg/ControllerStatus'
 
 class RecordingComplete(Exception):
     """Raised from a callback when ``stop_after_steps`` steps have been recorded."""
+
+
+class RecordingFailed(Exception):
+    """
+    Raised from a callback when the bag could not be written, to stop the recorder.
+
+    Only where the process has no :class:`msbs_ros_common.shutdown.StopRequest` (the recorder
+    outside :func:`main`); with one the recorder asks it to stop (``_end_on_write_failure``).
+    """
 
 
 class RecordBatchError(ValueError):
@@ -111,6 +127,8 @@ class RecorderNode(Node):
             output_dir = str(Path('bags') / '{}_{}'.format(
                 scenario or 'run', datetime.now().strftime('%Y%m%d_%H%M%S')))
         self._output = Path(output_dir)
+        #: the BagWriteError that ended the recording (set by close_bag), None without
+        self.write_failure = None
         self._stop_after = int(self.get_parameter('stop_after_steps').value)
         msg_dir = self.get_parameter('msg_dir').value
         messages = MessageSet(msg_dir) if msg_dir else installed()
@@ -239,7 +257,7 @@ class RecorderNode(Node):
         def callback(data):
             entry = self._entry(topic, spec, data)
             if entry is not None:
-                self._bag.add(*entry)
+                self._store(entry)
             self._check_complete()
         return callback
 
@@ -262,9 +280,32 @@ class RecorderNode(Node):
                 entry = self._entry(topic, spec, bytes(raw))
                 if entry is not None:
                     entries.append(entry)
-            self._bag.add_many(entries)     # one look at the reorder window per batch
+            self._store(*entries)           # one look at the reorder window per batch
             self._check_complete()
         return callback
+
+    def _store(self, *entries):
+        """Queue ``(topic, stamp, data)`` entries in the bag; end there if it cannot be written."""
+        if self._bag is None:
+            return                      # ended by a failed write
+        try:
+            self._bag.add_many(entries)
+        except BagWriteError as error:
+            self._end_on_write_failure(error)
+
+    def _end_on_write_failure(self, error):
+        """
+        End the bag now (one error logged, :meth:`close_bag`), then stop the process.
+
+        The stop is the one SIGTERM asks for: the process's StopRequest ends the serving loop
+        after this callback. An exception out of a callback would do it too, but the events
+        executor logs every such exception as FATAL with its traceback.
+        """
+        self.close_bag()
+        handler = signal.getsignal(signal.SIGTERM)
+        if not isinstance(getattr(handler, '__self__', None), StopRequest):
+            raise RecordingFailed(str(error)) from error
+        signal.raise_signal(signal.SIGTERM)
 
     def _unknown(self, topic):
         if not self.unknown_tapped:
@@ -282,7 +323,7 @@ class RecorderNode(Node):
         return False
 
     def _check_complete(self):
-        if self._stop_after and self._recorded_all_steps():
+        if self._stop_after and self._bag is not None and self._recorded_all_steps():
             raise RecordingComplete(f'{self._stop_after} steps recorded')
 
     def settle(self) -> int:
@@ -309,14 +350,27 @@ class RecorderNode(Node):
         return self._bag.counts()
 
     def close_bag(self):
-        """Store the strategy timeline and counts, close the bag and print the counts."""
+        """
+        Store the strategy timeline and counts, close the bag and print the counts.
+
+        After a failed write (:class:`msbs_bringup.bag_io.BagWriteError`, during the recording
+        or in this close) the bag is ended in the room of its reserve and one error is logged:
+        the bag, the cause and what the bag holds (:attr:`write_failure` is set).
+        """
         if self._bag is None:
             return
         bag, self._bag = self._bag, None
         bag.set_custom_data('strategy_timeline', timeline_json(self._timeline.as_dicts()))
         bag.set_custom_data('message_counts', json.dumps(bag.counts(), sort_keys=True))
         bag.set_custom_data('repeats_dropped', str(self.repeats_dropped))
-        bag.close()
+        try:
+            bag.close()
+        except BagWriteError:
+            pass                        # bag.failure, reported below
+        if bag.failure is not None:
+            self.write_failure = bag.failure
+            self.get_logger().error(bag.failure_report())
+            return
         print(f'recorder: closed {bag.path}', flush=True)
         for name, count in bag.counts().items():
             print(f'recorder: {name}: {count} messages', flush=True)
@@ -331,8 +385,25 @@ class RecorderNode(Node):
 
 
 def main(args=None):
-    """Run the recorder until SIGINT/SIGTERM or ``stop_after_steps``; close the bag."""
-    return run_node(RecorderNode, args, name='recorder_node', stop_on=(RecordingComplete,))
+    """
+    Run the recorder until SIGINT/SIGTERM or ``stop_after_steps``; close the bag.
+
+    Returns 1 when the bag could not be written (a full disk: the recorder stops and ends the
+    bag, :meth:`RecorderNode.close_bag`; at start: one fatal line), else the code of
+    :func:`msbs_ros_common.node_main.run_node`.
+    """
+    recorders = []
+
+    def recorder():
+        node = RecorderNode()
+        recorders.append(node)
+        return node
+
+    code = run_node(recorder, args, name='recorder_node',
+                    stop_on=(RecordingComplete, RecordingFailed), fatal=(BagWriteError,))
+    if recorders and recorders[0].write_failure is not None:
+        return 1
+    return code
 
 
 if __name__ == '__main__':

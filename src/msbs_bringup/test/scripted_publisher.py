@@ -1,10 +1,14 @@
 """
-Publish N lockstep steps on every topic the recorder records, then exit (test helper).
+Publish N lockstep steps of every topic the recorder records, as the loop nodes do, then exit.
 
-Usage: ``scripted_publisher.py N`` (run in a sourced environment). Step k carries stamp
-k * DT and step index k on every stamped message; the controller status switches from
-``pid`` to ``geometric`` at step N // 2. N parameter events come from node ``EVENT_NODE``.
-Exit code 0 once all messages are published, 3 if the recorder was not discovered in time.
+Usage: ``scripted_publisher.py N`` (run in a sourced environment; a test helper). Step k
+carries stamp k * DT and step index k on every stamped message; the controller status switches
+from ``pid`` to ``geometric`` at step N // 2. The per-step messages go where the recorder reads
+them, the record taps: three nodes named as the loop nodes each append their messages to a
+:class:`msbs_ros_common.record_tap.RecordTap` (``msbs/record/<node name>``, ``TAP_STEPS``
+steps per RecordBatch, what is left published at the end). N parameter events come from node
+``EVENT_NODE`` on ``/parameter_events``. Exit code 0 once all messages are published, 3 if
+the recorder was not discovered in time.
 
 """
 
@@ -13,16 +17,22 @@ import time
 
 from builtin_interfaces.msg import Time
 from msbs_interfaces.msg import ControllerStatus, Measurement, PlantTruth, VoltageCommand
-from msbs_ros_common.qos import PUBLISHER_QOS
+from msbs_ros_common.record_tap import RecordTap
 from rcl_interfaces.msg import Parameter, ParameterEvent, ParameterType, ParameterValue
 from msbs_ros_common.environment import apply_ros_defaults  # noqa: I100
 import rclpy
 from rclpy.qos import qos_profile_parameter_events
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 
 DT = 0.0005
 EVENT_NODE = '/scripted_publisher_events'
-QOS = PUBLISHER_QOS  # the graph nodes' publisher QoS
+#: Steps per RecordBatch: 7 divides no N of the tests, so the last batch is not full.
+TAP_STEPS = 7
+#: The loop nodes' names and recorded topics, in the order of :func:`_messages`' step.
+TAPS = (('plant_node', ('/clock', 'msbs/plant/truth', 'msbs/plant/measurement')),
+        ('sensor_node', ('msbs/sensor/measurement',)),
+        ('controller_node', ('msbs/controller/command', 'msbs/controller/status')))
 
 
 def _stamp(k):
@@ -63,30 +73,39 @@ def _messages(k, n):
 
 
 def main():
-    """Publish the steps once every topic has a subscriber."""
+    """Publish the steps once the recorder reads every tap and the parameter events."""
     n = int(sys.argv[1])
     apply_ros_defaults()
     rclpy.init()
     node = rclpy.create_node('scripted_publisher')
-    topics = [(Clock, '/clock', QOS), (PlantTruth, 'msbs/plant/truth', QOS),
-              (Measurement, 'msbs/plant/measurement', QOS),
-              (Measurement, 'msbs/sensor/measurement', QOS),
-              (VoltageCommand, 'msbs/controller/command', QOS),
-              (ControllerStatus, 'msbs/controller/status', QOS),
-              (ParameterEvent, '/parameter_events', qos_profile_parameter_events)]
-    pubs = [node.create_publisher(t, name, qos) for t, name, qos in topics]
+    events = node.create_publisher(ParameterEvent, '/parameter_events',
+                                   qos_profile_parameter_events)
+    loop_nodes = [rclpy.create_node(name) for name, _ in TAPS]
+    taps = [RecordTap(loop_node, topics, steps=TAP_STEPS)
+            for loop_node, (_, topics) in zip(loop_nodes, TAPS)]
+    # (tap, topic index in the tap) of each message of a step, in the order of _messages
+    where = [(tap, index) for tap, (_, topics) in zip(taps, TAPS) for index in range(len(topics))]
+    publishers = [tap.publisher for tap in taps] + [events]
     deadline = time.monotonic() + 30.0
-    while any(p.get_subscription_count() < 1 for p in pubs):
+    while any(p.get_subscription_count() < 1 for p in publishers):
         if time.monotonic() > deadline:
             print('recorder not discovered', flush=True)
             return 3
         time.sleep(0.05)
     time.sleep(0.5)
     for k in range(n):
-        for pub, msg in zip(pubs, _messages(k, n)):
-            pub.publish(msg)
+        *step, event = _messages(k, n)
+        for (tap, index), msg in zip(where, step):
+            tap.add(index, serialize_message(msg))
+        for tap in taps:
+            tap.end_step()
+        events.publish(event)
         time.sleep(0.002)
+    for tap in taps:
+        tap.flush()
     time.sleep(1.0)
+    for loop_node in loop_nodes:
+        loop_node.destroy_node()
     node.destroy_node()
     rclpy.try_shutdown()
     print(f'published {n} steps', flush=True)

@@ -1,4 +1,9 @@
-"""The installed recorder_node records every topic losslessly and closes the bag on signals."""
+"""
+The installed recorder_node records every tapped message losslessly and closes the bag on signals.
+
+The messages reach it as the loop nodes send them, in RecordBatch messages on the record taps
+(``scripted_publisher.py``); the bag holds each under its own topic.
+"""
 
 import json
 from pathlib import Path
@@ -13,8 +18,8 @@ from rosbags.rosbag2 import Reader
 HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE), str(HERE.parent)]
 
-from msbs_bringup.bag_io import project_typestore  # noqa: E402
 from msbs_bringup.processes import start_command, start_node  # noqa: E402
+from msbs_ros_common.wire import project_typestore  # noqa: E402
 from ros_env import install_base, sourced_env  # noqa: E402
 
 N_STEPS = 120
@@ -58,6 +63,8 @@ def _check_bag(bag, rec_out, *, events_at_least=N_STEPS):
         counts = {name: info.msgcount for name, info in reader.topics.items()}
         for name in GRAPH_TOPICS:
             assert counts[name] == N_STEPS, (name, counts, rec_out)
+        # each message under its own topic: no tap topic in the bag
+        assert set(counts) == {*GRAPH_TOPICS, '/parameter_events'}, counts
         events = 0
         last = -1
         for conn, stamp, data in reader.messages():

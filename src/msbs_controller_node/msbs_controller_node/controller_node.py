@@ -257,7 +257,7 @@ class ControllerNode(Node):
 
     def _on_measurement(self, data):
         """Answer one measurement with one command and one status (lockstep)."""
-        # CDR bytes in and out (raw subscription, serialized publish; msbs_ros_common.cdr)
+        # CDR bytes in and out (raw subscription, serialized publish; msbs_ros_common.wire)
         if not self._reader:
             return                          # the lockstep plant offers the step again
         measurement = self._read_measurement(data)

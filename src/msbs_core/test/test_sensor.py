@@ -11,6 +11,7 @@ import pytest
 
 import msbs_core
 from msbs_core import jit
+from msbs_core.sensor_params import CHANNELS
 from msbs_core.sensor import (
     DRAW_BLOCK, HISTORY_SIZE, N_CHANNELS, process_sample, sensor_arrays, sensor_due, sensor_run,
     sensor_step, sensor_step_drawn, SensorModel, SensorParameterError, SensorParams,
@@ -22,8 +23,7 @@ QUIET = dict(position_noise_std=0.0, current_noise_std=0.0, latency_samples=0)
 
 
 def _faults(**per_channel):
-    order = ('z_front', 'z_rear', 'current_front', 'current_rear')
-    return tuple(per_channel.get(name, OFF) for name in order)
+    return tuple(per_channel.get(name, OFF) for name in CHANNELS)
 
 
 def _truth(count, seed=1):

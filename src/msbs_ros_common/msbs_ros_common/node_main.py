@@ -79,8 +79,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Optional[Sequence[s
     between two callbacks, never inside one, and signals during the cleanup are ignored. The
     cleanup flushes every node's publishers (:func:`flush_publishers`), destroys the nodes in
     reverse order (the recorder closes its bag there) and shuts the context down; a node with
-    a ``flush_batches`` method (its record tap) publishes what it holds before the flush. The exit code
-    is 0 for a stop by signal or by ``stop_on``.
+    a ``flush_batches`` method (its record tap) publishes what it holds before the flush. The
+    exit code is 0 for a stop by signal or by ``stop_on``.
 
     The command-line arguments reach every node of the process as in ROS 2 composition:
     ``--params-file`` sections apply to the node they name, ``-p name:=value`` to all nodes

@@ -13,9 +13,9 @@ every message to the bag under its own topic and type.
 A tap not yet full is published at a pause, a reset and a stop (:meth:`RecordTap.flush`, where
 the nodes publish their batches), once no step came for :data:`TAP_IDLE`, and before a
 parameter of a node of the process changes (rclpy's pre-set callback): the recorder then holds
-every message published before the parameter event that the change publishes. With
-``record_batch_steps`` 0 the node has no tap (the parameter: its spec
-:data:`msbs_core.parameter_spec.RECORD_BATCH_STEPS`, in each loop node's table).
+every message published before the parameter event that the change publishes. The parameter
+``record_batch_steps``: its spec :data:`msbs_core.parameter_spec.RECORD_BATCH_STEPS`, in each
+loop node's table. The RecordBatch is packed by the wire layer (:mod:`msbs_ros_common.wire`).
 """
 
 from array import array

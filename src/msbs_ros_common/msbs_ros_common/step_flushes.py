@@ -6,9 +6,9 @@ publishes the measurement, the sensor and the controller answer, and the plant t
 command. A batch that fills in that step (a record tap, :class:`msbs_ros_common.record_tap
 .RecordTap`) and is published at once delays every callback after it: the taps of the three
 nodes fill in the same step, and their writes to the recorder's process held that step's
-command past the next tick (``benchmarks/run_all.py --only realtime``). The real-time plant therefore enables :class:`StepFlushes` for its process: a
-batch that falls due is only marked, and the plant publishes the marked ones once it has taken
-the step's command (:meth:`StepFlushes.run`), in the time left until the next tick. A batch
+command past the next tick (``benchmarks/run_all.py --only realtime``). The real-time plant
+therefore enables :class:`StepFlushes` for its process: a batch that falls due is only
+marked, and the plant publishes the marked ones once it has taken the step's command (:meth:`StepFlushes.run`), in the time left until the next tick. A batch
 marked and not published by the time it holds twice its steps (no command comes) is published
 at once; an explicit ``flush`` (a pause, a reset, a stop, a parameter change) always publishes.
 

@@ -103,7 +103,7 @@ class SensorNode(Node):
             '%s=%r' % (p.name, p.value) for p in parameters))
 
     def _on_measurement(self, data):
-        # CDR bytes in and out (raw subscription, serialized publish; msbs_ros_common.cdr)
+        # CDR bytes in and out (raw subscription, serialized publish; msbs_ros_common.wire)
         if not self._reader:
             return                          # the lockstep plant offers the step again
         clean = self._read(data)

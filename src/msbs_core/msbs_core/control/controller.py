@@ -1037,6 +1037,7 @@ def _make_report(answer) -> ControlReport:
     return _new(ControlReport, (answer[0], answer[1], answer[2], answer[3], answer[4:6],
                                 *answer[6:16], answer[16:22], answer[22], answer[23]))
 
+
 #: Error names and units of each strategy (ControlOutput.error_names, error_units).
 ERRORS = {
     'pid': (('e_front', 'e_rear'), ('m', 'm')),

@@ -51,7 +51,6 @@ _PRIMITIVES = {
 }
 
 
-
 class Columns(dict):
     """Field name -> column, plus ``stamps`` [s] of the top-level header (empty if none)."""
 
@@ -87,6 +86,7 @@ class _Walker:
         self.endian = endian
         self.pos = 4                       # after the encapsulation header
         self.prefixes: List[int] = []      # offsets of uint32 length prefixes
+        self.nuls: List[int] = []          # offsets of the strings' terminating NULs
 
     def align(self, size: int) -> None:
         self.pos += (-(self.pos - 4)) % size
@@ -95,7 +95,7 @@ class _Walker:
         self.align(4)
         offset = self.pos
         if offset + 4 > len(self.data):
-            raise _Misfit(offset, 'the message ends inside a length prefix')
+            raise _Misfit(min(offset, len(self.data)), 'the message ends inside a length prefix')
         self.prefixes.append(offset)
         self.pos += 4
         return int.from_bytes(self.data[offset:offset + 4],
@@ -104,8 +104,11 @@ class _Walker:
     def string(self) -> Tuple[int, int]:
         size = self.length()
         offset = self.pos
+        if size < 1:
+            raise _Misfit(offset, 'a string without its NUL')
         self.pos += size
-        return offset, max(size - 1, 0)
+        self.nuls.append(self.pos - 1)
+        return offset, size - 1
 
     def primitive(self, name: str, count: int) -> Tuple[int, str, int]:
         kind, size = _PRIMITIVES[name]
@@ -291,7 +294,7 @@ def decode_rows(buffer: np.ndarray, offsets, lengths, typename: str,
     pieces: List[Tuple[np.ndarray, Dict[str, np.ndarray], np.ndarray]] = []
     for length in np.unique(lengths):
         rows = np.flatnonzero(lengths == length)
-        block = _gather(buffer, offsets[rows], int(length))
+        block = _gather(buffer, offsets[rows], int(length), typename, topic)
         remaining = np.arange(rows.size)
         while remaining.size:
             template = block[remaining[0]].tobytes()
@@ -314,6 +317,12 @@ def decode_rows(buffer: np.ndarray, offsets, lengths, typename: str,
                 match &= np.all(sub[:, offset:offset + width]
                                 == sub[0, offset:offset + width], axis=1)
             chosen = sub if match.all() else sub[match]
+            nuls = walker.nuls
+            if nuls and np.any(chosen[:, nuls]):
+                row, column = np.argwhere(chosen[:, nuls])[0]
+                at = int(offsets[rows[remaining[match]][row]])
+                raise WireFormatError(typename, nuls[column], f'message at byte {at} of the '
+                                      'buffer: a string without its NUL', topic)
             columns = _decode_block(chosen, leaves)
             if stamp >= 0:
                 sec = _field(chosen, stamp, 4).view(endian + 'i4').ravel()
@@ -326,11 +335,15 @@ def decode_rows(buffer: np.ndarray, offsets, lengths, typename: str,
     return _assemble(n, pieces)
 
 
-def _gather(buffer, starts: np.ndarray, length: int) -> np.ndarray:
+def _gather(buffer, starts: np.ndarray, length: int, typename: str, topic: str) -> np.ndarray:
     """Return the ``length`` bytes at each start as an (n, length) uint8 array."""
     data = np.frombuffer(buffer, dtype=np.uint8)
-    if starts.size and int(starts.max()) + length > data.size:
-        raise WireFormatError('', int(starts.max()), 'message beyond the end of the buffer')
+    if starts.size:
+        first, last = int(starts.min()), int(starts.max())
+        if first < 0 or last + length > data.size:
+            at = first if first < 0 else last
+            raise WireFormatError(typename, 0, f'the message of {length} bytes at byte {at} '
+                                  f'of the buffer lies outside its {data.size} bytes', topic)
     if length == 0:
         return np.empty((starts.size, 0), dtype=np.uint8)
     # a strided view of every length-byte window; indexing it copies only the chosen rows

@@ -23,11 +23,20 @@ header (``00 01 00 00``: little endian), then every primitive aligned to its siz
 the first byte after the header; a string as uint32 length (with the terminating NUL), the
 bytes and the NUL; a sequence as uint32 count then the elements (aligned to their size when
 there is one); a fixed array as its elements. Padding is written as zeros.
+
+A message is read only when its bytes fill the layout exactly, every string ending in its
+NUL: bytes of another definition (a field inserted, a shorter string) are refused with a
+:class:`WireFormatError`, never read shifted. That includes spare bytes after the message:
+``rclpy.serialization.serialize_message`` reports the size rmw estimates, up to 8 bytes more
+than the message for each empty sequence of 8-byte elements (DDS carries the message's own
+length); its bytes are a message once cut to that length.
 """
 
 from collections import namedtuple
 import math
+import re
 import struct
+import typing
 from typing import Dict, List, Mapping, Sequence, Tuple
 
 from rosbags.interfaces import Nodetype
@@ -301,7 +310,11 @@ class MessageLayout:
         for field, (node, detail) in self._fielddefs[self.typename][1]:
             for index, source in enumerate(sources):
                 if field in names[index]:
-                    where[field] = f's{index}.{field}'
+                    # a tuple-based record (NamedTuple, namedtuple) is read by position
+                    fields = getattr(source, '_fields', None)
+                    where[field] = f's{index}[{fields.index(field)}]' \
+                        if isinstance(source, type) and issubclass(source, tuple) and fields \
+                        else f's{index}.{field}'
                     _check_annotation(self.typename, field, node, detail, source)
                     break
             else:
@@ -311,7 +324,14 @@ class MessageLayout:
                     f'field of that name')
         expression = {}
         for leaf in self.leaves:
-            expression[leaf.path] = '.'.join((where[leaf.path[0]],) + leaf.path[1:])
+            # nested messages are records of their type (namedtuples): read by position
+            expr, typename = where[leaf.path[0]], self.typename
+            for depth, name in enumerate(leaf.path[1:]):
+                node, detail = dict(self._fielddefs[typename][1])[leaf.path[depth]]
+                typename = detail
+                position = [n for n, _ in self._fielddefs[typename][1]].index(name)
+                expr += f'[{position}]'
+            expression[leaf.path] = expr
         return _compile_packer(self, expression, len(sources), finite)
 
     def pack(self, record) -> bytes:
@@ -464,9 +484,11 @@ class MessageLayout:
             elif kind == 'string':
                 name = length()
                 runtime()
-                emit(f'if {name} < 1: raise Error({self.typename!r}, o, '
+                emit(f'if {name} < 1: raise Error({self.typename!r}, 4 + o, '
                      f'"string {leaf.name} without its NUL")')
                 emit(f'o += {name}')
+                emit(f'if len(data) > 3 + o and data[3 + o]: raise Error({self.typename!r}, '
+                     f'3 + o, "string {leaf.name} without its NUL")')
                 key.append(f'{name} - 1')
             elif kind in ('strings', 'string_array'):
                 total = length() if kind == 'strings' else str(leaf.count)
@@ -477,10 +499,12 @@ class MessageLayout:
                 emit(f'for _ in range({total}):')
                 emit('    o += -o % 4')
                 emit('    n = u32(data, 4 + o)[0]')
-                emit(f'    if n < 1: raise Error({self.typename!r}, o, '
+                emit(f'    if n < 1: raise Error({self.typename!r}, 8 + o, '
                      f'"a string of {leaf.name} without its NUL")')
                 emit(f'    {sizes}.append(n - 1)')
                 emit('    o += 4 + n')
+                emit(f'    if len(data) > 3 + o and data[3 + o]: raise Error('
+                     f'{self.typename!r}, 3 + o, "a string of {leaf.name} without its NUL")')
                 key.append(f'tuple({sizes})')
             else:                               # sequence, bytes
                 name = length()
@@ -491,12 +515,12 @@ class MessageLayout:
                      if size > 1 else f'o += {name}')
         end = state['static'] if state['static'] is not None else 'o'
         emit(f'key = ({", ".join(key)},)')
-        emit('read = shapes.get(key)')
-        emit('if read is None:')
-        emit('    read = shaped(key)')
         emit(f'if len(data) != 4 + {end}:')
         emit(f'    raise Error({self.typename!r}, min(len(data), 4 + {end}), '
              f'"%d bytes where the definition lays out %d" % (len(data), 4 + {end}))')
+        emit('read = shapes.get(key)')
+        emit('if read is None:')
+        emit('    read = shaped(key)')
         emit('return read(data)')
         namespace = {'U32': _U32, 'Error': WireFormatError, 'shapes': self._unpack_shapes,
                      'shaped': self._unpack_shape}
@@ -586,16 +610,26 @@ def _source_name(source) -> str:
 _ANNOTATIONS = {'float': (float, int), 'int': (int,), 'bool': (bool,), 'string': (str,)}
 
 
+def _annotations(source) -> Mapping:
+    """Return the annotations of a source, postponed ones (``from __future__``) resolved."""
+    try:
+        return typing.get_type_hints(source)
+    except Exception:  # an annotation that does not resolve: the unresolved ones
+        return getattr(source, '__annotations__', {})
+
+
 def _check_annotation(typename, field, node, detail, source):
     """Raise LayoutMismatch when a source annotates a scalar field with another type."""
-    annotation = getattr(source, '__annotations__', {}).get(field)
-    if not isinstance(annotation, type) or node != Nodetype.BASE:
+    annotation = _annotations(source).get(field)
+    if not isinstance(annotation, type) or annotation in (typing.Any, object) \
+            or node != Nodetype.BASE:
         return
     primitive = detail[0]
     kind = ('string' if primitive == 'string' else 'bool' if primitive == 'bool'
             else 'float' if primitive in _FLOATS else 'int')
     allowed = _ANNOTATIONS[kind]
-    if not issubclass(annotation, allowed) or (kind == 'int' and annotation is bool):
+    if not issubclass(annotation, allowed) or (kind in ('int', 'float')
+                                               and issubclass(annotation, bool)):
         raise LayoutMismatch(
             f'{typename} field {field!r} is {primitive}, but {_source_name(source)}.{field} '
             f'is annotated {annotation.__name__}')
@@ -643,6 +677,7 @@ def _compile_packer(layout: MessageLayout, expression: Mapping, arity: int, fini
                 '        c = shaped(k)',
                 f'    return c[0].pack(ENC, {", ".join(values)})']
 
+    plain = _merged(plain)
     lines = []
     check = ()
     if finite and floats:
@@ -655,6 +690,30 @@ def _compile_packer(layout: MessageLayout, expression: Mapping, arity: int, fini
                  'shaped': lambda key: _pack_shape(layout, cache, key)}
     exec(compile('\n'.join(lines), f'<pack {layout.typename}>', 'exec'), namespace)
     return namespace['pack']
+
+
+#: A value read by position from a source: ``s0[3]``, ``s1[0][0][1]``.
+_INDEXED = re.compile(r'^(s\d+(?:\[\d+\])*)\[(\d+)\]$')
+
+
+def _merged(values: List[str]) -> List[str]:
+    """Return pack values with runs ``x[i], x[i + 1], ...`` as one ``*x[i:j]``."""
+    out: List[str] = []
+    run = None                                  # (base, first index, next index)
+    for value in values + ['']:
+        match = _INDEXED.match(value)
+        if run and match and match.group(1) == run[0] and int(match.group(2)) == run[2]:
+            run = (run[0], run[1], run[2] + 1)
+            continue
+        if run:
+            base, first, end = run
+            out.append(f'{base}[{first}]' if end - first == 1 else f'*{base}[{first}:{end}]')
+            run = None
+        if match:
+            run = (match.group(1), int(match.group(2)), int(match.group(2)) + 1)
+        elif value:
+            out.append(value)
+    return out
 
 
 def _pack_shape(layout: MessageLayout, cache: dict, key: tuple) -> tuple:
