@@ -7,10 +7,11 @@ command. A batch that fills in that step (a record tap, :class:`msbs_ros_common.
 .RecordTap`) and is published at once delays every callback after it: the taps of the three
 nodes fill in the same step, and their writes to the recorder's process held that step's
 command past the next tick (``benchmarks/run_all.py --only realtime``). The real-time plant
-therefore enables :class:`StepFlushes` for its process: a batch that falls due is only
-marked, and the plant publishes the marked ones once it has taken the step's command (:meth:`StepFlushes.run`), in the time left until the next tick. A batch
-marked and not published by the time it holds twice its steps (no command comes) is published
-at once; an explicit ``flush`` (a pause, a reset, a stop, a parameter change) always publishes.
+therefore enables :class:`StepFlushes` for its process: a batch that falls due is only marked,
+and the plant publishes the marked ones once it has taken the step's command
+(:meth:`StepFlushes.run`), in the time left until the next tick. A batch marked and not
+published by the time it holds twice its steps (no command comes) is published at once; an
+explicit ``flush`` (a pause, a reset, a stop, a parameter change) always publishes.
 
 The same per-process :class:`StepFlushes` knows the process's record taps
 (:meth:`StepFlushes.register`): before a parameter of any node of the process changes, every
