@@ -145,4 +145,4 @@ def test_sensor_flags_non_finite_and_impossible_inputs_and_reports_only_finite_v
             assert valid or math.isnan(value)
     by_step = {m.step: m for m in out}
     for step, (channel, _) in faults.items():
-        assert not getattr(by_step[step], names[channel] + '_valid'), (step, names[channel])
+        assert not getattr(by_step[step], CHANNELS[channel] + '_valid'), (step, CHANNELS[channel])

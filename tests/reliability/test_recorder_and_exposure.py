@@ -227,9 +227,11 @@ def test_every_node_console_script_takes_the_stop_signals_before_importing_the_n
 def test_every_test_and_benchmark_that_starts_ros_sets_localhost_and_a_domain_id():
     starters = ('rclpy.init', 'start_node(', 'start_command(', 'subprocess.Popen',
                 'create_node(')
-    # start_node / start_command run their process in processes.ros_environment
+    # start_node / start_command run their process in processes.ros_environment; the
+    # ros_domain_id fixture (tests/conftest.py) confines discovery to the host
     confined = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'apply_ros_defaults', 'ros_environment',
-                'start_node(', 'start_command(', 'sourced_env', 'next_domain_id')
+                'start_node(', 'start_command(', 'sourced_env', 'next_domain_id',
+                'ros_domain_id')
     domain = ('domain_id', 'ROS_DOMAIN_ID', 'TEST_DOMAIN_ID', 'apply_ros_defaults',
               'ros_environment', 'next_domain_id', 'sourced_env')
     files = [p for base in ('tests', 'benchmarks', 'src')

@@ -90,7 +90,7 @@ class ControllerNode(Node):
         messages = installed()
         measurement = messages.layout('msbs_interfaces/msg/Measurement')
         self._read_measurement = measurement.unpacker()
-        self._read_clock = messages.layout('rosgraph_msgs/msg/Clock').unpacker()
+        self._clock_ns = messages.layout('rosgraph_msgs/msg/Clock').stamp_reader()
         self._msg_time = messages.record('builtin_interfaces/msg/Time')
         # header and step from the measurement answered, the values from the report; no NaN
         # leaves the node: a quantity that does not apply (current demand under
@@ -230,8 +230,7 @@ class ControllerNode(Node):
     def _on_clock(self, data):
         # the /clock's CDR bytes (a raw subscription): simulated time; the node's ROS clock is
         # set from it when read (get_clock, _sync_clock)
-        stamp = self._read_clock(data).clock
-        sec, nanosec = stamp.sec, stamp.nanosec
+        sec, nanosec = divmod(self._clock_ns(data), NS_PER_S)
         self._clock_time = sec, nanosec
         self._sim_now = time_to_seconds(sec, nanosec)
 
