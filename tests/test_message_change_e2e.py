@@ -1,10 +1,12 @@
 """
-A field added to PlantTruth.msg reaches the bag with only the message and the plant edited.
+A field added to PlantTruth.msg reaches the bag with only the message and the plant edited;
+a field removed from ControllerStatus.msg needs the message edited alone.
 
 In a copy of the source tree a user inserts ``float64 coil_temperature_front`` between two
 existing fields of ``PlantTruth.msg``, gives the plant node's ``TruthStatus`` a field of that
-name set from the sample, runs ``make setup`` (``scripts/setup.sh``) and runs a short lockstep
-scenario through the graph and the recorder, then ``msbs_analyse`` over the bag. The bag is
+name set from the sample, removes ``z_cm_estimate`` from ``ControllerStatus.msg``, runs
+``make setup`` (``scripts/setup.sh``) and runs a short lockstep scenario through the graph and
+the recorder, then ``msbs_analyse`` over the bag. The bag is
 read with rosbags' ``AnyReader``, which deserializes with the definitions stored in the bag,
 independently of the project's wire layer.
 """
@@ -23,8 +25,12 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 MSG = Path('src/msbs_interfaces/msg/PlantTruth.msg')
 PLANT_NODE = Path('src/msbs_plant_node/msbs_plant_node/plant_node.py')
+STATUS_MSG = Path('src/msbs_interfaces/msg/ControllerStatus.msg')
 TRUTH = 'msbs_interfaces/msg/PlantTruth'
+STATUS = 'msbs_interfaces/msg/ControllerStatus'
 FIELD = 'coil_temperature_front'
+#: The field removed from ControllerStatus (the controller still computes it).
+REMOVED = 'z_cm_estimate'
 #: The value the edited plant publishes: a function of the same sample's front current [K].
 OFFSET = 293.15
 DOMAIN_ID = 97
@@ -92,6 +98,7 @@ def _edit_as_a_user(ws):
     _replace_once(ws / PLANT_NODE, '            command_latency=self._command_latency,\n',
                   '            command_latency=self._command_latency,\n'
                   f'            {FIELD}={OFFSET} + s.current_front,\n')
+    _replace_once(ws / STATUS_MSG, f'float64 {REMOVED}\n', '')
 
 
 def _files_differing(ws, files):
@@ -131,23 +138,24 @@ def _tail(log, lines=60):
     return '\n'.join(Path(log).read_text(errors='replace').splitlines()[-lines:])
 
 
-def _read_bag(bag):
+def _read_bag(bag, topic, typename):
+    """Return the stored definition, field names and messages of ``topic``, and all counts."""
     from rosbags.highlevel import AnyReader
     with AnyReader([bag]) as reader:
-        truth = [c for c in reader.connections if c.topic == '/msbs/plant/truth']
-        assert len(truth) == 1, [c.topic for c in reader.connections]
+        chosen = [c for c in reader.connections if c.topic == topic]
+        assert len(chosen) == 1, [c.topic for c in reader.connections]
         counts = {}
         for connection in reader.connections:
             counts[connection.topic] = counts.get(connection.topic, 0) + connection.msgcount
-        _, fields = reader.typestore.fielddefs[TRUTH]
+        _, fields = reader.typestore.fielddefs[typename]
         messages = []
-        for connection, _, raw in reader.messages(connections=truth):
+        for connection, _, raw in reader.messages(connections=chosen):
             msg = reader.deserialize(raw, connection.msgtype)
             assert reader.typestore.serialize_cdr(msg, connection.msgtype) == raw, (
                 f'message {len(messages)} of {connection.topic} does not re-serialize to the '
                 'bytes recorded: its bytes do not fit the definition stored in the bag')
             messages.append(msg)
-        return truth[0].msgdef.data, [name for name, _ in fields], messages, counts
+        return chosen[0].msgdef.data, [name for name, _ in fields], messages, counts
 
 
 @pytest.mark.slow
@@ -157,10 +165,10 @@ def test_a_field_added_to_plant_truth_is_recorded_with_the_plants_value_after_ma
     started = time.monotonic()
     ws = tmp_path / 'ws'
     files = _source_files()
-    assert MSG in files and PLANT_NODE in files
+    assert {MSG, PLANT_NODE, STATUS_MSG} <= set(files)
     _copy_tree(files, ws)
     _edit_as_a_user(ws)
-    assert _files_differing(ws, files) == {MSG, PLANT_NODE}
+    assert _files_differing(ws, files) == {MSG, PLANT_NODE, STATUS_MSG}
 
     # The copy shares the repository's venv: set up, it must need no package installed.
     requirements = subprocess.run(
@@ -192,7 +200,7 @@ def test_a_field_added_to_plant_truth_is_recorded_with_the_plants_value_after_ma
     assert steps == 1000                                   # 0.5 s at dt = 0.5 ms
     bag = bags / SCENARIO
 
-    definition, names, truths, counts = _read_bag(bag)
+    definition, names, truths, counts = _read_bag(bag, '/msbs/plant/truth', TRUTH)
     assert f'float64 {FIELD}' in definition
     assert names.index(FIELD) == names.index('current_rear') + 1
     assert names.index('voltage_front') == names.index(FIELD) + 1
@@ -209,6 +217,15 @@ def test_a_field_added_to_plant_truth_is_recorded_with_the_plants_value_after_ma
     assert {topic: counts.get(topic) for topic in PER_STEP_TOPICS} == dict.fromkeys(
         PER_STEP_TOPICS, steps)
     assert counts.get('/clock') == steps + 1
+
+    definition, names, statuses, _ = _read_bag(bag, '/msbs/controller/status', STATUS)
+    assert REMOVED not in definition and REMOVED not in names
+    assert names.index('pitch_estimate') == names.index('state_estimate') + 1
+    assert len(statuses) == steps
+    assert [m.step for m in statuses] == [m.step for m in truths]
+    assert {m.strategy for m in statuses} == {'pid', 'geometric'}
+    assert all(math.isfinite(m.pitch_estimate) and abs(m.pitch_estimate) < 0.1
+               for m in statuses)
 
     report = tmp_path / 'report'
     analyse = ws / 'install' / 'msbs_analysis' / 'lib' / 'msbs_analysis' / 'msbs_analyse'

@@ -1,6 +1,8 @@
-"""Fixtures of the msbs_ros_common tests that create rclpy nodes."""
+"""Fixtures of the msbs_ros_common tests: rclpy contexts, the wire tests' definitions."""
 
 import os
+from pathlib import Path
+import sys
 
 from msbs_ros_common.environment import apply_ros_defaults
 import pytest
@@ -18,3 +20,13 @@ def context():
     rclpy.init(context=ctx, domain_id=DOMAIN_ID)
     yield ctx
     rclpy.try_shutdown(context=ctx)
+
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from wire_values import kinds_set  # noqa: E402
+
+
+@pytest.fixture(scope='module')
+def kinds(tmp_path_factory):
+    """Return the MessageSet of :data:`wire_values.KINDS`."""
+    return kinds_set(tmp_path_factory.mktemp('kinds'))

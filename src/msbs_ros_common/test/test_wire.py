@@ -22,26 +22,14 @@ from rosbags.interfaces import Nodetype
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from wire_values import (  # noqa: E402
-    kinds_set, plain, random_primitive, random_record, rclpy_class, rng_for, samples, to_rclpy,
-    to_rosbags, TOPIC, TYPES)
+    plain, random_primitive, random_record, rclpy_class, rng_for, samples, to_rclpy,
+    to_rosbags, TOPIC, TYPES, value_at)
 
 #: The types of :data:`wire_values.KINDS` that lay out.
 KIND_TYPES = [f'msbs_interfaces/msg/{name}' for name in ('Kinds', 'Inner', 'Nested')]
 
 MESSAGES = installed()
 STORE = MESSAGES.typestore
-
-
-@pytest.fixture(scope='module')
-def kinds(tmp_path_factory):
-    """Return the MessageSet of :data:`wire_values.KINDS`."""
-    return kinds_set(tmp_path_factory.mktemp('kinds'))
-
-
-def _value(record, path):
-    for name in path:
-        record = getattr(record, name)
-    return record
 
 
 def _rosbags_bytes(store, typename, record, little_endian=True):
@@ -58,7 +46,7 @@ def test_the_random_messages_hold_every_length_case_of_every_variable_field(type
     layout = MESSAGES.layout(typename)
     records = samples(MESSAGES, typename)
     for leaf in layout.leaves:
-        values = [_value(record, leaf.path) for record in records]
+        values = [value_at(record, leaf.path) for record in records]
         if leaf.kind == 'string':
             assert '' in values and any(v and not v.isascii() for v in values), leaf.name
             assert {len(v.encode()) % 4 for v in values} == {0, 1, 2, 3}, leaf.name

@@ -20,25 +20,13 @@ from rosbags.interfaces import Nodetype
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from wire_values import (  # noqa: E402
-    DTYPES, kinds_set, random_record, rng_for, samples, to_rosbags, TOPIC, TYPES)
+    DTYPES, random_record, rng_for, samples, to_rosbags, TOPIC, TYPES, value_at)
 
 MESSAGES = installed()
 #: The types of KINDS the decoder takes (no nested message but the header and Time).
 KIND_TYPES = ['msbs_interfaces/msg/Kinds', 'msbs_interfaces/msg/Inner']
 _TIME = 'builtin_interfaces/msg/Time'
 _HEADER = 'std_msgs/msg/Header'
-
-
-@pytest.fixture(scope='module')
-def kinds(tmp_path_factory):
-    """Return the MessageSet of :data:`wire_values.KINDS`."""
-    return kinds_set(tmp_path_factory.mktemp('kinds'))
-
-
-def _value(record, path):
-    for name in path:
-        record = getattr(record, name)
-    return record
 
 
 def _seconds(time):
@@ -117,7 +105,7 @@ def test_columns_of_every_message_are_its_fields_in_message_order(typename, litt
     raws = _decodes_as_the_records(MESSAGES, typename, records, little_endian)
     variable = [leaf for leaf in MESSAGES.layout(typename).leaves if leaf.variable]
     if variable:                                          # several layouts were exercised
-        shapes = {tuple(len(_value(record, leaf.path)) for leaf in variable)
+        shapes = {tuple(len(value_at(record, leaf.path)) for leaf in variable)
                   for record in records}
         assert len({len(r) for r in raws}) > 1 and len(shapes) > 3
 

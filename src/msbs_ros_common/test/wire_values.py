@@ -67,6 +67,13 @@ MAX_SEQUENCE = 5
 MAX_BYTES = 40
 
 
+def value_at(record, path):
+    """Return the value of a record at a field path (``('header', 'stamp', 'sec')``)."""
+    for name in path:
+        record = getattr(record, name)
+    return record
+
+
 def kinds_set(msg_dir) -> MessageSet:
     """Write :data:`KINDS` to the directory ``msg_dir``; return their MessageSet."""
     for name, text in KINDS.items():
