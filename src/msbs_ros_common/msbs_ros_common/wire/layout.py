@@ -253,7 +253,6 @@ class MessageLayout:
         self.record = self._record_class(typename)
         self.leaves = tuple(_leaves(typename, self._fielddefs))
         self.definition = typestore.generate_msgdef(typename, ros_version=2)[0]
-        self._variable = tuple(leaf for leaf in self.leaves if leaf.variable)
         self._unpack_shapes: Dict[tuple, tuple] = {}
         self._unpack = self._compile_unpacker()
 
